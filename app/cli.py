@@ -1,0 +1,206 @@
+"""The ``planit`` command line: database, server, demo and job commands.
+
+The ``worker`` command is added by :mod:`worker.cli`, which is the console
+script's entry point: the CLI sits at the top of the import graph, and ``app``
+never imports ``worker``.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from types import FrameType
+from typing import Any
+
+import click
+from sqlalchemy import select
+
+from app import migrate
+from app.db import build_engine, build_session_factory, transaction
+from app.logs import configure_logging
+from app.main import DatabaseNotReady, check_database
+from app.models import Job, JobStatus
+from app.services import jobs
+from app.settings import Settings, get_settings
+
+#: How long ``planit demo`` waits for its children after Ctrl-C before killing them.
+DEMO_STOP_GRACE_S = 15.0
+
+
+@click.group()
+@click.version_option(package_name="planit")
+def cli() -> None:
+    """PlanIt: learn how robots should move around people from crowd feedback."""
+    configure_logging(get_settings().log_level)
+
+
+@cli.group()
+def db() -> None:
+    """Create, migrate and inspect the database (PLANIT_DATABASE_URL)."""
+
+
+@db.command("upgrade")
+@click.argument("revision", default="head")
+def db_upgrade(revision: str) -> None:
+    """Migrate the database up to REVISION (default: the newest)."""
+    engine = build_engine(get_settings(), name="planit-migrate")
+    try:
+        migrate.upgrade(engine, revision)
+        click.echo(f"database at revision {migrate.current_revision(engine)}")
+    finally:
+        engine.dispose()
+
+
+@db.command("downgrade")
+@click.argument("revision")
+def db_downgrade(revision: str) -> None:
+    """Migrate the database down to REVISION ("base" drops every table)."""
+    engine = build_engine(get_settings(), name="planit-migrate")
+    try:
+        migrate.downgrade(engine, revision)
+        click.echo(f"database at revision {migrate.current_revision(engine) or 'base'}")
+    finally:
+        engine.dispose()
+
+
+@db.command("current")
+def db_current() -> None:
+    """Print the database's revision and whether the code agrees."""
+    engine = build_engine(get_settings(), name="planit-migrate")
+    try:
+        status = migrate.schema_status(engine)
+    finally:
+        engine.dispose()
+    click.echo(status.database_revision or "base (empty database)")
+    click.echo(status.message)
+
+
+@cli.command()
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", default=8000, show_default=True, type=int)
+@click.option("--workers", default=1, show_default=True, help="Server processes.")
+def serve(host: str, port: int, workers: int) -> None:
+    """Run the web service with uvicorn."""
+    import uvicorn
+
+    settings = get_settings()
+    _require_migrated(settings)
+    uvicorn.run(
+        "app.main:create_app",
+        factory=True,
+        host=host,
+        port=port,
+        workers=workers,
+        log_level=settings.log_level.lower(),
+        proxy_headers=True,
+    )
+
+
+def _require_migrated(settings: Settings) -> None:
+    try:
+        check_database(settings)
+    except DatabaseNotReady as exc:
+        raise click.ClickException(str(exc)) from None
+
+
+@cli.command()
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", default=8000, show_default=True, type=int)
+def demo(host: str, port: int) -> None:
+    """Migrate the embedded database, then run the server and one worker until Ctrl-C."""
+    settings = get_settings()
+    revision = migrate.upgrade_database(settings)
+    click.echo(f"database {settings.database_url} at revision {revision}")
+    me = [sys.executable, "-m", "worker.cli"]
+    # Own process groups: Ctrl-C reaches only us, and each child gets exactly one SIGTERM.
+    children = [
+        subprocess.Popen(
+            [*me, "serve", "--host", host, "--port", str(port)], start_new_session=True
+        ),
+        subprocess.Popen([*me, "worker"], start_new_session=True),
+    ]
+    click.echo(f"PlanIt demo on http://{host}:{port}/  (Ctrl-C stops it)")
+    sys.exit(_supervise(children))
+
+
+def _supervise(children: list[subprocess.Popen[bytes]]) -> int:
+    """Wait until Ctrl-C, SIGTERM or a child's exit; then stop every child."""
+
+    def forward_sigterm(_signum: int, _frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, forward_sigterm)
+    code = 0
+    try:
+        while all(child.poll() is None for child in children):
+            time.sleep(0.2)
+        code = next(child.returncode for child in children if child.returncode is not None)
+        click.echo(f"a demo process exited with status {code}; stopping the others", err=True)
+    except KeyboardInterrupt:
+        click.echo("stopping…", err=True)
+    for child in children:
+        if child.poll() is None:
+            child.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + DEMO_STOP_GRACE_S
+    for child in children:
+        try:
+            child.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+    return code
+
+
+@cli.group("jobs")
+def jobs_group() -> None:
+    """Inspect and enqueue background jobs."""
+
+
+@jobs_group.command("enqueue")
+@click.argument("kind")
+@click.option("--payload", default="{}", help="JSON object handed to the handler.")
+def jobs_enqueue(kind: str, payload: str) -> None:
+    """Queue a job of KIND (for example: planit jobs enqueue ping)."""
+    try:
+        body: Any = json.loads(payload)
+    except json.JSONDecodeError as exc:
+        raise click.BadParameter(f"not JSON: {exc}", param_hint="--payload") from None
+    if not isinstance(body, dict):
+        raise click.BadParameter("must be a JSON object", param_hint="--payload")
+    settings = get_settings()
+    engine = build_engine(settings, name="planit-cli")
+    try:
+        with transaction(build_session_factory(engine)) as session:
+            job_id = jobs.enqueue(session, kind, body)
+    except jobs.UnknownJobKind as exc:
+        raise click.BadParameter(str(exc), param_hint="KIND") from None
+    finally:
+        engine.dispose()
+    click.echo(f"queued job {job_id}" if job_id else "not queued: one is already pending")
+
+
+@jobs_group.command("list")
+@click.option("--status", type=click.Choice([s.value for s in JobStatus]), default=None)
+@click.option("--limit", default=20, show_default=True)
+def jobs_list(status: str | None, limit: int) -> None:
+    """Show the newest jobs."""
+    engine = build_engine(get_settings(), name="planit-cli")
+    try:
+        with transaction(build_session_factory(engine)) as session:
+            query = select(Job).order_by(Job.id.desc()).limit(limit)
+            if status:
+                query = query.where(Job.status == JobStatus(status))
+            rows = session.scalars(query).all()
+            counts = jobs.count_by_status(session)
+    finally:
+        engine.dispose()
+    click.echo("  ".join(f"{s.value}={n}" for s, n in counts.items()))
+    for job in rows:
+        error = (job.last_error or "").strip().splitlines()[-1:] or [""]
+        click.echo(
+            f"{job.id:>6}  {job.kind:<14} {job.status.value:<8} "
+            f"attempt {job.attempts}/{job.max_attempts}  {error[0][:60]}"
+        )

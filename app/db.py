@@ -1,0 +1,88 @@
+"""Engines and sessions for the embedded SQLite default and for PostgreSQL.
+
+One engine per process, built at start-up (the server's lifespan, the worker's
+start) and named, so ``pg_stat_activity`` tells the server's connections from the
+worker's. Sessions never commit by themselves: the request or job that opened
+one commits it at its edge (:func:`transaction`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.settings import Settings
+
+SessionFactory = sessionmaker[Session]
+
+
+def build_engine(settings: Settings, *, name: str = "planit") -> Engine:
+    """Create the engine for ``settings.database_url``.
+
+    SQLite gets WAL journaling (readers never wait for the writer), foreign keys
+    and a busy timeout, and every transaction starts with ``BEGIN IMMEDIATE``:
+    a transaction that reads before it writes would otherwise fail at once with
+    ``SQLITE_BUSY`` when another process wrote in between, instead of waiting.
+    """
+    url = make_url(settings.database_url)
+    if url.get_backend_name() == "sqlite":
+        return _build_sqlite_engine(settings, url.database)
+    connect_args: dict[str, Any] = {"application_name": name}
+    return create_engine(
+        url,
+        pool_size=settings.db_pool_size,
+        max_overflow=settings.db_max_overflow,
+        pool_pre_ping=True,
+        pool_recycle=1800,
+        connect_args=connect_args,
+    )
+
+
+def _build_sqlite_engine(settings: Settings, database: str | None) -> Engine:
+    if database and database != ":memory:":
+        Path(database).parent.mkdir(parents=True, exist_ok=True)
+    engine = create_engine(
+        settings.database_url,
+        connect_args={"timeout": settings.sqlite_busy_timeout_s, "check_same_thread": False},
+    )
+    busy_ms = int(settings.sqlite_busy_timeout_s * 1000)
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_connection: Any, _record: Any) -> None:
+        # Hand transaction control to SQLAlchemy's "begin" event below.
+        dbapi_connection.isolation_level = None
+        cursor = dbapi_connection.cursor()
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute(f"PRAGMA busy_timeout={busy_ms}")
+        cursor.execute("PRAGMA synchronous=NORMAL")
+        cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(connection: Any) -> None:
+        connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+    return engine
+
+
+def build_session_factory(engine: Engine) -> SessionFactory:
+    """Sessions bound to ``engine``; objects stay readable after commit."""
+    return sessionmaker(bind=engine, expire_on_commit=False, autoflush=True)
+
+
+@contextmanager
+def transaction(factory: SessionFactory) -> Iterator[Session]:
+    """One unit of work: commit if the block succeeds, roll back if it raises."""
+    with factory() as session:
+        try:
+            yield session
+            session.commit()
+        except BaseException:
+            session.rollback()
+            raise

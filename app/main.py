@@ -1,0 +1,64 @@
+"""The FastAPI application factory."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from app.api import health
+from app.db import build_engine, build_session_factory
+from app.migrate import SchemaState, head_revision, schema_status
+from app.settings import Settings, get_settings
+
+log = logging.getLogger("planit.app")
+
+
+class DatabaseNotReady(RuntimeError):
+    """The database is not at the revision this code expects; the message says what to run."""
+
+
+def check_database(settings: Settings) -> str:
+    """Refuse an un-migrated or newer-than-code database; return the current revision."""
+    engine = build_engine(settings, name="planit-check")
+    try:
+        status = schema_status(engine)
+    finally:
+        engine.dispose()
+    if status.state is not SchemaState.current:
+        raise DatabaseNotReady(status.message)
+    return status.code_revision
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the app; the engine is created in the lifespan, once per process."""
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        engine = build_engine(settings, name="planit-api")
+        try:
+            status = schema_status(engine)
+            if status.state is not SchemaState.current:
+                log.error("refusing to start: %s", status.message)
+                raise DatabaseNotReady(status.message)
+            app.state.engine = engine
+            app.state.session_factory = build_session_factory(engine)
+            app.state.head_revision = status.code_revision
+            settings.resolved_secret_key()
+            log.info("serving %s at revision %s", engine.url.render_as_string(), head_revision())
+            yield
+        finally:
+            engine.dispose()
+
+    app = FastAPI(
+        title="PlanIt",
+        summary="Crowdsourced planning affordances for robots moving among people.",
+        version="0.1.0",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.include_router(health.router)
+    return app

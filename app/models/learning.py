@@ -1,0 +1,50 @@
+"""Learned model versions; exactly one may be current."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any
+
+from sqlalchemy import ForeignKey, Index, text
+from sqlalchemy.orm import Mapped, mapped_column
+
+from app.models.base import Base, CreatedAt, JSONDoc
+
+
+class ModelVersion(CreatedAt, Base):
+    """The parameters of one EM fit, with the bookkeeping needed to trust it.
+
+    A version is inserted once per ``learn`` job (``job_id`` is unique), published
+    after its heatmaps are written, and only then made current. The partial
+    unique index keeps "one current model" true in the database itself.
+    """
+
+    __tablename__ = "model_versions"
+    __table_args__ = (
+        Index(
+            "uq_model_versions_current",
+            "is_current",
+            unique=True,
+            postgresql_where=text("is_current"),
+            sqlite_where=text("is_current"),
+        ),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    job_id: Mapped[int | None] = mapped_column(
+        ForeignKey("jobs.id", ondelete="SET NULL"), unique=True
+    )
+    schema_version: Mapped[int] = mapped_column(doc="Version of the parameters' JSON layout.")
+    parameters: Mapped[dict[str, Any]] = mapped_column(JSONDoc)
+    log_likelihood_trace: Mapped[list[float]] = mapped_column(JSONDoc)
+    n_iter: Mapped[int]
+    converged: Mapped[bool]
+    n_labels: Mapped[int] = mapped_column(doc="Label submissions used.")
+    n_waypoints: Mapped[int]
+    n_annotators: Mapped[int]
+    last_submission_id: Mapped[int | None] = mapped_column(
+        doc="Submissions with a larger id arrived after this fit."
+    )
+    fit_seconds: Mapped[float]
+    is_current: Mapped[bool] = mapped_column(default=False)
+    published_at: Mapped[dt.datetime | None]

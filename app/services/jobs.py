@@ -1,0 +1,293 @@
+"""The job queue on the jobs table: enqueue, claim under a lease, renew, finish.
+
+The database is the only coordination point. A claim is one statement
+(``UPDATE … WHERE id = (SELECT … FOR UPDATE SKIP LOCKED) RETURNING …`` on
+PostgreSQL; the same ``UPDATE`` on SQLite, where ``BEGIN IMMEDIATE`` already
+serialises writers) and its transaction is committed at once by the caller; the
+job then runs outside any transaction. A job whose lease expired (its worker
+died or hung) is claimable again.
+
+Time is the application's clock (UTC). Workers on several machines must keep
+their clocks in sync (NTP); a skew shorter than the lease is harmless.
+
+Like every service, these functions flush but never commit.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Callable, Collection, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from sqlalchemy import and_, func, insert, or_, select, update
+from sqlalchemy.dialects.postgresql import insert as postgresql_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+from sqlalchemy.orm import Session
+
+from app.models import Job, JobStatus, utcnow
+
+LockKey = Callable[[Mapping[str, Any]], str | None]
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """How jobs of one kind are queued.
+
+    ``lock_key`` maps a payload to a key; jobs that share a key are singletons:
+    at most one of them is queued or running at any time (``learn`` uses one key
+    for all; ``render_video`` one per trajectory). ``None`` means no limit.
+    """
+
+    kind: str
+    max_attempts: int = 5
+    priority: int = 0
+    lock_key: LockKey | None = None
+
+
+def _ping_lock_key(payload: Mapping[str, Any]) -> str | None:
+    exclusive = payload.get("exclusive")
+    return None if exclusive is None else f"ping:{exclusive}"
+
+
+#: Every kind the service may enqueue. Workers register a handler per kind.
+JOB_SPECS: dict[str, JobSpec] = {
+    # Diagnostic: proves the loop end to end. ``{"exclusive": K}`` makes it a singleton per K.
+    "ping": JobSpec("ping", lock_key=_ping_lock_key),
+}
+
+
+class UnknownJobKind(ValueError):
+    pass
+
+
+def enqueue(
+    session: Session,
+    kind: str,
+    payload: Mapping[str, Any] | None = None,
+    *,
+    run_after: dt.datetime | None = None,
+) -> int | None:
+    """Queue a job in the caller's transaction; it exists only if that transaction commits.
+
+    Returns the new job's id, or ``None`` when ``kind`` is a singleton and a job
+    with the same lock key is already queued or running. The check is the
+    database's partial unique index, so it holds across processes and machines.
+    """
+    spec = JOB_SPECS.get(kind)
+    if spec is None:
+        raise UnknownJobKind(f"unknown job kind {kind!r}; known: {', '.join(sorted(JOB_SPECS))}")
+    body = dict(payload or {})
+    now = utcnow()
+    values: dict[str, Any] = {
+        "kind": kind,
+        "payload": body,
+        "status": JobStatus.queued,
+        "priority": spec.priority,
+        "attempts": 0,
+        "max_attempts": spec.max_attempts,
+        "lock_key": spec.lock_key(body) if spec.lock_key else None,
+        "run_after": run_after or now,
+        "created_at": now,
+        "updated_at": now,
+    }
+    if values["lock_key"] is None:
+        return session.execute(insert(Job).values(**values).returning(Job.id)).scalar_one()
+    # Only a uniqueness conflict is swallowed (unlike SQLite's OR IGNORE), and
+    # the only unique index a new job can hit is the active lock key.
+    dialect_insert = _DIALECT_INSERT[session.get_bind().dialect.name]
+    stmt = dialect_insert(Job).values(**values).on_conflict_do_nothing().returning(Job.id)
+    return session.execute(stmt).scalar_one_or_none()
+
+
+_DIALECT_INSERT: dict[str, Any] = {"postgresql": postgresql_insert, "sqlite": sqlite_insert}
+
+
+@dataclass(frozen=True)
+class ClaimedJob:
+    """What a worker needs to run a job: plain values, never an ORM object."""
+
+    id: int
+    kind: str
+    payload: dict[str, Any] = field(default_factory=dict)
+    attempts: int = 1
+    max_attempts: int = 1
+    owner: str = ""
+
+    @property
+    def is_last_attempt(self) -> bool:
+        return self.attempts >= self.max_attempts
+
+
+def claim_next(
+    session: Session,
+    *,
+    owner: str,
+    lease_s: float,
+    kinds: Collection[str] | None = None,
+    now: dt.datetime | None = None,
+) -> ClaimedJob | None:
+    """Take the next ready job under a lease of ``lease_s`` seconds, or ``None``.
+
+    Ready means queued with ``run_after`` passed, or running with an expired
+    lease. The highest priority goes first, then the oldest. A reclaimed job
+    that had used its last attempt is failed here instead of being run again.
+    The caller commits right after, so the claim is visible to other workers.
+    """
+    while True:
+        now = now or utcnow()
+        ready = or_(
+            and_(Job.status == JobStatus.queued, Job.run_after <= now),
+            and_(Job.status == JobStatus.running, Job.lease_expires_at < now),
+        )
+        candidate = select(Job.id).where(ready)
+        if kinds is not None:
+            candidate = candidate.where(Job.kind.in_(list(kinds)))
+        candidate = candidate.order_by(Job.priority.desc(), Job.run_after, Job.id).limit(1)
+        if session.get_bind().dialect.name == "postgresql":
+            candidate = candidate.with_for_update(skip_locked=True)
+        stmt = (
+            update(Job)
+            .where(Job.id == candidate.scalar_subquery())
+            .values(
+                status=JobStatus.running,
+                attempts=Job.attempts + 1,
+                lease_owner=owner,
+                lease_expires_at=now + dt.timedelta(seconds=lease_s),
+                started_at=now,
+                updated_at=now,
+            )
+            .returning(Job.id, Job.kind, Job.payload, Job.attempts, Job.max_attempts)
+            .execution_options(synchronize_session=False)
+        )
+        row = session.execute(stmt).one_or_none()
+        if row is None:
+            return None
+        job = ClaimedJob(
+            id=row.id,
+            kind=row.kind,
+            payload=dict(row.payload or {}),
+            attempts=row.attempts,
+            max_attempts=row.max_attempts,
+            owner=owner,
+        )
+        if job.attempts <= job.max_attempts:
+            return job
+        _finish(
+            session,
+            job,
+            JobStatus.failed,
+            now=now,
+            last_error=f"lease expired during attempt {job.max_attempts} of "
+            f"{job.max_attempts}: the worker running it stopped",
+        )
+
+
+def renew_lease(session: Session, job: ClaimedJob, lease_s: float) -> bool:
+    """Extend our lease; ``False`` if the job is no longer ours (another worker reclaimed it)."""
+    now = utcnow()
+    result = session.execute(
+        update(Job)
+        .where(*_owned(job))
+        .values(lease_expires_at=now + dt.timedelta(seconds=lease_s), updated_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    return bool(result.rowcount)  # type: ignore[attr-defined]
+
+
+def complete(session: Session, job: ClaimedJob, result: Mapping[str, Any] | None = None) -> bool:
+    """Mark the job done with its result; ``False`` if we had lost the lease."""
+    return _finish(session, job, JobStatus.done, result=dict(result or {}))
+
+
+def fail(
+    session: Session, job: ClaimedJob, error: str, *, retry_delay_s: float
+) -> JobStatus | None:
+    """Record a failed attempt: requeue after ``retry_delay_s``, or fail for good after the last.
+
+    Returns the job's new status, or ``None`` if we had lost the lease.
+    """
+    now = utcnow()
+    if job.is_last_attempt:
+        done = _finish(session, job, JobStatus.failed, last_error=error, now=now)
+        return JobStatus.failed if done else None
+    result = session.execute(
+        update(Job)
+        .where(*_owned(job))
+        .values(
+            status=JobStatus.queued,
+            run_after=now + dt.timedelta(seconds=retry_delay_s),
+            lease_owner=None,
+            lease_expires_at=None,
+            last_error=error,
+            updated_at=now,
+        )
+        .execution_options(synchronize_session=False)
+    )
+    return JobStatus.queued if result.rowcount else None  # type: ignore[attr-defined]
+
+
+def release(session: Session, job: ClaimedJob) -> bool:
+    """Give a job back unfinished (worker shutting down); the attempt does not count."""
+    now = utcnow()
+    result = session.execute(
+        update(Job)
+        .where(*_owned(job))
+        .values(
+            status=JobStatus.queued,
+            attempts=Job.attempts - 1,
+            run_after=now,
+            lease_owner=None,
+            lease_expires_at=None,
+            updated_at=now,
+        )
+        .execution_options(synchronize_session=False)
+    )
+    return bool(result.rowcount)  # type: ignore[attr-defined]
+
+
+def retry_delay_s(attempts: int, *, base_s: float, max_s: float) -> float:
+    """Exponential backoff: ``base_s`` after the first failure, doubling, capped at ``max_s``."""
+    return float(min(max_s, base_s * 2 ** max(0, attempts - 1)))
+
+
+def count_by_status(session: Session) -> dict[JobStatus, int]:
+    """How many jobs are in each status (every status present, zeros included)."""
+    rows = session.execute(select(Job.status, func.count()).group_by(Job.status)).all()
+    counts = dict.fromkeys(JobStatus, 0)
+    counts.update(dict(rows))
+    return counts
+
+
+def _owned(job: ClaimedJob) -> tuple[Any, ...]:
+    return (Job.id == job.id, Job.lease_owner == job.owner, Job.status == JobStatus.running)
+
+
+def _finish(
+    session: Session,
+    job: ClaimedJob,
+    status: JobStatus,
+    *,
+    result: dict[str, Any] | None = None,
+    last_error: str | None = None,
+    now: dt.datetime | None = None,
+) -> bool:
+    now = now or utcnow()
+    values: dict[str, Any] = {
+        "status": status,
+        "lease_owner": None,
+        "lease_expires_at": None,
+        "finished_at": now,
+        "updated_at": now,
+    }
+    if result is not None:
+        values["result"] = result
+    if last_error is not None:
+        values["last_error"] = last_error
+    outcome = session.execute(
+        update(Job)
+        .where(*_owned(job))
+        .values(**values)
+        .execution_options(synchronize_session=False)
+    )
+    return bool(outcome.rowcount)  # type: ignore[attr-defined]

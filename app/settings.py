@@ -1,0 +1,120 @@
+"""Settings shared by the web service and the background worker.
+
+Every field is read from an environment variable with the prefix ``PLANIT_``
+(``PLANIT_DATABASE_URL``, ``PLANIT_MEDIA_ROOT``…) or from a ``.env`` file in the
+working directory. Relative paths are relative to the working directory, which
+for ``make demo`` is the repository root.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from enum import StrEnum
+from functools import lru_cache
+from pathlib import Path
+from typing import Self
+
+from pydantic import Field, SecretStr, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+#: Placeholder values that must never protect a deployment.
+PLACEHOLDER_SECRETS = frozenset({"changethis", "changeme", "secret", "planit"})
+
+SECRET_KEY_FILE = "secret_key"
+
+
+class Environment(StrEnum):
+    development = "development"
+    test = "test"
+    production = "production"
+
+
+class Settings(BaseSettings):
+    """The one configuration object of a PlanIt process."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="PLANIT_", env_file=".env", env_file_encoding="utf-8", extra="ignore"
+    )
+
+    environment: Environment = Environment.development
+    var_dir: Path = Field(Path("var"), description="Where the embedded database and secrets live.")
+    database_url: str = Field(
+        "sqlite:///var/planit.db",
+        description="SQLAlchemy URL: sqlite:///FILE or postgresql+psycopg://USER@HOST/DB.",
+    )
+    media_root: Path = Field(Path("var/media"), description="Videos, posters and heatmaps.")
+    secret_key: SecretStr | None = Field(
+        None, description="Signs cookies. Generated into var/secret_key when unset."
+    )
+    admin_password: SecretStr | None = Field(None, description="Password of the admin dashboard.")
+    public_base_url: str = Field("http://127.0.0.1:8000", description="Where browsers reach us.")
+    log_level: str = Field("INFO", description="Python logging level name.")
+
+    db_pool_size: int = Field(5, ge=1, description="PostgreSQL connections kept per process.")
+    db_max_overflow: int = Field(10, ge=0, description="Extra PostgreSQL connections on bursts.")
+    sqlite_busy_timeout_s: float = Field(30.0, gt=0, description="SQLite wait for a lock.")
+
+    job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")
+    job_poll_s: float = Field(1.0, gt=0, description="Worker sleep when no job is ready.")
+    job_max_attempts: int = Field(5, ge=1, description="Attempts before a job is failed.")
+    job_backoff_base_s: float = Field(2.0, ge=0, description="Retry delay, doubled per attempt.")
+    job_backoff_max_s: float = Field(300.0, ge=0, description="Longest retry delay.")
+
+    @field_validator("database_url")
+    @classmethod
+    def _use_psycopg3(cls, url: str) -> str:
+        """Route bare PostgreSQL URLs to psycopg 3, the only driver we install."""
+        for prefix in ("postgres://", "postgresql://"):
+            if url.startswith(prefix):
+                return "postgresql+psycopg://" + url[len(prefix) :]
+        return url
+
+    @field_validator("log_level")
+    @classmethod
+    def _upper_log_level(cls, level: str) -> str:
+        return level.upper()
+
+    @model_validator(mode="after")
+    def _refuse_placeholders(self) -> Self:
+        if self.environment is Environment.development:
+            return self
+        for name in ("secret_key", "admin_password"):
+            value: SecretStr | None = getattr(self, name)
+            if value is not None and value.get_secret_value().lower() in PLACEHOLDER_SECRETS:
+                raise ValueError(
+                    f"PLANIT_{name.upper()} is a known placeholder; set a real value "
+                    f"(for example `python -c 'import secrets; print(secrets.token_urlsafe())'`)"
+                )
+        return self
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.database_url.startswith("sqlite")
+
+    def resolved_secret_key(self) -> str:
+        """The configured secret key, or the one generated into ``var_dir`` on first use."""
+        if self.secret_key is not None:
+            return self.secret_key.get_secret_value()
+        path = self.var_dir / SECRET_KEY_FILE
+        if path.exists():
+            return path.read_text().strip()
+        self.var_dir.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{SECRET_KEY_FILE}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        tmp.write_text(secrets.token_urlsafe(32) + "\n")
+        tmp.chmod(0o600)
+        try:
+            # link() refuses to overwrite, so when the server and the worker start
+            # together exactly one key wins and both read it back.
+            os.link(tmp, path)
+        except FileExistsError:
+            pass
+        finally:
+            tmp.unlink()
+        return path.read_text().strip()
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """Settings of this process, read once from the environment."""
+    return Settings()

@@ -1,0 +1,71 @@
+"""Settings: URL fix-ups, refused placeholders, the generated secret key."""
+
+from __future__ import annotations
+
+import stat
+import threading
+from pathlib import Path
+
+import pytest
+from pydantic import ValidationError
+
+from app.settings import Settings
+
+
+def test_defaults_are_the_embedded_setup(monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in ("PLANIT_DATABASE_URL", "PLANIT_MEDIA_ROOT", "PLANIT_ENVIRONMENT"):
+        monkeypatch.delenv(name, raising=False)
+    settings = Settings(_env_file=None)
+    assert settings.database_url == "sqlite:///var/planit.db"
+    assert settings.media_root == Path("var/media")
+    assert settings.is_sqlite
+
+
+def test_environment_variables_use_the_prefix(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PLANIT_DATABASE_URL", "postgresql://u@db/planit")
+    monkeypatch.setenv("PLANIT_LOG_LEVEL", "debug")
+    settings = Settings(_env_file=None)
+    assert settings.database_url == "postgresql+psycopg://u@db/planit"
+    assert settings.log_level == "DEBUG"
+    assert not settings.is_sqlite
+
+
+@pytest.mark.parametrize("url", ["postgres://u@h/d", "postgresql://u@h/d"])
+def test_postgres_urls_use_psycopg3(url: str) -> None:
+    assert Settings(database_url=url).database_url == "postgresql+psycopg://u@h/d"
+
+
+@pytest.mark.parametrize("field", ["secret_key", "admin_password"])
+def test_placeholders_are_refused_outside_development(field: str) -> None:
+    def make(environment: str, value: str) -> Settings:
+        return Settings.model_validate({"environment": environment, field: value})
+
+    assert make("development", "changethis")
+    with pytest.raises(ValidationError, match=f"PLANIT_{field.upper()} is a known placeholder"):
+        make("production", "changethis")
+    assert make("production", "a-real-long-secret-value")
+
+
+def test_secret_key_is_generated_once(tmp_path: Path) -> None:
+    settings = Settings(var_dir=tmp_path / "var")
+    keys: list[str] = []
+    threads = [
+        threading.Thread(target=lambda: keys.append(settings.resolved_secret_key()))
+        for _ in range(4)
+    ]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert len(set(keys)) == 1
+    assert len(keys[0]) >= 32
+    path = tmp_path / "var" / "secret_key"
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert Settings(var_dir=tmp_path / "var").resolved_secret_key() == keys[0]
+    assert list(path.parent.iterdir()) == [path]  # no temporary files left behind
+
+
+def test_configured_secret_key_wins(tmp_path: Path) -> None:
+    settings = Settings(var_dir=tmp_path, secret_key="configured-secret")
+    assert settings.resolved_secret_key() == "configured-secret"
+    assert not (tmp_path / "secret_key").exists()
