@@ -133,6 +133,9 @@ def _supervise(children: list[subprocess.Popen[bytes]]) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, forward_sigterm)
+    # A shell without job control starts background commands with SIGINT ignored;
+    # Ctrl-C must still stop the demo.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     code = 0
     try:
         while all(child.poll() is None for child in children):
