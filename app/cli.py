@@ -19,6 +19,7 @@ import click
 from sqlalchemy import select
 
 from app import migrate
+from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
 from app.db import build_engine, build_session_factory, transaction
 from app.logs import configure_logging
 from app.main import DatabaseNotReady, check_database
@@ -114,6 +115,7 @@ def demo(host: str, port: int) -> None:
     settings = get_settings()
     revision = migrate.upgrade_database(settings)
     click.echo(f"database {settings.database_url} at revision {revision}")
+    seed_demo_rooms()
     me = [sys.executable, "-m", "worker.cli"]
     # Own process groups: Ctrl-C reaches only us, and each child gets exactly one SIGTERM.
     children = [
@@ -155,6 +157,11 @@ def _supervise(children: list[subprocess.Popen[bytes]]) -> int:
             child.kill()
             child.wait()
     return code
+
+
+cli.add_command(envs)
+cli.add_command(trajectories_group)
+cli.add_command(data)
 
 
 @cli.group("jobs")

@@ -158,6 +158,10 @@ def test_second_signal_releases_the_current_job(
     assert (row.status, row.attempts, row.lease_owner) == (JobStatus.queued, 0, None)
 
 
+def _has_started(log: Path) -> Callable[[], bool]:
+    return lambda: log.exists() and "started for kinds" in log.read_text()
+
+
 ENQUEUE_LOOP = """
 import sys, time
 from app.db import build_engine, build_session_factory, transaction
@@ -168,15 +172,17 @@ queued = 0
 for _ in range(int(sys.argv[1])):
     with transaction(factory) as session:
         queued += jobs.enqueue(session, "ping", {"exclusive": "learn", "sleep_s": 0.05}) is not None
-    time.sleep(0.005)
+    time.sleep(0.01)
 print(queued)
 """
 
 
 def test_singleton_never_has_two_active(
-    session_factory: SessionFactory, spawn: Spawn, settings: Settings
+    session_factory: SessionFactory, spawn: Spawn, settings: Settings, tmp_path: Path
 ) -> None:
     workers = [spawn("worker", "--id", f"w{i}", name=f"w{i}") for i in range(2)]
+    for i in range(2):
+        _wait(_has_started(tmp_path / f"w{i}.log"), timeout_s=60, what="the workers to start")
     most_active = 0
     sampling = threading.Event()
 

@@ -1,0 +1,127 @@
+"""Environments and trajectories in the database: add, look up, convert to records."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.models import Environment, EnvironmentCategory, GoldSegment, SegmentLabel, Trajectory
+from planit.dataset import EnvironmentRecord, SegmentRecord, TrajectoryRecord
+from planit.world.spec import EnvironmentSpec
+
+
+class AlreadyExists(ValueError):
+    pass
+
+
+def existing_environment_ids(session: Session, ids: Iterable[str]) -> set[str]:
+    wanted = list(ids)
+    if not wanted:
+        return set()
+    found = session.scalars(select(Environment.id).where(Environment.id.in_(wanted)))
+    return set(found)
+
+
+def add_environments(session: Session, records: Sequence[EnvironmentRecord]) -> None:
+    """Insert rooms; refuses (before writing anything) ids that already exist."""
+    clash = existing_environment_ids(session, (r.id for r in records))
+    if clash:
+        sample = ", ".join(sorted(clash)[:5])
+        raise AlreadyExists(
+            f"{len(clash)} environment(s) already exist ({sample}…): use another --seed, "
+            "or import into an empty database"
+        )
+    session.add_all(
+        Environment(
+            id=r.id,
+            category=EnvironmentCategory(r.spec.category),
+            name=r.spec.name,
+            description=r.description,
+            spec=r.spec.model_dump(mode="json"),
+            seed=r.seed,
+        )
+        for r in records
+    )
+    session.flush()
+
+
+def add_trajectories(session: Session, records: Sequence[TrajectoryRecord]) -> None:
+    """Insert trajectories (and their gold segments); ids must be new."""
+    ids = [r.id for r in records]
+    if ids:
+        clash = set(session.scalars(select(Trajectory.id).where(Trajectory.id.in_(ids))))
+        if clash:
+            raise AlreadyExists(f"trajectories already exist: {', '.join(sorted(clash)[:5])}")
+    for r in records:
+        session.add(
+            Trajectory(
+                id=r.id,
+                environment_id=r.environment_id,
+                waypoints=[list(w) for w in r.waypoints],
+                duration_s=r.duration_s,
+                length_m=r.length_m,
+                speed_mps=r.speed_mps,
+                source=r.source,
+                seed=r.seed,
+            )
+        )
+    session.flush()  # gold segments refer to the trajectories, which must exist first
+    session.add_all(
+        GoldSegment(
+            trajectory_id=r.id, start_s=g.start_s, end_s=g.end_s, label=SegmentLabel(g.label)
+        )
+        for r in records
+        for g in r.gold_segments
+    )
+    session.flush()
+
+
+def environment_spec(env: Environment) -> EnvironmentSpec:
+    return EnvironmentSpec.model_validate(env.spec)
+
+
+def environment_record(env: Environment) -> EnvironmentRecord:
+    return EnvironmentRecord(
+        id=env.id, description=env.description, seed=env.seed, spec=environment_spec(env)
+    )
+
+
+def trajectory_record(traj: Trajectory, gold: Sequence[GoldSegment] = ()) -> TrajectoryRecord:
+    return TrajectoryRecord(
+        id=traj.id,
+        environment_id=traj.environment_id,
+        speed_mps=traj.speed_mps,
+        length_m=traj.length_m,
+        duration_s=traj.duration_s,
+        seed=traj.seed,
+        source=traj.source,
+        waypoints=[(w[0], w[1], w[2], w[3]) for w in traj.waypoints],
+        gold_segments=[
+            SegmentRecord(start_s=g.start_s, end_s=g.end_s, label=g.label.value)
+            for g in sorted(gold, key=lambda g: (g.start_s, g.end_s))
+        ],
+    )
+
+
+def environments_without_trajectories(session: Session) -> list[Environment]:
+    has = select(Trajectory.environment_id).distinct()
+    return list(
+        session.scalars(
+            select(Environment).where(Environment.id.not_in(has)).order_by(Environment.id)
+        )
+    )
+
+
+def activity_counts(session: Session) -> dict[str, float]:
+    """Mean number of activities per room, by category."""
+    rows = session.execute(select(Environment.category, Environment.spec)).all()
+    totals: dict[str, list[int]] = {}
+    for category, spec in rows:
+        totals.setdefault(category.value, []).append(len(spec.get("activities", [])))
+    return {k: sum(v) / len(v) for k, v in sorted(totals.items())}
+
+
+def count_trajectories(session: Session) -> int:
+    return session.scalar(select(func.count()).select_from(Trajectory)) or 0

@@ -1,0 +1,1 @@
+"""Robot trajectories: the PR2 footprint, collision checks, OMPL planning, diverse sampling."""

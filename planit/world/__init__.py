@@ -1,0 +1,1 @@
+"""Rooms: the environment spec, its vocabulary and geometry, a generator, descriptions, drawings."""
