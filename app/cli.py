@@ -19,7 +19,7 @@ import click
 from sqlalchemy import select
 
 from app import migrate
-from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
+from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
 from app.db import build_engine, build_session_factory, transaction
 from app.logs import configure_logging
 from app.main import DatabaseNotReady, check_database
@@ -160,6 +160,7 @@ def _supervise(children: list[subprocess.Popen[bytes]]) -> int:
 
 
 cli.add_command(envs)
+cli.add_command(render)
 cli.add_command(trajectories_group)
 cli.add_command(data)
 

@@ -10,7 +10,8 @@ from sqlalchemy import func, select
 from app.cli_support import one_transaction, session_factory
 from app.db import transaction
 from app.models import Environment, Trajectory
-from app.services import datasets, world
+from app.services import datasets, jobs, videos, world
+from app.settings import get_settings
 from planit.dataset import DatasetError, EnvironmentRecord, generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
 from planit.world.draw import draw_environment, write_png
@@ -153,6 +154,46 @@ def seed_demo_rooms() -> None:
         world.add_environments(session, rooms)
         for room in rooms:
             world.add_trajectories(session, sample_room(room.spec, seed, config))
+        # The worker renders them in the background; each is usable as soon as it exists.
+        queued = videos.enqueue_missing(session)
+    click.echo(f"queued {queued} videos for the worker to render")
+
+
+@click.command("render")
+@click.option("--all", "render_all", is_flag=True, help="Every trajectory without a video.")
+@click.option("--trajectory", "trajectory_ids", multiple=True, help="This trajectory (repeatable).")
+@click.option("--enqueue", is_flag=True, help="Queue render_video jobs for the workers instead.")
+def render(render_all: bool, trajectory_ids: tuple[str, ...], enqueue: bool) -> None:
+    """Render trajectories to WebM videos and posters under the media root."""
+    if render_all == bool(trajectory_ids):
+        raise click.UsageError("pass either --all or --trajectory ID")
+    settings = get_settings()
+    with session_factory() as factory:
+        with transaction(factory) as session:
+            ids = list(trajectory_ids) or videos.trajectories_without_video(session)
+            if enqueue:
+                queued = sum(
+                    jobs.enqueue(session, "render_video", {"trajectory_id": i}) is not None
+                    for i in ids
+                )
+        if enqueue:
+            click.echo(f"queued {queued} render_video jobs ({len(ids) - queued} already pending)")
+            return
+        if not ids:
+            click.echo("every trajectory already has a video")
+            return
+        rendered = 0
+        with click.progressbar(ids, label="rendering videos", item_show_func=lambda i: i) as bar:
+            for trajectory_id in bar:
+                try:
+                    outcome = videos.render_trajectory(factory, settings, trajectory_id)
+                except videos.UnknownTrajectory as exc:
+                    raise click.BadParameter(str(exc), param_hint="--trajectory") from None
+                rendered += outcome.rendered
+    click.echo(
+        f"rendered {rendered} videos ({len(ids) - rendered} were already up to date) "
+        f"into {settings.media_root / videos.VIDEO_DIR}"
+    )
 
 
 @click.group()

@@ -7,6 +7,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
 
 from app.api import health
 from app.db import build_engine, build_session_factory
@@ -61,4 +62,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.include_router(health.router)
+    # Videos, posters and heatmaps; Starlette's FileResponse answers Range requests.
+    app.mount("/media", StaticFiles(directory=settings.media_root, check_dir=False), name="media")
     return app

@@ -13,7 +13,7 @@ import secrets
 from enum import StrEnum
 from functools import lru_cache
 from pathlib import Path
-from typing import Self
+from typing import Literal, Self
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -54,6 +54,18 @@ class Settings(BaseSettings):
     db_pool_size: int = Field(5, ge=1, description="PostgreSQL connections kept per process.")
     db_max_overflow: int = Field(10, ge=0, description="Extra PostgreSQL connections on bursts.")
     sqlite_busy_timeout_s: float = Field(30.0, gt=0, description="SQLite wait for a lock.")
+
+    video_width: int = Field(480, ge=64, le=1920, description="Rendered video width, pixels.")
+    video_height: int = Field(360, ge=48, le=1080, description="Rendered video height, pixels.")
+    video_fps: float = Field(10.0, gt=0, le=60, description="Rendered frames per second.")
+    video_codec: Literal["vp9", "vp8"] = Field(
+        "vp8", description="WebM codec: vp8 encodes ~7x faster than vp9 for ~6% larger files."
+    )
+
+    renderer: Literal["auto", "tiny", "egl"] = Field(
+        "auto", description="pybullet renderer: tiny (CPU), egl (GPU), auto (EGL if a GPU shows)."
+    )
+    robot_urdf: Path | None = Field(None, description="A full PR2 URDF to render instead of ours.")
 
     job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")
     job_poll_s: float = Field(1.0, gt=0, description="Worker sleep when no job is ready.")

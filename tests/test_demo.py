@@ -1,4 +1,4 @@
-"""``planit demo`` on a new embedded database: server ready, worker working, Ctrl-C stops both."""
+"""``planit demo`` on a new embedded database: rooms, server ready, videos rendering, Ctrl-C."""
 
 from __future__ import annotations
 
@@ -40,30 +40,17 @@ def test_demo_from_nothing(tmp_path: Path) -> None:
         assert (tmp_path / "var" / "planit.db").exists()
         assert (tmp_path / "var" / "secret_key").exists()
 
-        queued = subprocess.run(
-            planit_command("jobs", "enqueue", "ping"),
-            cwd=tmp_path,
-            env=_clean_env(),
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        assert "queued job 1" in queued.stdout
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            listing = subprocess.run(
-                planit_command("jobs", "list"),
-                cwd=tmp_path,
-                env=_clean_env(),
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            if "done=1" in listing.stdout:
-                break
+        # First start: rooms and trajectories were generated, and the worker renders
+        # their videos in the background; the first one appears and is served.
+        videos = tmp_path / "var" / "media" / "videos"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list(videos.glob("[!.]*.webm")):
             time.sleep(0.5)
-        else:
-            pytest.fail(f"the demo's worker did not run the job:\n{listing.stdout}")
+        rendered = sorted(videos.glob("[!.]*.webm"))
+        assert rendered, "the demo's worker rendered no video"
+        served = httpx.get(f"{base}/media/videos/{rendered[0].name}")
+        assert served.status_code == 200
+        assert served.headers["content-type"] == "video/webm"
     finally:
         demo.send_signal(signal.SIGINT)  # what Ctrl-C sends
         out, _ = demo.communicate(timeout=60)

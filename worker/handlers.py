@@ -12,6 +12,7 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
+from app.services import videos
 from worker.runner import Handler, JobContext
 
 
@@ -45,6 +46,15 @@ def ping(ctx: JobContext) -> Mapping[str, Any]:
     return {"pong": True, "worker": ctx.worker_id, "attempt": ctx.job.attempts}
 
 
+def render_video(ctx: JobContext) -> Mapping[str, Any]:
+    """Render ``payload["trajectory_id"]``'s video and poster (nothing if already good)."""
+    outcome = videos.render_trajectory(
+        ctx.session_factory, ctx.settings, ctx.payload["trajectory_id"]
+    )
+    return outcome.as_result()
+
+
 HANDLERS: dict[str, Handler] = {
     "ping": ping,
+    "render_video": render_video,
 }

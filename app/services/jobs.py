@@ -50,10 +50,18 @@ def _ping_lock_key(payload: Mapping[str, Any]) -> str | None:
     return None if exclusive is None else f"ping:{exclusive}"
 
 
+def _per_trajectory(kind: str) -> LockKey:
+    return lambda payload: f"{kind}:{payload['trajectory_id']}"
+
+
 #: Every kind the service may enqueue. Workers register a handler per kind.
 JOB_SPECS: dict[str, JobSpec] = {
     # Diagnostic: proves the loop end to end. ``{"exclusive": K}`` makes it a singleton per K.
     "ping": JobSpec("ping", lock_key=_ping_lock_key),
+    # Render one trajectory's video: {"trajectory_id": ID}; never two at once for one trajectory.
+    "render_video": JobSpec(
+        "render_video", max_attempts=3, lock_key=_per_trajectory("render_video")
+    ),
 }
 
 

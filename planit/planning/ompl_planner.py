@@ -24,8 +24,12 @@ from planit.world.geometry import FloatArray
 
 #: RRT-Connect's extension step, metres (the original system used 0.15 m).
 RRT_RANGE_M = 0.15
-#: Longest a single query may run, seconds; a query that needs more is dropped.
-PLAN_TIME_LIMIT_S = 0.5
+#: A query gives up after this many state validity checks. Counting checks rather
+#: than seconds keeps a plan independent of how busy the machine is, so the same
+#: seed gives the same path on a loaded CI machine and on a laptop.
+MAX_VALIDITY_CHECKS = 60_000
+#: Safety net only (a check costs about a microsecond): a query still running then is dropped.
+PLAN_TIME_LIMIT_S = 10.0
 
 
 def plan_path(
@@ -52,7 +56,14 @@ def plan_path(
         bounds.setHigh(axis, float(hi[axis]))
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
-    setup.setStateValidityChecker(lambda state: free(state[0], state[1]))
+    checks = 0
+
+    def valid(state: object) -> bool:
+        nonlocal checks
+        checks += 1
+        return free(state[0], state[1])  # type: ignore[index]
+
+    setup.setStateValidityChecker(valid)
     info = setup.getSpaceInformation()
     extent = float(np.max(hi - lo))
     info.setStateValidityCheckingResolution(0.02 / extent)
@@ -63,7 +74,11 @@ def plan_path(
     planner = og.RRTConnect(info)
     planner.setRange(RRT_RANGE_M)
     setup.setPlanner(planner)
-    status = setup.solve(time_limit_s)
+    done = ob.plannerOrTerminationCondition(
+        ob.PlannerTerminationCondition(lambda: checks > MAX_VALIDITY_CHECKS),
+        ob.timedPlannerTerminationCondition(time_limit_s),
+    )
+    status = setup.solve(done)
     if not setup.haveExactSolutionPath() or not bool(status):
         return None
     path = setup.getSolutionPath()

@@ -1,0 +1,1 @@
+"""Off-screen pybullet videos of a PR2 moving among posed people and furniture."""

@@ -1,0 +1,206 @@
+"""Render a trajectory to a WebM video and a poster JPEG.
+
+**Time mapping** (used by labeling and learning alike): a video of a
+trajectory lasting ``D`` seconds at ``fps`` frames per second has
+``round(D * fps) + 1`` frames; frame ``i`` shows the trajectory at time
+``t = i / fps`` (the last frame at the trajectory's end) and is on screen from
+``i / fps`` to ``(i + 1) / fps``. The stored duration is ``n_frames / fps``,
+what a browser reports.
+
+Files are written to a temporary name beside the target and renamed into place.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from planit.render.camera import AZIMUTHS_DEG, Camera, default_azimuth, room_camera
+from planit.render.scene import Scene, egl_wanted
+from planit.world.geometry import FloatArray
+from planit.world.spec import EnvironmentSpec
+
+log = logging.getLogger("planit.render")
+
+#: Codecs opencv's bundled FFmpeg can write into WebM, by our name.
+CODECS = {"vp9": "VP90", "vp8": "VP80"}
+POSTER_QUALITY = 88
+
+
+@dataclass(frozen=True)
+class VideoSettings:
+    width: int = 480
+    height: int = 360
+    fps: float = 10.0
+    codec: str = "vp8"
+    overlay: bool = True
+    #: "tiny" (CPU), "egl" (GPU) or "auto": EGL where a GPU is visible.
+    renderer: str = "auto"
+    #: Render this URDF instead of our PR2.
+    robot_urdf: Path | None = None
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What is stored with a video."""
+
+    path: Path
+    poster_path: Path
+    fps: float
+    n_frames: int
+    duration_s: float
+    width: int
+    height: int
+    codec: str
+    size_bytes: int
+    sha256: str
+    renderer: str
+    seconds: float
+    camera: Camera
+
+
+def frame_count(duration_s: float, fps: float) -> int:
+    """Frames in the video of a trajectory lasting ``duration_s``."""
+    return round(duration_s * fps) + 1
+
+
+def frame_time(index: int, fps: float) -> float:
+    """The trajectory time shown by frame ``index``."""
+    return index / fps
+
+
+def draw_overlay(frame: np.ndarray, t: float) -> None:
+    """A small time stamp in the top-left corner, in place."""
+    text = f"{t:4.1f} s"
+    scale = max(0.4, frame.shape[0] / 720)
+    (w, h), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    cv2.rectangle(frame, (6, 6), (14 + w, 14 + h + 4), (40, 40, 40), -1)
+    cv2.putText(
+        frame, text, (10, 10 + h), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA
+    )
+
+
+def open_writer(path: Path, settings: VideoSettings) -> cv2.VideoWriter:
+    if settings.codec not in CODECS:
+        raise ValueError(f"unknown codec {settings.codec!r}; use one of {', '.join(CODECS)}")
+    # WebM has no codec tags: opencv prints that ours "is not supported" and then
+    # writes that codec all the same.
+    fourcc = cv2.VideoWriter.fourcc(*CODECS[settings.codec])
+    writer = cv2.VideoWriter(str(path), fourcc, settings.fps, (settings.width, settings.height))
+    if not writer.isOpened():
+        raise RuntimeError(f"opencv cannot write {settings.codec} to {path}")
+    return writer
+
+
+def render_video(
+    spec: EnvironmentSpec,
+    waypoints: FloatArray,
+    video_path: Path,
+    poster_path: Path,
+    settings: VideoSettings | None = None,
+    *,
+    include_robot: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> VideoInfo:
+    """Render ``waypoints`` (T, 4) through ``spec`` to ``video_path`` (WebM) and a poster."""
+    settings = settings or VideoSettings()
+    started = time.perf_counter()
+    duration = float(waypoints[-1, 3])
+    n_frames = frame_count(duration, settings.fps)
+    video_path.parent.mkdir(parents=True, exist_ok=True)
+    poster_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp_video = video_path.with_name(f".{video_path.stem}.tmp{video_path.suffix}")
+    writer = open_writer(tmp_video, settings)
+    poster: np.ndarray | None = None
+    with Scene(
+        spec,
+        include_robot=include_robot,
+        robot_urdf=settings.robot_urdf,
+        prefer_egl=egl_wanted(settings.renderer),
+    ) as scene:
+        renderer = scene.renderer.name
+        camera = best_camera(scene, settings.width, settings.height)
+        try:
+            for i in range(n_frames):
+                t = min(frame_time(i, settings.fps), duration)
+                scene.set_time(t, waypoints)
+                frame = scene.render(camera)
+                if poster is None:
+                    poster = frame.copy()
+                if settings.overlay:
+                    draw_overlay(frame, t)
+                writer.write(frame)
+                if progress:
+                    progress(i + 1, n_frames)
+        finally:
+            writer.release()
+    assert poster is not None
+    ok, jpeg = cv2.imencode(".jpg", poster, [cv2.IMWRITE_JPEG_QUALITY, POSTER_QUALITY])
+    if not ok:
+        raise RuntimeError("JPEG encoding of the poster failed")
+    tmp_poster = poster_path.with_name(f".{poster_path.name}.tmp")
+    tmp_poster.write_bytes(jpeg.tobytes())
+    tmp_poster.replace(poster_path)
+    tmp_video.replace(video_path)
+    data = video_path.read_bytes()
+    return VideoInfo(
+        path=video_path,
+        poster_path=poster_path,
+        fps=settings.fps,
+        n_frames=n_frames,
+        duration_s=n_frames / settings.fps,
+        width=settings.width,
+        height=settings.height,
+        codec=settings.codec,
+        size_bytes=len(data),
+        sha256=hashlib.sha256(data).hexdigest(),
+        renderer=renderer,
+        seconds=time.perf_counter() - started,
+        camera=camera,
+    )
+
+
+#: Size of the test renders that choose the camera.
+PROBE_WIDTH, PROBE_HEIGHT = 160, 120
+#: Another view must show this much more of the people to replace the default one.
+VIEW_GAIN = 1.15
+
+
+def best_camera(scene: Scene, width: int, height: int) -> Camera:
+    """Of the four three-quarter views, the one that shows most of the people (least
+    hidden behind furniture), judged on small segmentation renders."""
+    default = default_azimuth(scene.spec)
+    shares = {
+        azimuth: scene.visible_share(
+            room_camera(scene.spec, PROBE_WIDTH, PROBE_HEIGHT, azimuth_deg=azimuth),
+            scene.people_bodies,
+        )
+        for azimuth in AZIMUTHS_DEG
+    }
+    best = max(shares, key=lambda a: shares[a])
+    chosen = best if shares[best] > shares[default] * VIEW_GAIN else default
+    return room_camera(scene.spec, width, height, azimuth_deg=chosen)
+
+
+def render_frames(
+    spec: EnvironmentSpec,
+    waypoints: FloatArray,
+    times: list[float],
+    camera: Camera,
+    *,
+    include_robot: bool = True,
+) -> list[np.ndarray]:
+    """Frames (BGR, no overlay) of the scene at the given times; for tests and posters."""
+    with Scene(spec, include_robot=include_robot) as scene:
+        frames = []
+        for t in times:
+            scene.set_time(t, waypoints)
+            frames.append(scene.render(camera))
+    return frames
