@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -58,3 +61,43 @@ def wait_for_http(url: str, *, timeout_s: float, process: subprocess.Popen[str])
         except httpx.TransportError:
             time.sleep(0.1)
     pytest.fail(f"{url} did not answer within {timeout_s}s")
+
+
+def run_planit(
+    settings: Settings, *args: str, timeout_s: float = 300
+) -> subprocess.CompletedProcess[str]:
+    """Run ``planit ARGS`` to completion with ``settings``; output captured as text."""
+    return subprocess.run(
+        planit_command(*args),
+        env=settings_env(settings),
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+
+
+def start_server(settings: Settings, port: int) -> subprocess.Popen[str]:
+    """``planit serve`` on ``port`` in the background; output on its stdout pipe."""
+    return subprocess.Popen(
+        planit_command("serve", "--port", str(port)),
+        env=settings_env(settings),
+        cwd=REPO_ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+@contextmanager
+def serving(settings: Settings) -> Iterator[str]:
+    """A real uvicorn serving ``settings``' database; yields its base URL, stops it after."""
+    port = free_port()
+    process = start_server(settings, port)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        wait_for_http(f"{base}/healthz", timeout_s=30, process=process)
+        yield base
+    finally:
+        process.send_signal(signal.SIGTERM)
+        process.communicate(timeout=30)

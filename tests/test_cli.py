@@ -8,18 +8,11 @@ import pytest
 
 from app import migrate
 from app.settings import Settings
-from tests.helpers import REPO_ROOT, planit_command, settings_env
+from tests.helpers import run_planit
 
 
 def _planit(settings: Settings, *args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        planit_command(*args),
-        env=settings_env(settings),
-        cwd=REPO_ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    return run_planit(settings, *args, timeout_s=60)
 
 
 def test_help_lists_the_commands(settings: Settings) -> None:

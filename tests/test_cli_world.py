@@ -10,21 +10,13 @@ import pytest
 from sqlalchemy import Engine
 
 from app.settings import Settings
-from tests.helpers import REPO_ROOT, planit_command, settings_env
+from tests.helpers import run_planit
 
 pytestmark = pytest.mark.slow
 
 
 def _planit(settings: Settings, *args: str) -> subprocess.CompletedProcess[str]:
-    result = subprocess.run(
-        planit_command(*args),
-        env=settings_env(settings),
-        cwd=REPO_ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    return result
+    return run_planit(settings, *args, timeout_s=300)
 
 
 def _build(settings: Settings, export_to: Path) -> str:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import signal
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,7 +18,7 @@ from app.settings import Settings
 from planit.dataset import EnvironmentRecord, TrajectoryRecord
 from planit.world.describe import describe
 from planit.world.spec import EnvironmentSpec
-from tests.helpers import REPO_ROOT, free_port, planit_command, settings_env, wait_for_http
+from tests.helpers import serving
 from tests.world_fixtures import base_spec
 from worker.handlers import HANDLERS
 from worker.runner import Worker
@@ -118,22 +116,8 @@ def test_worker_runs_render_jobs_and_records_failures(
 
 @pytest.fixture
 def served(small_settings: Settings, engine: object) -> Iterator[str]:
-    port = free_port()
-    process = subprocess.Popen(
-        planit_command("serve", "--port", str(port)),
-        env=settings_env(small_settings),
-        cwd=REPO_ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    base = f"http://127.0.0.1:{port}"
-    try:
-        wait_for_http(f"{base}/healthz", timeout_s=30, process=process)
+    with serving(small_settings) as base:
         yield base
-    finally:
-        process.send_signal(signal.SIGTERM)
-        process.communicate(timeout=30)
 
 
 @pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian's chromium is not installed")
