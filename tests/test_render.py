@@ -54,7 +54,7 @@ def test_rendered_video_decodes_and_shows_the_robot(room: EnvironmentSpec, tmp_p
     waypoints = _straight_path((1.0, 3.2), (4.4, 2.9), 2.0)
     info = render_video(room, waypoints, tmp_path / "v.webm", tmp_path / "p.jpg", SMALL)
     frames = _decode(tmp_path / "v.webm")
-    assert abs(len(frames) - 2.0 * SMALL.fps) <= 1 + 1  # n = duration * fps + 1 (frame at t = 0)
+    assert abs(len(frames) - 2.0 * SMALL.fps) <= 1  # duration x fps, +1 for the frame at t = 0
     assert len(frames) == info.n_frames == 21
     assert info.duration_s == pytest.approx(2.1)
     assert frames[0].shape == (SMALL.height, SMALL.width, 3)

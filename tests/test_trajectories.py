@@ -48,8 +48,10 @@ def test_the_footprint_check_sees_collisions() -> None:
         ]
     )
     assert world.footprint_collisions(poses).tolist() == [False, True, True, True, True, True]
-    # A turned square reaches further at its corners.
-    assert FOOTPRINT_SIDE_M / 2 * np.sqrt(2) > FOOTPRINT_SIDE_M / 2
+    # Turned by 45°, the square's corner reaches 0.54 m: (3.0, 3.6) then touches the sofa too.
+    turned = world.footprint_collisions(np.array([[3.0, 3.6, 0.0], [3.0, 3.6, np.pi / 4]]))
+    assert turned.tolist() == [False, True]
+    assert FOOTPRINT_SIDE_M / 2 * np.sqrt(2) > 4.07 - 3.6
 
 
 def test_sets_are_diverse(sampled: list[tuple[EnvironmentSpec, list[SampledTrajectory]]]) -> None:
