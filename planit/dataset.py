@@ -16,11 +16,11 @@ from __future__ import annotations
 import datetime as dt
 import json
 import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from operator import attrgetter
 from pathlib import Path
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Any, Literal, Protocol, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -268,25 +268,30 @@ def _reference_problems(
     trajectories: list[TrajectoryRecord],
     labels: list[LabelRecord],
 ) -> Iterator[str]:
-    env_ids: set[str] = set()
-    for i, env in enumerate(environments, start=1):
-        if env.id in env_ids:
-            yield f"environments.jsonl:{i}: id: {env.id!r} appears twice"
-        env_ids.add(env.id)
-    trajectory_ids: set[str] = set()
+    env_ids = yield from _unique_ids("environments.jsonl", environments)
+    trajectory_ids = yield from _unique_ids("trajectories.jsonl", trajectories)
+    yield from _unique_ids("labels.jsonl", labels)
     for i, traj in enumerate(trajectories, start=1):
-        if traj.id in trajectory_ids:
-            yield f"trajectories.jsonl:{i}: id: {traj.id!r} appears twice"
-        trajectory_ids.add(traj.id)
         if traj.environment_id not in env_ids:
             yield (
                 f"trajectories.jsonl:{i}: environment_id: "
                 f"unknown environment {traj.environment_id!r}"
             )
-    label_ids: set[str] = set()
     for i, label in enumerate(labels, start=1):
-        if label.id in label_ids:
-            yield f"labels.jsonl:{i}: id: {label.id!r} appears twice"
-        label_ids.add(label.id)
         if label.trajectory_id not in trajectory_ids:
             yield f"labels.jsonl:{i}: trajectory_id: unknown trajectory {label.trajectory_id!r}"
+
+
+class _HasId(Protocol):
+    @property
+    def id(self) -> str: ...
+
+
+def _unique_ids(name: str, records: Sequence[_HasId]) -> Generator[str, None, set[str]]:
+    """Yield a problem per repeated id in ``name``; return the set of ids."""
+    seen: set[str] = set()
+    for i, record in enumerate(records, start=1):
+        if record.id in seen:
+            yield f"{name}:{i}: id: {record.id!r} appears twice"
+        seen.add(record.id)
+    return seen

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.models import Environment, EnvironmentCategory, GoldSegment, SegmentLabel, Trajectory
@@ -112,16 +112,3 @@ def environments_without_trajectories(session: Session) -> list[Environment]:
             select(Environment).where(Environment.id.not_in(has)).order_by(Environment.id)
         )
     )
-
-
-def activity_counts(session: Session) -> dict[str, float]:
-    """Mean number of activities per room, by category."""
-    rows = session.execute(select(Environment.category, Environment.spec)).all()
-    totals: dict[str, list[int]] = {}
-    for category, spec in rows:
-        totals.setdefault(category.value, []).append(len(spec.get("activities", [])))
-    return {k: sum(v) / len(v) for k, v in sorted(totals.items())}
-
-
-def count_trajectories(session: Session) -> int:
-    return session.scalar(select(func.count()).select_from(Trajectory)) or 0
