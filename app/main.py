@@ -9,10 +9,14 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.api import health
+from app.api import crowd, health, labels
+from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
+from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
+from app.pages import crowd as crowd_pages
 from app.settings import Settings, get_settings
+from app.web import asset_dir
 
 log = logging.getLogger("planit.app")
 
@@ -61,7 +65,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.settings = settings
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
+    install_error_handlers(app)
     app.include_router(health.router)
+    app.include_router(crowd.router)
+    app.include_router(labels.router)
+    app.include_router(crowd_pages.router)
+    # The pages' CSS and JS: served by us, so no request leaves the origin.
+    app.mount("/static", StaticFiles(directory=asset_dir("static")), name="static")
     # Videos, posters and heatmaps; Starlette's FileResponse answers Range requests.
     app.mount("/media", StaticFiles(directory=settings.media_root, check_dir=False), name="media")
     return app

@@ -67,6 +67,30 @@ class Settings(BaseSettings):
     )
     robot_urdf: Path | None = Field(None, description="A full PR2 URDF to render instead of ours.")
 
+    crowd_tasks_per_session: int = Field(
+        5, ge=1, le=200, description="Videos an annotator labels in one session."
+    )
+    crowd_labels_per_trajectory: int = Field(
+        3, ge=1, le=100, description="Target labels per trajectory (K); then it leaves the pool."
+    )
+    crowd_gold_rate: float = Field(
+        0.2, ge=0, le=1, description="Share of tasks that are gold trajectories with known answers."
+    )
+    crowd_reservation_s: float = Field(
+        1200.0, gt=0, description="How long a handed-out task waits for its labels."
+    )
+    crowd_max_segments: int = Field(
+        100, ge=1, le=1000, description="Most segments one submission may hold."
+    )
+    crowd_completion_url: str | None = Field(
+        None,
+        description="Where a finished annotator is sent; {code} is the completion code "
+        "(Prolific: https://app.prolific.com/submissions/complete?cc={code}).",
+    )
+    max_request_bytes: int = Field(
+        1_048_576, ge=1024, description="Largest request body accepted, bytes (413 above)."
+    )
+
     job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")
     job_poll_s: float = Field(1.0, gt=0, description="Worker sleep when no job is ready.")
     job_max_attempts: int = Field(5, ge=1, description="Attempts before a job is failed.")

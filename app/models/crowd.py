@@ -57,6 +57,12 @@ class LabelingSession(CreatedAt, Base):
         enum_column(SessionStatus, "session_status"), default=SessionStatus.active
     )
     n_tasks: Mapped[int]
+    token_hash: Mapped[str | None] = mapped_column(
+        String(64),
+        unique=True,
+        index=True,
+        doc="sha256 of the browser's session token; the token itself is never stored.",
+    )
     study_id: Mapped[str | None] = mapped_column(String(200), doc="Platform study id, if any.")
     platform_session_id: Mapped[str | None] = mapped_column(String(200))
     platform_assignment_id: Mapped[str | None] = mapped_column(String(200))
@@ -84,6 +90,7 @@ class Assignment(Base):
     )
     annotator_id: Mapped[int] = mapped_column(ForeignKey("annotators.id", ondelete="CASCADE"))
     trajectory_id: Mapped[str] = mapped_column(ForeignKey("trajectories.id", ondelete="CASCADE"))
+    position: Mapped[int] = mapped_column(doc="0-based index of this task in its session.")
     is_gold: Mapped[bool] = mapped_column(default=False)
     status: Mapped[AssignmentStatus] = mapped_column(
         enum_column(AssignmentStatus, "assignment_status"), default=AssignmentStatus.reserved
@@ -133,6 +140,9 @@ class LabelSubmission(CreatedAt, Base):
         enum_column(LabelSource, "label_source"), default=LabelSource.crowd
     )
     excluded: Mapped[bool] = mapped_column(default=False, doc="Left out of learning by an admin.")
+    gold_agreement: Mapped[float | None] = mapped_column(
+        doc="On a gold task: agreement with the expert's segments, 0..1."
+    )
 
     segments: Mapped[list[LabelSegment]] = relationship(
         back_populates="submission",

@@ -1,0 +1,129 @@
+"""The crowd API: start a labeling session, get the current task, see progress.
+
+The labeling pages (:mod:`app.pages.crowd`) use the same functions, so a page
+and a script driving the API see one behaviour.
+"""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Response, status
+from sqlalchemy.orm import Session
+
+from app.api.deps import SESSION_COOKIE, LabelingSessionDep, SessionDep, SettingsDep
+from app.models import Assignment, Environment, SessionStatus, Trajectory, utcnow
+from app.models.crowd import LabelingSession
+from app.schemas.crowd import (
+    EnvironmentOut,
+    ProgressOut,
+    SessionOut,
+    SessionStartIn,
+    TaskOut,
+    VideoOut,
+)
+from app.services import annotators, assignment
+from app.services.labels import video_of
+from app.settings import Settings
+
+router = APIRouter(prefix="/api/v1/crowd", tags=["crowd"])
+
+
+def assignment_policy(settings: Settings) -> assignment.AssignmentPolicy:
+    return assignment.AssignmentPolicy(
+        target=settings.crowd_labels_per_trajectory,
+        gold_rate=settings.crowd_gold_rate,
+        reservation_s=settings.crowd_reservation_s,
+    )
+
+
+def media_url(path: str | None) -> str | None:
+    return None if path is None else f"/media/{path}"
+
+
+def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
+    video = video_of(session, task.trajectory_id)
+    trajectory = session.get_one(Trajectory, task.trajectory_id)
+    env = session.get_one(Environment, trajectory.environment_id)
+    return TaskOut(
+        assignment_id=task.id,
+        trajectory_id=task.trajectory_id,
+        position=task.position,
+        n_tasks=n_tasks,
+        expires_at=task.expires_at,
+        video=VideoOut(
+            url=f"/media/{video.path}",
+            poster_url=media_url(video.poster_path),
+            fps=video.fps,
+            n_frames=video.n_frames,
+            duration_s=video.duration_s,
+            width=video.width,
+            height=video.height,
+        ),
+        environment=EnvironmentOut(
+            id=env.id, name=env.name, category=env.category, description=env.description
+        ),
+    )
+
+
+def progress(session: Session, labeling: LabelingSession, settings: Settings) -> ProgressOut:
+    """Where the session stands, reserving its next task if it needs one."""
+    task = None
+    if labeling.status is not SessionStatus.completed:
+        held = assignment.next_assignment(
+            session, labeling, assignment_policy(settings), utcnow()
+        )
+        task = None if held is None else task_out(session, held, labeling.n_tasks)
+    completed = labeling.status is SessionStatus.completed
+    return ProgressOut(
+        n_done=annotators.tasks_done(session, labeling),
+        n_tasks=labeling.n_tasks,
+        completed=completed,
+        completion_code=labeling.completion_code if completed else None,
+        completion_url=annotators.completion_url(settings.crowd_completion_url, labeling)
+        if completed
+        else None,
+        task=task,
+    )
+
+
+def set_session_cookie(response: Response, token: str, settings: Settings) -> None:
+    response.set_cookie(
+        SESSION_COOKIE,
+        token,
+        max_age=7 * 24 * 3600,
+        httponly=True,
+        samesite="lax",
+        secure=settings.public_base_url.startswith("https://"),
+    )
+
+
+@router.post("/sessions", status_code=status.HTTP_201_CREATED)
+def start_session(
+    body: SessionStartIn, response: Response, session: SessionDep, settings: SettingsDep
+) -> SessionOut:
+    """Start a labeling session; the token also comes back as the ``planit_session`` cookie.
+
+    Without a platform id the annotator is a new anonymous one.
+    """
+    if not body.consent:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            "consent: the annotator must agree to take part before a session starts",
+        )
+    params = body.model_dump(exclude={"consent"}, exclude_none=True)
+    arrival = annotators.arrival_from_params(params, anonymous_id=annotators.new_anonymous_id())
+    labeling, token = annotators.start_session(
+        session, arrival, n_tasks=settings.crowd_tasks_per_session, now=utcnow()
+    )
+    set_session_cookie(response, token, settings)
+    return SessionOut(session_id=labeling.id, token=token, n_tasks=labeling.n_tasks)
+
+
+@router.get("/progress")
+def get_progress(
+    labeling: LabelingSessionDep, session: SessionDep, settings: SettingsDep
+) -> ProgressOut:
+    """The session's progress and its current task (reserved now if it holds none).
+
+    ``task`` is null when the session is complete or no video is available yet.
+    """
+    return progress(session, labeling, settings)

@@ -1,0 +1,77 @@
+"""Error responses: every 4xx carries a ``detail`` string that says what to change.
+
+Service errors map to status codes here, so services stay free of HTTP. Body
+validation errors keep FastAPI's per-field list under ``errors`` and add one
+readable ``detail`` line naming the first offending field
+(``segments[0].start_s: Input should be greater than or equal to 0``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from fastapi import FastAPI, Request, status
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from app.services.errors import Conflict, Forbidden, Invalid, NotFound, ServiceError
+
+STATUS_OF: dict[type[ServiceError], int] = {
+    NotFound: status.HTTP_404_NOT_FOUND,
+    Forbidden: status.HTTP_403_FORBIDDEN,
+    Conflict: status.HTTP_409_CONFLICT,
+    Invalid: status.HTTP_422_UNPROCESSABLE_CONTENT,
+}
+
+
+def field_path(loc: Sequence[str | int]) -> str:
+    """``("body", "segments", 0, "start_s")`` → ``segments[0].start_s``."""
+    path = ""
+    for part in loc[1:] if loc and loc[0] in ("body", "query", "path") else loc:
+        path += f"[{part}]" if isinstance(part, int) else f".{part}" if path else str(part)
+    return path or "body"
+
+
+async def _service_error(_request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, ServiceError)
+    code = next(
+        (c for cls, c in STATUS_OF.items() if isinstance(exc, cls)), status.HTTP_400_BAD_REQUEST
+    )
+    body: dict[str, Any] = {"detail": str(exc)}
+    if isinstance(exc, Invalid) and exc.field:
+        body["field"] = exc.field
+    return JSONResponse(body, status_code=code)
+
+
+def _readable(error: dict[str, Any]) -> dict[str, Any]:
+    if error.get("type") == "json_invalid":
+        # loc is ("body", offset): say where the JSON broke instead of a bare "[12]".
+        where = error.get("loc", ("body", "?"))[-1]
+        reason = error.get("ctx", {}).get("error", "")
+        return {
+            "field": "body",
+            "message": f"not valid JSON at character {where}: {reason}".rstrip(": "),
+            "type": "json_invalid",
+        }
+    return {
+        "field": field_path(error.get("loc", ())),
+        "message": error.get("msg", ""),
+        "type": error.get("type"),
+    }
+
+
+async def _validation_error(_request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    errors = [_readable(e) for e in exc.errors()]
+    first = errors[0] if errors else {"field": "body", "message": "invalid request"}
+    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    return JSONResponse(
+        {"detail": f"{first['field']}: {first['message']}{more}", "errors": errors[:20]},
+        status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
+    )
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    app.add_exception_handler(ServiceError, _service_error)
+    app.add_exception_handler(RequestValidationError, _validation_error)

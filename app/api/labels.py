@@ -1,0 +1,54 @@
+"""``POST /api/v1/labels``: an annotator's segments for one task."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Response, status
+
+from app.api.deps import LabelingSessionDep, SessionDep, SettingsDep
+from app.models import utcnow
+from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
+from app.services import labels
+from planit.segments import Segment
+
+router = APIRouter(prefix="/api/v1", tags=["labels"])
+
+#: Header set on the answer to a repeated ``client_submission_id``.
+REPLAYED_HEADER = "Idempotent-Replayed"
+
+
+@router.post("/labels", status_code=status.HTTP_201_CREATED)
+def submit_labels(
+    body: LabelSubmissionIn,
+    response: Response,
+    labeling: LabelingSessionDep,
+    session: SessionDep,
+    settings: SettingsDep,
+) -> LabelSubmissionOut:
+    """Store the segments of one task: all of them or none.
+
+    Times are snapped to the video's frame boundaries; the answer holds them as
+    stored. Sending the same ``client_submission_id`` again returns the first
+    answer (with ``Idempotent-Replayed: true``) and stores nothing new.
+    """
+    outcome = labels.submit_labels(
+        session,
+        labeling,
+        client_submission_id=body.client_submission_id,
+        assignment_id=body.assignment_id,
+        trajectory_id=body.trajectory_id,
+        segments=[Segment(s.start_s, s.end_s, s.label.value) for s in body.segments],
+        max_segments=settings.crowd_max_segments,
+        now=utcnow(),
+    )
+    response.headers[REPLAYED_HEADER] = "true" if outcome.replayed else "false"
+    stored = outcome.submission
+    return LabelSubmissionOut(
+        id=stored.id,
+        client_submission_id=stored.client_submission_id,
+        assignment_id=stored.assignment_id,
+        trajectory_id=stored.trajectory_id,
+        created_at=stored.created_at,
+        segments=[
+            SegmentOut(start_s=s.start_s, end_s=s.end_s, label=s.label) for s in stored.segments
+        ],
+    )

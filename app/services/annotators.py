@@ -1,0 +1,168 @@
+"""Annotators arriving (anonymously or from a crowd platform) and their labeling sessions.
+
+An arrival's id (cookie, Prolific PID, worker id) is stored for attribution and
+trusted for nothing else. What authorises a browser is the random session token
+handed to it when the session starts; only its sha256 is stored.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import secrets
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from sqlalchemy import func, select
+from sqlalchemy.dialects.postgresql import insert as postgresql_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+from sqlalchemy.orm import Session
+
+from app.models import (
+    Annotator,
+    AnnotatorSource,
+    Assignment,
+    AssignmentStatus,
+    LabelingSession,
+    SessionStatus,
+)
+from app.services.errors import Invalid
+
+#: Longest platform id we store; longer ones are refused rather than truncated.
+MAX_EXTERNAL_ID = 200
+
+#: Query-string names crowd platforms use. Prolific sends all three of its own;
+#: MTurk-style integrations send a worker and an assignment id.
+PROLIFIC_PARAMS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
+GENERIC_WORKER_PARAMS = ("worker_id", "workerId")
+GENERIC_ASSIGNMENT_PARAMS = ("assignment_id", "assignmentId")
+PLATFORM_PARAMS = (*PROLIFIC_PARAMS, *GENERIC_WORKER_PARAMS, *GENERIC_ASSIGNMENT_PARAMS)
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """Who says they are arriving, and from where."""
+
+    source: AnnotatorSource
+    external_id: str
+    study_id: str | None = None
+    platform_session_id: str | None = None
+    platform_assignment_id: str | None = None
+
+
+def _param(params: Mapping[str, str], *names: str) -> str | None:
+    for name in names:
+        value = (params.get(name) or "").strip()
+        if value:
+            if len(value) > MAX_EXTERNAL_ID:
+                raise Invalid(
+                    f"{name} is {len(value)} characters long; at most {MAX_EXTERNAL_ID} are accepted",
+                    field=name,
+                )
+            return value
+    return None
+
+
+def platform_params(params: Mapping[str, str]) -> dict[str, str]:
+    """The platform parameters present in a query string, to carry through a form."""
+    return {name: params[name] for name in PLATFORM_PARAMS if params.get(name)}
+
+
+def arrival_from_params(params: Mapping[str, str], anonymous_id: str) -> Arrival:
+    """Who arrives: a Prolific participant, a generic platform worker, or ``anonymous_id``."""
+    pid = _param(params, "PROLIFIC_PID")
+    if pid:
+        return Arrival(
+            AnnotatorSource.prolific,
+            pid,
+            study_id=_param(params, "STUDY_ID"),
+            platform_session_id=_param(params, "SESSION_ID"),
+        )
+    worker = _param(params, *GENERIC_WORKER_PARAMS)
+    if worker:
+        return Arrival(
+            AnnotatorSource.generic,
+            worker,
+            platform_assignment_id=_param(params, *GENERIC_ASSIGNMENT_PARAMS),
+        )
+    return Arrival(AnnotatorSource.anonymous, anonymous_id)
+
+
+def get_or_create_annotator(session: Session, source: AnnotatorSource, external_id: str) -> Annotator:
+    """The annotator with this (source, external id), created if new; safe under concurrency."""
+    values = {"source": source, "external_id": external_id, "n_gold_scored": 0}
+    insert = postgresql_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
+    session.execute(
+        insert(Annotator)
+        .values(**values)
+        .on_conflict_do_nothing(index_elements=["source", "external_id"])
+    )
+    annotator = session.scalars(
+        select(Annotator).where(Annotator.source == source, Annotator.external_id == external_id)
+    ).one()
+    return annotator
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def start_session(
+    session: Session, arrival: Arrival, *, n_tasks: int, now: dt.datetime
+) -> tuple[LabelingSession, str]:
+    """Open a labeling session of ``n_tasks`` videos; returns it and its secret token."""
+    annotator = get_or_create_annotator(session, arrival.source, arrival.external_id)
+    annotator.last_seen_at = now
+    token = secrets.token_urlsafe(32)
+    labeling = LabelingSession(
+        annotator_id=annotator.id,
+        n_tasks=n_tasks,
+        study_id=arrival.study_id,
+        platform_session_id=arrival.platform_session_id,
+        platform_assignment_id=arrival.platform_assignment_id,
+        consented_at=now,
+        token_hash=hash_token(token),
+        # Generated now, shown only once the session is complete.
+        completion_code=secrets.token_hex(4).upper(),
+    )
+    session.add(labeling)
+    session.flush()
+    return labeling, token
+
+
+def session_by_token(session: Session, token: str) -> LabelingSession | None:
+    return session.scalars(
+        select(LabelingSession).where(LabelingSession.token_hash == hash_token(token))
+    ).one_or_none()
+
+
+def tasks_done(session: Session, labeling: LabelingSession) -> int:
+    """How many of the session's tasks have been submitted."""
+    return session.scalar(
+        select(func.count())
+        .select_from(Assignment)
+        .where(
+            Assignment.session_id == labeling.id,
+            Assignment.status == AssignmentStatus.submitted,
+        )
+    ) or 0
+
+
+def complete_session(session: Session, labeling: LabelingSession, now: dt.datetime) -> None:
+    """Mark the session finished; its completion code may now be shown."""
+    if labeling.status is not SessionStatus.completed:
+        labeling.status = SessionStatus.completed
+        labeling.completed_at = now
+        session.flush()
+
+
+def completion_url(template: str | None, labeling: LabelingSession) -> str | None:
+    """The configured return address with the session's completion code filled in."""
+    if not template or labeling.completion_code is None:
+        return None
+    return template.replace("{code}", labeling.completion_code)
+
+
+def new_anonymous_id() -> str:
+    """A fresh id for an annotator who arrives without a platform id."""
+    return f"anon-{secrets.token_hex(12)}"

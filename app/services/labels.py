@@ -1,0 +1,183 @@
+"""Storing an annotator's segments for a task: validated, all or nothing, exactly once.
+
+Every check runs before the first write, so a refused submission leaves the
+database as it was. A client-generated ``client_submission_id`` makes a retry
+safe: the same id from the same annotator for the same assignment returns the
+stored submission (``replayed``) and writes nothing. Two copies racing each
+other meet the unique index; the loser's savepoint rolls back and it reads the
+winner's row.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from sqlalchemy import func, select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, selectinload
+
+from app.models import (
+    Annotator,
+    Assignment,
+    AssignmentStatus,
+    GoldSegment,
+    LabelingSession,
+    LabelSegment,
+    LabelSource,
+    LabelSubmission,
+    SegmentLabel,
+    Trajectory,
+    Video,
+)
+from app.services.annotators import complete_session, tasks_done
+from app.services.errors import Conflict, Forbidden, Invalid, NotFound
+from planit.segments import Segment, SegmentError, agreement, validate_segments
+
+
+@dataclass(frozen=True)
+class SubmitOutcome:
+    submission: LabelSubmission
+    replayed: bool
+
+
+def _stored(session: Session, client_submission_id: str) -> LabelSubmission | None:
+    return session.scalars(
+        select(LabelSubmission)
+        .where(LabelSubmission.client_submission_id == client_submission_id)
+        .options(selectinload(LabelSubmission.segments))
+    ).one_or_none()
+
+
+def _replay(stored: LabelSubmission, annotator_id: int, assignment_id: int) -> SubmitOutcome:
+    if stored.annotator_id != annotator_id or stored.assignment_id != assignment_id:
+        raise Conflict(
+            f"client_submission_id {stored.client_submission_id!r} was already used for another "
+            "submission; generate a new id for each task"
+        )
+    return SubmitOutcome(stored, replayed=True)
+
+
+def _check_assignment(
+    session: Session, annotator_id: int, assignment_id: int, trajectory_id: str
+) -> Assignment:
+    assignment = session.get(Assignment, assignment_id)
+    if assignment is None:
+        raise NotFound(f"assignment {assignment_id} does not exist")
+    if assignment.annotator_id != annotator_id:
+        raise Forbidden(f"assignment {assignment_id} was given to another annotator, not to you")
+    if session.get(Trajectory, trajectory_id) is None:
+        raise NotFound(f"trajectory {trajectory_id!r} does not exist")
+    if assignment.trajectory_id != trajectory_id:
+        raise Conflict(
+            f"assignment {assignment_id} is for trajectory {assignment.trajectory_id!r}, "
+            f"not {trajectory_id!r}"
+        )
+    if assignment.status is AssignmentStatus.submitted:
+        raise Conflict(f"assignment {assignment_id} was already submitted")
+    return assignment
+
+
+def video_of(session: Session, trajectory_id: str) -> Video:
+    video = session.scalars(select(Video).where(Video.trajectory_id == trajectory_id)).one_or_none()
+    if video is None:
+        raise Conflict(f"trajectory {trajectory_id!r} has no video yet, so it cannot be labelled")
+    return video
+
+
+def checked_segments(
+    segments: Sequence[Segment], fps: float, n_frames: int, max_segments: int
+) -> list[Segment]:
+    """``segments`` validated against a video of ``n_frames`` at ``fps``, snapped to frames."""
+    try:
+        return validate_segments(segments, fps=fps, n_frames=n_frames, max_segments=max_segments)
+    except SegmentError as exc:
+        raise Invalid(str(exc), field=exc.field) from None
+
+
+def _score_gold(
+    session: Session, submission: LabelSubmission, segments: Sequence[Segment], fps: float
+) -> None:
+    reference = [
+        Segment(g.start_s, g.end_s, g.label.value)
+        for g in session.scalars(
+            select(GoldSegment).where(GoldSegment.trajectory_id == submission.trajectory_id)
+        )
+    ]
+    score = agreement(segments, reference, fps=fps)
+    if score is None:
+        return
+    submission.gold_agreement = score
+    # One statement, so two gold submissions of one annotator cannot lose an update.
+    session.execute(
+        update(Annotator)
+        .where(Annotator.id == submission.annotator_id)
+        .values(
+            reliability=(
+                (func.coalesce(Annotator.reliability, 0.0) * Annotator.n_gold_scored + score)
+                / (Annotator.n_gold_scored + 1)
+            ),
+            n_gold_scored=Annotator.n_gold_scored + 1,
+        )
+        .execution_options(synchronize_session=False)
+    )
+
+
+def submit_labels(
+    session: Session,
+    labeling: LabelingSession,
+    *,
+    client_submission_id: str,
+    assignment_id: int,
+    trajectory_id: str,
+    segments: Sequence[Segment],
+    max_segments: int,
+    now: dt.datetime,
+) -> SubmitOutcome:
+    """Store the segments of one task, or return the submission already stored under this id.
+
+    Raises NotFound, Forbidden, Conflict or Invalid (with the offending field)
+    before anything is written.
+    """
+    annotator_id = labeling.annotator_id
+    stored = _stored(session, client_submission_id)
+    if stored is not None:
+        return _replay(stored, annotator_id, assignment_id)
+    assignment = _check_assignment(session, annotator_id, assignment_id, trajectory_id)
+    video = video_of(session, trajectory_id)
+    snapped = checked_segments(segments, video.fps, video.n_frames, max_segments)
+
+    submission = LabelSubmission(
+        client_submission_id=client_submission_id,
+        assignment_id=assignment.id,
+        annotator_id=annotator_id,
+        trajectory_id=trajectory_id,
+        source=LabelSource.crowd,
+        created_at=now,
+        segments=[
+            LabelSegment(start_s=s.start_s, end_s=s.end_s, label=SegmentLabel(s.label))
+            for s in snapped
+        ],
+    )
+    try:
+        with session.begin_nested():
+            session.add(submission)
+            session.flush()
+    except IntegrityError:
+        # A concurrent copy of this request (or another submission of this
+        # assignment) committed first; what it stored decides the answer.
+        stored = _stored(session, client_submission_id)
+        if stored is not None:
+            return _replay(stored, annotator_id, assignment_id)
+        raise Conflict(f"assignment {assignment_id} was already submitted") from None
+
+    assignment.status = AssignmentStatus.submitted
+    assignment.submitted_at = now
+    if assignment.is_gold:
+        _score_gold(session, submission, snapped, video.fps)
+    task_session = session.get(LabelingSession, assignment.session_id)
+    if task_session is not None and tasks_done(session, task_session) >= task_session.n_tasks:
+        complete_session(session, task_session, now)
+    session.flush()
+    return SubmitOutcome(submission, replayed=False)

@@ -1,0 +1,104 @@
+"""Rooms, trajectories and video rows for crowd tests, and sessions to label them with.
+
+The video rows describe files that are not there: the assignment and label
+services only read a video's fps and frame count. Tests that play videos
+render real ones (``tests/test_crowd_browser.py``).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+
+from app.db import SessionFactory, transaction
+from app.models import AnnotatorSource, GoldSegment, LabelingSession, SegmentLabel, Video
+from app.services import annotators, world
+from planit.dataset import EnvironmentRecord, TrajectoryRecord
+from planit.render.video import frame_count
+from planit.world.describe import describe
+from planit.world.spec import EnvironmentSpec
+from tests.world_fixtures import base_spec
+
+FPS = 10.0
+DURATION_S = 2.0
+N_FRAMES = frame_count(DURATION_S, FPS)  # 21 frames: the video lasts 2.1 s
+VIDEO_DURATION_S = N_FRAMES / FPS
+
+
+def trajectory_ids(n: int) -> list[str]:
+    return [f"test-room-t{i:02d}" for i in range(n)]
+
+
+def seed_trajectories(
+    factory: SessionFactory, n: int, *, n_gold: int = 0, with_video: bool = True
+) -> list[str]:
+    """``n`` trajectories of one room with video rows; the last ``n_gold`` are gold.
+
+    Gold trajectories have one bad reference segment over [0.5, 1.5) s.
+    """
+    spec = EnvironmentSpec.model_validate(base_spec())
+    ids = trajectory_ids(n)
+    steps = [i / 10 for i in range(21)]
+    with transaction(factory) as session:
+        world.add_environments(
+            session, [EnvironmentRecord(id=spec.id, description=describe(spec), spec=spec)]
+        )
+        world.add_trajectories(
+            session,
+            [
+                TrajectoryRecord(
+                    id=tid,
+                    environment_id=spec.id,
+                    speed_mps=0.5,
+                    length_m=1.0,
+                    duration_s=DURATION_S,
+                    waypoints=[(1.0 + 0.5 * t, 3.2, 0.0, t) for t in steps],
+                )
+                for tid in ids
+            ],
+        )
+        if with_video:
+            session.add_all(
+                Video(
+                    trajectory_id=tid,
+                    path=f"videos/{tid}.webm",
+                    poster_path=f"videos/{tid}.jpg",
+                    fps=FPS,
+                    duration_s=VIDEO_DURATION_S,
+                    n_frames=N_FRAMES,
+                    width=160,
+                    height=120,
+                    codec="vp8",
+                    size_bytes=1,
+                    sha256="0" * 64,
+                )
+                for tid in ids
+            )
+        session.add_all(
+            GoldSegment(trajectory_id=tid, start_s=0.5, end_s=1.5, label=SegmentLabel.bad)
+            for tid in ids[len(ids) - n_gold :]
+            if n_gold
+        )
+    return ids
+
+
+def open_session(
+    factory: SessionFactory,
+    external_id: str,
+    *,
+    n_tasks: int = 3,
+    now: dt.datetime | None = None,
+) -> tuple[int, str]:
+    """A labeling session of a new generic annotator; returns (session id, token)."""
+    with transaction(factory) as session:
+        labeling, token = annotators.start_session(
+            session,
+            annotators.Arrival(AnnotatorSource.generic, external_id),
+            n_tasks=n_tasks,
+            now=now or dt.datetime.now(dt.UTC),
+        )
+        return labeling.id, token
+
+
+def load_session(factory: SessionFactory, session_id: int) -> LabelingSession:
+    with factory() as session:
+        return session.get_one(LabelingSession, session_id)
