@@ -50,6 +50,8 @@ def _build_sqlite_engine(settings: Settings, database: str | None) -> Engine:
     engine = create_engine(
         settings.database_url,
         connect_args={"timeout": settings.sqlite_busy_timeout_s, "check_same_thread": False},
+        pool_size=settings.db_pool_size,
+        max_overflow=settings.db_max_overflow,
     )
     busy_ms = int(settings.sqlite_busy_timeout_s * 1000)
 

@@ -6,6 +6,7 @@ import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
+import anyio
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
@@ -37,6 +38,23 @@ def check_database(settings: Settings) -> str:
     return status.code_revision
 
 
+#: Worker threads kept free for requests beyond those holding database sessions.
+SPARE_THREADS = 16
+
+
+def database_slots(settings: Settings) -> anyio.CapacityLimiter:
+    """Requests allowed to hold a database session at once: one per pooled connection.
+
+    The thread pool is grown, if need be, to leave ``SPARE_THREADS`` beyond
+    them, which is what lets the request holding a lock always get a thread
+    (see :mod:`app.api.deps`). Call from inside the event loop.
+    """
+    n = settings.db_pool_size + settings.db_max_overflow
+    threads = anyio.to_thread.current_default_thread_limiter()
+    threads.total_tokens = max(threads.total_tokens, n + SPARE_THREADS)
+    return anyio.CapacityLimiter(n)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; the engine is created in the lifespan, once per process."""
     settings = settings or get_settings()
@@ -51,6 +69,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 raise DatabaseNotReady(status.message)
             app.state.engine = engine
             app.state.session_factory = build_session_factory(engine)
+            app.state.db_slots = database_slots(settings)
             app.state.head_revision = status.code_revision
             settings.resolved_secret_key()
             log.info("serving %s at revision %s", engine.url.render_as_string(), head_revision())

@@ -51,8 +51,8 @@ class Settings(BaseSettings):
     public_base_url: str = Field("http://127.0.0.1:8000", description="Where browsers reach us.")
     log_level: str = Field("INFO", description="Python logging level name.")
 
-    db_pool_size: int = Field(5, ge=1, description="PostgreSQL connections kept per process.")
-    db_max_overflow: int = Field(10, ge=0, description="Extra PostgreSQL connections on bursts.")
+    db_pool_size: int = Field(5, ge=1, description="Database connections kept per process.")
+    db_max_overflow: int = Field(10, ge=0, description="Extra database connections on bursts.")
     sqlite_busy_timeout_s: float = Field(30.0, gt=0, description="SQLite wait for a lock.")
 
     video_width: int = Field(480, ge=64, le=1920, description="Rendered video width, pixels.")

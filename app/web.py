@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+from functools import lru_cache
 from pathlib import Path
 
 from fastapi.templating import Jinja2Templates
@@ -20,3 +22,13 @@ def asset_dir(name: str) -> Path:
 
 
 templates = Jinja2Templates(directory=asset_dir("templates"))
+
+
+@lru_cache(maxsize=64)
+def static_url(path: str) -> str:
+    """``/static/PATH?v=HASH``: a path on this origin, new whenever the file changes."""
+    digest = hashlib.sha256((asset_dir("static") / path).read_bytes()).hexdigest()[:10]
+    return f"/static/{path}?v={digest}"
+
+
+templates.env.globals["static_url"] = static_url

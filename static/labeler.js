@@ -367,9 +367,12 @@ timeline.addEventListener("pointerleave", () => {
   if (!drag) hover.hidden = true;
 });
 document.addEventListener("keydown", onKey);
-// Buttons do not take focus from a pointer, so Space keeps meaning play/pause.
+// Buttons do not take focus from a mouse, so Space keeps meaning play/pause. (Not for
+// touch: there Chrome drops the tap's click when pointerdown is cancelled.)
 for (const button of document.querySelectorAll("button")) {
-  button.addEventListener("pointerdown", (e) => e.preventDefault());
+  button.addEventListener("pointerdown", (e) => {
+    if (e.pointerType === "mouse") e.preventDefault();
+  });
 }
 for (const button of document.querySelectorAll("button.label")) {
   button.addEventListener("click", () => applyLabel(button.dataset.label));

@@ -8,32 +8,47 @@ import socket
 import subprocess
 import sys
 import time
+from enum import Enum
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
 import pytest
+from pydantic import SecretStr
 
 from app.settings import Settings
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
+#: Debian's chromium, driven by Playwright (never ``playwright install``).
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
 
 def settings_env(settings: Settings) -> dict[str, str]:
-    """Environment for a child ``planit`` process that uses ``settings``."""
+    """Environment for a child ``planit`` process that uses ``settings``.
+
+    Every field the test set explicitly is passed on, plus the ones a child must
+    share with the test (database, directories, queue timings).
+    """
     env = {k: v for k, v in os.environ.items() if not k.startswith("PLANIT_")}
-    env.update(
-        PLANIT_DATABASE_URL=settings.database_url,
-        PLANIT_VAR_DIR=str(settings.var_dir),
-        PLANIT_MEDIA_ROOT=str(settings.media_root),
-        PLANIT_ENVIRONMENT=settings.environment.value,
-        PLANIT_JOB_POLL_S=str(settings.job_poll_s),
-        PLANIT_JOB_LEASE_S=str(settings.job_lease_s),
-        PLANIT_JOB_BACKOFF_BASE_S=str(settings.job_backoff_base_s),
-        PLANIT_LOG_LEVEL="INFO",
-        PYTHONUNBUFFERED="1",
-    )
+    shared = {"database_url", "var_dir", "media_root", "environment", "job_poll_s", "job_lease_s"}
+    for name in sorted(settings.model_fields_set | shared | {"job_backoff_base_s"}):
+        value = getattr(settings, name)
+        if value is None:
+            continue
+        if isinstance(value, SecretStr):
+            value = value.get_secret_value()
+        env[f"PLANIT_{name.upper()}"] = str(value.value if isinstance(value, Enum) else value)
+    env.update(PLANIT_LOG_LEVEL="INFO", PYTHONUNBUFFERED="1")
     return env
 
 

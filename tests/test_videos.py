@@ -18,20 +18,11 @@ from app.settings import Settings
 from planit.dataset import EnvironmentRecord, TrajectoryRecord
 from planit.world.describe import describe
 from planit.world.spec import EnvironmentSpec
-from tests.helpers import serving
+from tests.helpers import CHROMIUM, CHROMIUM_FLAGS, serving
 from tests.world_fixtures import base_spec
 from worker.handlers import HANDLERS
 from worker.runner import Worker
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_FLAGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 
 
 @pytest.fixture

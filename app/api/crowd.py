@@ -9,7 +9,7 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Response, status
 from sqlalchemy.orm import Session
 
-from app.api.deps import SESSION_COOKIE, LabelingSessionDep, SessionDep, SettingsDep
+from app.api.deps import SESSION_COOKIE, SessionDep, SessionTokenDep, SettingsDep
 from app.models import Assignment, Environment, SessionStatus, Trajectory, utcnow
 from app.models.crowd import LabelingSession
 from app.schemas.crowd import (
@@ -119,11 +119,9 @@ def start_session(
 
 
 @router.get("/progress")
-def get_progress(
-    labeling: LabelingSessionDep, session: SessionDep, settings: SettingsDep
-) -> ProgressOut:
+def get_progress(token: SessionTokenDep, session: SessionDep, settings: SettingsDep) -> ProgressOut:
     """The session's progress and its current task (reserved now if it holds none).
 
     ``task`` is null when the session is complete or no video is available yet.
     """
-    return progress(session, labeling, settings)
+    return progress(session, annotators.authenticate(session, token), settings)

@@ -4,43 +4,31 @@
 route returns and *before* the response is sent (``scope="function"``), so a
 2xx is only ever sent for work that is durably in the database. A route that
 raises rolls everything back.
+
+Admission control keeps that true under load. A transaction holds SQLite's
+write lock (or the assignment lock on PostgreSQL) from its first statement to
+its commit, and between the two the request needs a worker thread again (to
+serialise the response, to commit). If every worker thread were taken by
+requests waiting for that lock or for a pooled connection, it would never get
+one, and nothing would move until the lock timeouts fired. So a request
+takes one of ``app.state.db_slots`` (as many as the pool has connections)
+before it opens its session, waiting without a thread; the thread pool is
+larger than that (see ``app.main``), so the request holding the lock always
+finds a thread.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Callable
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request, status
+import anyio
+from fastapi import Depends, Request
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
-from app.db import SessionFactory, transaction
-from app.models import LabelingSession
-from app.services import annotators
+from app.db import SessionFactory
 from app.settings import Settings
-
-
-def get_settings(request: Request) -> Settings:
-    settings: Settings = request.app.state.settings
-    return settings
-
-
-def get_engine(request: Request) -> Engine:
-    engine: Engine = request.app.state.engine
-    return engine
-
-
-def get_session(request: Request) -> Iterator[Session]:
-    factory: SessionFactory = request.app.state.session_factory
-    with transaction(factory) as session:
-        yield session
-
-
-SettingsDep = Annotated[Settings, Depends(get_settings)]
-EngineDep = Annotated[Engine, Depends(get_engine)]
-SessionDep = Annotated[Session, Depends(get_session, scope="function")]
-
 
 #: Cookie holding a browser's labeling-session token (see app.services.annotators).
 SESSION_COOKIE = "planit_session"
@@ -48,7 +36,38 @@ SESSION_COOKIE = "planit_session"
 ANNOTATOR_COOKIE = "planit_annotator"
 
 
-def session_token(request: Request) -> str | None:
+async def get_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+async def get_engine(request: Request) -> Engine:
+    engine: Engine = request.app.state.engine
+    return engine
+
+
+async def _shielded(step: Callable[[], None]) -> None:
+    # A client that disconnects must not leave a transaction (or a connection) open.
+    with anyio.CancelScope(shield=True):
+        await anyio.to_thread.run_sync(step)
+
+
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    factory: SessionFactory = request.app.state.session_factory
+    slots: anyio.CapacityLimiter = request.app.state.db_slots
+    async with slots:
+        session = factory()  # no connection until the route's first statement
+        try:
+            yield session
+            await _shielded(session.commit)
+        except BaseException:
+            await _shielded(session.rollback)
+            raise
+        finally:
+            await _shielded(session.close)
+
+
+async def session_token(request: Request) -> str | None:
     """The labeling-session token from a ``Bearer`` header or the session cookie."""
     scheme, _, credentials = request.headers.get("authorization", "").partition(" ")
     if scheme.lower() == "bearer" and credentials.strip():
@@ -56,26 +75,8 @@ def session_token(request: Request) -> str | None:
     return request.cookies.get(SESSION_COOKIE) or None
 
 
-def get_optional_labeling_session(
-    request: Request, session: SessionDep
-) -> LabelingSession | None:
-    token = session_token(request)
-    return None if token is None else annotators.session_by_token(session, token)
-
-
-def get_labeling_session(
-    labeling: Annotated[LabelingSession | None, Depends(get_optional_labeling_session)],
-) -> LabelingSession:
-    if labeling is None:
-        raise HTTPException(
-            status.HTTP_401_UNAUTHORIZED,
-            "no labeling session: start one at /crowd (or POST /api/v1/crowd/sessions) "
-            "and send its token as the planit_session cookie or a Bearer token",
-        )
-    return labeling
-
-
-OptionalLabelingSessionDep = Annotated[
-    LabelingSession | None, Depends(get_optional_labeling_session)
-]
-LabelingSessionDep = Annotated[LabelingSession, Depends(get_labeling_session)]
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+EngineDep = Annotated[Engine, Depends(get_engine)]
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
+#: The caller's session token, unchecked; ``annotators.authenticate`` checks it.
+SessionTokenDep = Annotated[str | None, Depends(session_token)]

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
 
-from app.api.deps import LabelingSessionDep, SessionDep, SettingsDep
+from app.api.deps import SessionDep, SessionTokenDep, SettingsDep
 from app.models import utcnow
 from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
-from app.services import labels
+from app.services import annotators, labels
 from planit.segments import Segment
 
 router = APIRouter(prefix="/api/v1", tags=["labels"])
@@ -20,7 +20,7 @@ REPLAYED_HEADER = "Idempotent-Replayed"
 def submit_labels(
     body: LabelSubmissionIn,
     response: Response,
-    labeling: LabelingSessionDep,
+    token: SessionTokenDep,
     session: SessionDep,
     settings: SettingsDep,
 ) -> LabelSubmissionOut:
@@ -32,7 +32,7 @@ def submit_labels(
     """
     outcome = labels.submit_labels(
         session,
-        labeling,
+        annotators.authenticate(session, token),
         client_submission_id=body.client_submission_id,
         assignment_id=body.assignment_id,
         trajectory_id=body.trajectory_id,

@@ -13,17 +13,19 @@ from fastapi import APIRouter, Form, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import BaseModel
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
 from app.api.crowd import progress, set_session_cookie
 from app.api.deps import (
     ANNOTATOR_COOKIE,
-    OptionalLabelingSessionDep,
+    SessionTokenDep,
     SessionDep,
     SettingsDep,
 )
 from app.models import SessionStatus, Video, utcnow
 from app.services import annotators
 from app.services.errors import Invalid
+from app.settings import Settings
 from app.web import templates
 
 router = APIRouter(include_in_schema=False)
@@ -49,14 +51,15 @@ def _redirect(url: str) -> RedirectResponse:
 
 def _entry(
     request: Request,
-    session: SessionDep,
-    settings: SettingsDep,
-    labeling: Any,
+    session: Session,
+    settings: Settings,
+    token: str | None,
     platform: dict[str, str],
     error: str | None = None,
     status_code: int = 200,
 ) -> HTMLResponse:
     n_ready = session.scalar(select(func.count()).select_from(Video)) or 0
+    labeling = annotators.optional_session(session, token)
     resume = labeling is not None and labeling.status is not SessionStatus.completed
     return templates.TemplateResponse(
         request,
@@ -82,11 +85,11 @@ def entry(
     request: Request,
     session: SessionDep,
     settings: SettingsDep,
-    labeling: OptionalLabelingSessionDep,
+    token: SessionTokenDep,
 ) -> HTMLResponse:
     """What the task is, what the labels mean, consent and Start."""
     platform = annotators.platform_params(request.query_params)
-    return _entry(request, session, settings, labeling, platform)
+    return _entry(request, session, settings, token, platform)
 
 
 @router.post("/crowd/start", response_model=None)
@@ -95,7 +98,7 @@ def start(
     form: Annotated[StartForm, Form()],
     session: SessionDep,
     settings: SettingsDep,
-    labeling: OptionalLabelingSessionDep,
+    token: SessionTokenDep,
 ) -> Response:
     params = {k: v for k, v in form.model_dump(exclude={"consent"}).items() if v}
     if form.consent != "yes":
@@ -103,7 +106,7 @@ def start(
             request,
             session,
             settings,
-            labeling,
+            token,
             annotators.platform_params(params),
             error="Please tick the box to agree before you start.",
             status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
@@ -113,7 +116,7 @@ def start(
         arrival = annotators.arrival_from_params(params, anonymous_id=anonymous_id[:200])
     except Invalid as exc:
         return _entry(
-            request, session, settings, labeling, {}, error=str(exc), status_code=422
+            request, session, settings, token, {}, error=str(exc), status_code=422
         )
     new, token = annotators.start_session(
         session, arrival, n_tasks=settings.crowd_tasks_per_session, now=utcnow()
@@ -137,9 +140,10 @@ def task_page(
     request: Request,
     session: SessionDep,
     settings: SettingsDep,
-    labeling: OptionalLabelingSessionDep,
+    token: SessionTokenDep,
 ) -> Response:
     """The labeling page of the session's current task."""
+    labeling = annotators.optional_session(session, token)
     if labeling is None:
         return _redirect("/crowd")
     state = progress(session, labeling, settings)
@@ -159,8 +163,9 @@ def task_page(
 
 
 @router.post("/crowd/finish", response_model=None)
-def finish(session: SessionDep, labeling: OptionalLabelingSessionDep) -> Response:
+def finish(session: SessionDep, token: SessionTokenDep) -> Response:
     """End a session early (no more videos for now); it needs one labelled video."""
+    labeling = annotators.optional_session(session, token)
     if labeling is None:
         return _redirect("/crowd")
     if annotators.tasks_done(session, labeling) > 0:
@@ -174,9 +179,10 @@ def done(
     request: Request,
     session: SessionDep,
     settings: SettingsDep,
-    labeling: OptionalLabelingSessionDep,
+    token: SessionTokenDep,
 ) -> Response:
     """The completion code (and the platform's return link) of a finished session."""
+    labeling = annotators.optional_session(session, token)
     if labeling is None:
         return _redirect("/crowd")
     if labeling.status is not SessionStatus.completed:

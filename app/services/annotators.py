@@ -26,7 +26,7 @@ from app.models import (
     LabelingSession,
     SessionStatus,
 )
-from app.services.errors import Invalid
+from app.services.errors import Invalid, Unauthorized
 
 #: Longest platform id we store; longer ones are refused rather than truncated.
 MAX_EXTERNAL_ID = 200
@@ -134,6 +134,21 @@ def session_by_token(session: Session, token: str) -> LabelingSession | None:
     return session.scalars(
         select(LabelingSession).where(LabelingSession.token_hash == hash_token(token))
     ).one_or_none()
+
+
+def authenticate(session: Session, token: str | None) -> LabelingSession:
+    """The labeling session ``token`` belongs to; Unauthorized if none."""
+    labeling = None if token is None else session_by_token(session, token)
+    if labeling is None:
+        raise Unauthorized(
+            "no labeling session: start one at /crowd (or POST /api/v1/crowd/sessions) "
+            "and send its token as the planit_session cookie or a Bearer token"
+        )
+    return labeling
+
+
+def optional_session(session: Session, token: str | None) -> LabelingSession | None:
+    return None if token is None else session_by_token(session, token)
 
 
 def tasks_done(session: Session, labeling: LabelingSession) -> int:

@@ -11,6 +11,10 @@ class ServiceError(Exception):
     """Base class: the request cannot be carried out as asked."""
 
 
+class Unauthorized(ServiceError):
+    """The caller did not say who they are (no or an unknown session token)."""
+
+
 class NotFound(ServiceError):
     """A referenced thing does not exist."""
 

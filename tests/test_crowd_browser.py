@@ -1,0 +1,263 @@
+"""The labeling page in real Chromium against a real server and real rendered videos.
+
+An annotator arrives from Prolific, consents, marks and edits segments with the
+mouse and the keyboard, submits, labels the next video and gets the completion
+code; what the database holds is what the timeline showed. A second annotator
+on a 360 px touch screen marks a segment with a finger.
+
+Screenshots go to ``$PLANIT_SCREENSHOT_DIR`` when it is set (that is how
+``docs/img/crowd-*.png`` are made), else to the test's temporary directory.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pytest
+from sqlalchemy import select
+from sqlalchemy.orm import selectinload
+
+from app.db import SessionFactory, transaction
+from app.models import Annotator, LabelingSession, LabelSubmission, SessionStatus
+from app.services import videos, world
+from app.settings import Settings
+from planit.dataset import generate_rooms, sample_room
+from planit.planning.sampler import SamplerConfig
+from tests.helpers import CHROMIUM, CHROMIUM_FLAGS, serving
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser, Page
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian's chromium is not installed"),
+]
+
+
+@pytest.fixture
+def crowd_settings(settings: Settings) -> Settings:
+    # SQLite only would do for the page; the fixture runs on both backends like the rest.
+    return settings.model_copy(
+        update={"crowd_tasks_per_session": 2, "crowd_gold_rate": 0.0, "crowd_reservation_s": 600.0}
+    )
+
+
+@pytest.fixture
+def rendered(crowd_settings: Settings, session_factory: SessionFactory) -> list[str]:
+    """A generated living room with two sampled trajectories, rendered to real videos."""
+    (room,) = generate_rooms(0, 1, seed=3)
+    trajectories = sample_room(room.spec, 3, SamplerConfig(n_trajectories=2))
+    with transaction(session_factory) as session:
+        world.add_environments(session, [room])
+        world.add_trajectories(session, trajectories)
+    for t in trajectories:
+        videos.render_trajectory(session_factory, crowd_settings, t.id)
+    return [t.id for t in trajectories]
+
+
+@pytest.fixture
+def base_url(crowd_settings: Settings, rendered: list[str]) -> Iterator[str]:
+    with serving(crowd_settings) as base:
+        yield base
+
+
+@pytest.fixture
+def browser() -> Iterator[Browser]:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        launched = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
+        yield launched
+        launched.close()
+
+
+@pytest.fixture
+def shots(tmp_path: Path) -> Path:
+    directory = Path(os.environ.get("PLANIT_SCREENSHOT_DIR") or tmp_path)
+    directory.mkdir(parents=True, exist_ok=True)
+    return directory
+
+
+def _segments(page: Page) -> list[tuple[float, float, str]]:
+    """What the timeline shows: (start s, end s, label) per segment, in order."""
+    rows: list[list[Any]] = page.eval_on_selector_all(
+        ".timeline .segment",
+        "els => els.map(e => [Number(e.dataset.start), Number(e.dataset.end), e.dataset.label])",
+    )
+    return [(float(a), float(b), str(c)) for a, b, c in rows]
+
+
+class Timeline:
+    """Mouse gestures on the timeline at fractions of its width."""
+
+    def __init__(self, page: Page) -> None:
+        self.page = page
+        page.locator("#timeline").scroll_into_view_if_needed()
+        box = page.locator("#timeline").bounding_box()
+        assert box is not None
+        self.box = box
+
+    def x(self, fraction: float) -> float:
+        return self.box["x"] + self.box["width"] * fraction
+
+    @property
+    def y(self) -> float:
+        return self.box["y"] + self.box["height"] / 2
+
+    def drag(self, x0: float, x1: float) -> None:
+        mouse = self.page.mouse
+        mouse.move(x0, self.y)
+        mouse.down()
+        mouse.move(x1, self.y, steps=8)
+        mouse.up()
+
+    def drag_fraction(self, a: float, b: float) -> None:
+        self.drag(self.x(a), self.x(b))
+
+
+def _task_id(page: Page) -> int:
+    value: int = page.evaluate(
+        "JSON.parse(document.getElementById('task-config').textContent).assignment_id"
+    )
+    return value
+
+
+def _wait_for_video(page: Page) -> None:
+    page.wait_for_function(
+        "() => { const v = document.getElementById('video');"
+        " return v.readyState >= 2 && v.videoWidth > 0; }",
+        timeout=20_000,
+    )
+
+
+def test_an_annotator_labels_two_videos_and_gets_a_code(
+    browser: Browser,
+    base_url: str,
+    session_factory: SessionFactory,
+    shots: Path,
+) -> None:
+    context = browser.new_context(viewport={"width": 1280, "height": 860})
+    page = context.new_page()
+    requests: list[str] = []
+    errors: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.on("pageerror", lambda e: errors.append(str(e)))
+
+    page.goto(f"{base_url}/crowd?PROLIFIC_PID=pid-0042&STUDY_ID=study-7&SESSION_ID=sess-9")
+    assert "bad" in page.inner_text(".label-key").lower()
+    page.screenshot(path=shots / "crowd-entry-1280.png", full_page=True)
+    page.click("#start")  # without consent the browser keeps us here
+    assert page.url.startswith(f"{base_url}/crowd?")
+    page.check("input[name=consent]")
+    with page.expect_navigation():
+        page.click("#start")
+    assert page.url == f"{base_url}/crowd/task"
+    _wait_for_video(page)
+    first_task = _task_id(page)
+    fps = float(page.evaluate("JSON.parse(document.getElementById('task-config').textContent).video.fps"))
+
+    timeline = Timeline(page)
+    # A segment by dragging, labelled with the key; another labelled with the button.
+    timeline.drag_fraction(0.10, 0.30)
+    page.keyboard.press("b")
+    timeline.drag_fraction(0.50, 0.80)
+    page.click("button.label.good")
+    assert [label for *_, label in _segments(page)] == ["bad", "good"]
+    # The time under the cursor is shown.
+    page.mouse.move(timeline.x(0.4), timeline.y)
+    assert page.inner_text("#hover").endswith(" s")
+
+    # Resize the bad one by dragging its end edge to 40 %.
+    before = _segments(page)[0]
+    handle = page.locator(".segment.bad .handle.end").bounding_box()
+    assert handle is not None
+    timeline.drag(handle["x"] + handle["width"] / 2, timeline.x(0.40))
+    resized = _segments(page)[0]
+    assert resized[0] == before[0] and resized[1] > before[1] + 5 / fps
+
+    # Delete the good one, then undo the deletion.
+    page.locator(".segment.good").click()
+    page.keyboard.press("Delete")
+    assert [label for *_, label in _segments(page)] == ["bad"]
+    page.click("#undo")
+    shown = _segments(page)
+    assert [label for *_, label in shown] == ["bad", "good"]
+
+    # Playback controls: speed, frame step, play and pause.
+    page.click("button.speed[data-rate='2']")
+    assert page.evaluate("document.getElementById('video').playbackRate") == 2
+    page.keyboard.press("Escape")
+    page.keyboard.press("ArrowRight")
+    page.wait_for_function(f"document.getElementById('video').currentTime >= {0.9 / fps}")
+    page.screenshot(path=shots / "crowd-labeling-1280.png", full_page=True)
+
+    with page.expect_navigation():
+        page.click("#submit")
+    _wait_for_video(page)
+    assert _task_id(page) != first_task  # the next video appeared
+
+    with session_factory() as session:
+        stored = session.scalars(
+            select(LabelSubmission).options(selectinload(LabelSubmission.segments))
+        ).one()
+        got = [(s.start_s, s.end_s, s.label.value) for s in stored.segments]
+    assert len(got) == len(shown)
+    for (s0, e0, l0), (s1, e1, l1) in zip(got, shown, strict=True):
+        assert l0 == l1
+        assert abs(s0 - s1) <= 1 / fps and abs(e0 - e1) <= 1 / fps
+
+    # The last video: one neutral segment, then the completion code.
+    timeline = Timeline(page)
+    timeline.drag_fraction(0.2, 0.6)
+    page.keyboard.press("n")
+    with page.expect_navigation():
+        page.click("#submit")
+    assert page.url == f"{base_url}/crowd/done"
+    code = page.inner_text("#completion-code").strip()
+
+    with session_factory() as session:
+        labeling = session.scalars(select(LabelingSession)).one()
+        annotator = session.get_one(Annotator, labeling.annotator_id)
+        assert (labeling.status, labeling.completion_code) == (SessionStatus.completed, code)
+        assert (annotator.source.value, annotator.external_id) == ("prolific", "pid-0042")
+        assert (labeling.study_id, labeling.platform_session_id) == ("study-7", "sess-9")
+    assert not errors, errors
+    outside = [url for url in requests if not url.startswith(base_url)]
+    assert not outside, f"requests left the origin: {outside}"
+    context.close()
+
+
+def test_a_phone_marks_a_segment_by_touch(
+    browser: Browser, base_url: str, session_factory: SessionFactory, shots: Path
+) -> None:
+    context = browser.new_context(
+        viewport={"width": 360, "height": 740}, has_touch=True, is_mobile=True
+    )
+    page = context.new_page()
+    page.goto(f"{base_url}/crowd")
+    page.tap("input[name=consent]")
+    with page.expect_navigation():
+        page.tap("#start")
+    _wait_for_video(page)
+    timeline = Timeline(page)
+    cdp = context.new_cdp_session(page)
+    y = timeline.y
+
+    def touch(kind: str, x: float) -> None:
+        points = [] if kind == "touchEnd" else [{"x": x, "y": y}]
+        cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": points})
+
+    touch("touchStart", timeline.x(0.25))
+    for i in range(1, 9):
+        touch("touchMove", timeline.x(0.25 + 0.05 * i))
+    touch("touchEnd", timeline.x(0.65))
+    # A finger lifts and lands again; a tap straight after a drag reads as part of it.
+    page.wait_for_timeout(500)
+    page.tap("button.label.bad")
+    (segment,) = _segments(page)
+    assert segment[2] == "bad" and segment[1] > segment[0]
+    page.screenshot(path=shots / "crowd-labeling-360.png", full_page=True)
+    context.close()
