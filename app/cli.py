@@ -19,6 +19,7 @@ import click
 from sqlalchemy import select
 
 from app import migrate
+from app.cli_crowd import gold_group
 from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
 from app.db import build_engine, build_session_factory, transaction
 from app.logs import configure_logging
@@ -124,7 +125,10 @@ def demo(host: str, port: int) -> None:
         ),
         subprocess.Popen([*me, "worker"], start_new_session=True),
     ]
-    click.echo(f"PlanIt demo on http://{host}:{port}/  (Ctrl-C stops it)")
+    click.echo(
+        f"PlanIt demo: label videos at http://{host}:{port}/crowd  (Ctrl-C stops it)\n"
+        "videos appear there as the worker renders them"
+    )
     sys.exit(_supervise(children))
 
 
@@ -163,6 +167,7 @@ cli.add_command(envs)
 cli.add_command(render)
 cli.add_command(trajectories_group)
 cli.add_command(data)
+cli.add_command(gold_group)
 
 
 @cli.group("jobs")

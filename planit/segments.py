@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Literal
 
 Label = Literal["bad", "neutral", "good"]
@@ -87,9 +88,7 @@ def validate_segments(
                     f"{where}.{name}", f"{t} s is after the video ends ({duration:.3f} s)"
                 )
         if seg.label not in LABELS:
-            raise SegmentError(
-                f"{where}.label", f"{seg.label!r} is not one of {', '.join(LABELS)}"
-            )
+            raise SegmentError(f"{where}.label", f"{seg.label!r} is not one of {', '.join(LABELS)}")
         if not seg.start_s < seg.end_s:
             raise SegmentError(
                 f"{where}.end_s", f"ends at {seg.end_s} s, not after its start {seg.start_s} s"
@@ -102,12 +101,12 @@ def validate_segments(
             )
         snapped.append((i, Segment(start, end, seg.label)))
     snapped.sort(key=lambda item: item[1].start_s)
-    for (i, prev), (j, seg) in zip(snapped, snapped[1:], strict=False):
+    for (i, prev), (j, seg) in pairwise(snapped):
         if seg.start_s < prev.end_s - 0.5 / fps:
             raise SegmentError(
                 f"segments[{j}]",
                 f"starts at {seg.start_s:.3f} s, inside segments[{i}] "
-                f"({prev.start_s:.3f}–{prev.end_s:.3f} s); segments must not overlap",
+                f"({prev.start_s:.3f} to {prev.end_s:.3f} s); segments must not overlap",
             )
     return [seg for _, seg in snapped]
 

@@ -8,9 +8,9 @@ import socket
 import subprocess
 import sys
 import time
-from enum import Enum
 from collections.abc import Iterator
 from contextlib import contextmanager
+from enum import Enum
 from pathlib import Path
 
 import httpx

@@ -65,7 +65,7 @@ def test_loads_stay_balanced_while_annotators_interleave(session_factory: Sessio
     sessions = {open_session(session_factory, f"w{i}", n_tasks=3)[0]: i for i in range(8)}
     seen: dict[int, set[str]] = {sid: set() for sid in sessions}
     held: dict[int, Assignment] = {}
-    remaining = {sid: 3 for sid in sessions}
+    remaining = dict.fromkeys(sessions, 3)
     exceptions = 0
     while any(remaining.values()) or held:
         sid = rng.choice([s for s in sessions if remaining[s] or s in held])
@@ -100,7 +100,8 @@ def test_no_trajectory_is_given_past_its_target(session_factory: SessionFactory)
         sid, _ = open_session(session_factory, f"w{i}", n_tasks=1)
         got.append(_next(session_factory, sid, policy))
     assert [g is not None for g in got] == [True, True, False]
-    assert got[0] is not None and got[1] is not None
+    assert got[0] is not None
+    assert got[1] is not None
     assert got[0].trajectory_id != got[1].trajectory_id
 
 
@@ -133,7 +134,9 @@ def test_a_reload_keeps_the_same_task(session_factory: SessionFactory) -> None:
     sid, _ = open_session(session_factory, "w", n_tasks=2)
     first = _next(session_factory, sid, POLICY)
     again = _next(session_factory, sid, POLICY)
-    assert first is not None and again is not None and first.id == again.id
+    assert first is not None
+    assert again is not None
+    assert first.id == again.id
 
 
 @pytest.mark.parametrize(("rate", "n_tasks", "expected"), [(0.25, 8, 2), (0.5, 6, 3), (0.0, 5, 0)])
@@ -171,10 +174,12 @@ def test_an_expired_reservation_is_handed_out_again(session_factory: SessionFact
     quitter, _ = open_session(session_factory, "quitter", n_tasks=1)
     other, _ = open_session(session_factory, "other", n_tasks=1)
     abandoned = _next(session_factory, quitter, policy)
-    assert abandoned is not None and abandoned.trajectory_id == tid
+    assert abandoned is not None
+    assert abandoned.trajectory_id == tid
     assert _next(session_factory, other, policy, T0 + dt.timedelta(seconds=30)) is None
     later = _next(session_factory, other, policy, T0 + dt.timedelta(seconds=61))
-    assert later is not None and later.trajectory_id == tid
+    assert later is not None
+    assert later.trajectory_id == tid
     with session_factory() as session:
         assert session.get_one(Assignment, abandoned.id).status is AssignmentStatus.expired
     # A late answer to the expired task is still kept.

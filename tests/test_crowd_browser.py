@@ -157,7 +157,9 @@ def test_an_annotator_labels_two_videos_and_gets_a_code(
     assert page.url == f"{base_url}/crowd/task"
     _wait_for_video(page)
     first_task = _task_id(page)
-    fps = float(page.evaluate("JSON.parse(document.getElementById('task-config').textContent).video.fps"))
+    fps = float(
+        page.evaluate("JSON.parse(document.getElementById('task-config').textContent).video.fps")
+    )
 
     timeline = Timeline(page)
     # A segment by dragging, labelled with the key; another labelled with the button.
@@ -176,7 +178,8 @@ def test_an_annotator_labels_two_videos_and_gets_a_code(
     assert handle is not None
     timeline.drag(handle["x"] + handle["width"] / 2, timeline.x(0.40))
     resized = _segments(page)[0]
-    assert resized[0] == before[0] and resized[1] > before[1] + 5 / fps
+    assert resized[0] == before[0]
+    assert resized[1] > before[1] + 5 / fps
 
     # Delete the good one, then undo the deletion.
     page.locator(".segment.good").click()
@@ -207,7 +210,8 @@ def test_an_annotator_labels_two_videos_and_gets_a_code(
     assert len(got) == len(shown)
     for (s0, e0, l0), (s1, e1, l1) in zip(got, shown, strict=True):
         assert l0 == l1
-        assert abs(s0 - s1) <= 1 / fps and abs(e0 - e1) <= 1 / fps
+        assert abs(s0 - s1) <= 1 / fps
+        assert abs(e0 - e1) <= 1 / fps
 
     # The last video: one neutral segment, then the completion code.
     timeline = Timeline(page)
@@ -258,6 +262,7 @@ def test_a_phone_marks_a_segment_by_touch(
     page.wait_for_timeout(500)
     page.tap("button.label.bad")
     (segment,) = _segments(page)
-    assert segment[2] == "bad" and segment[1] > segment[0]
+    assert segment[2] == "bad"
+    assert segment[1] > segment[0]
     page.screenshot(path=shots / "crowd-labeling-360.png", full_page=True)
     context.close()

@@ -44,7 +44,8 @@ def test_home_leads_to_the_entry_page(client: TestClient) -> None:
     assert client.get("/").headers["location"] == "/crowd"
     page = client.get("/crowd?PROLIFIC_PID=p-1&STUDY_ID=s-1&SESSION_ID=x-1&other=ignored")
     assert page.status_code == 200
-    assert "Help a robot learn" in page.text and "consent" in page.text
+    assert "Help a robot learn" in page.text
+    assert "consent" in page.text
     for name, value in (("PROLIFIC_PID", "p-1"), ("STUDY_ID", "s-1"), ("SESSION_ID", "x-1")):
         assert f'name="{name}" value="{value}"' in page.text
     assert "other" not in re.findall(r'name="(\w+)"', page.text)
@@ -95,7 +96,8 @@ def test_the_labeling_page_fits_its_budget(client: TestClient) -> None:
     page = client.get("/crowd/task")
     assert page.status_code == 200
     assets = re.findall(r'(?:href|src)="(/static/[^"?]+)\?v=\w+"', page.text)
-    assert any(a.endswith(".js") for a in assets) and any(a.endswith(".css") for a in assets)
+    assert any(a.endswith(".js") for a in assets)
+    assert any(a.endswith(".css") for a in assets)
     sizes = {"page": len(page.content)}
     for asset in assets:
         response = client.get(asset)
@@ -128,7 +130,8 @@ def test_done_shows_the_code_and_the_return_link(
     done = client.get("/crowd/done")
     with session_factory() as session:
         code = session.scalars(select(LabelingSession.completion_code)).one()
-    assert code and code in done.text
+    assert code
+    assert code in done.text
     assert f"https://app.prolific.com/submissions/complete?cc={code}" in done.text
 
 
@@ -140,4 +143,5 @@ def test_waiting_for_videos(settings: Settings, session_factory: SessionFactory)
         _start(client)
         waiting = client.get("/crowd/task")
         assert waiting.status_code == 200
-        assert 'http-equiv="refresh"' in waiting.text and "Finish now" not in waiting.text
+        assert 'http-equiv="refresh"' in waiting.text
+        assert "Finish now" not in waiting.text

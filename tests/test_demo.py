@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import time
@@ -51,6 +52,17 @@ def test_demo_from_nothing(tmp_path: Path) -> None:
         served = httpx.get(f"{base}/media/videos/{rendered[0].name}")
         assert served.status_code == 200
         assert served.headers["content-type"] == "video/webm"
+
+        # The demo opens on the crowd entry page, and a new annotator gets a rendered video.
+        with httpx.Client(base_url=base, follow_redirects=True) as browser:
+            entry = browser.get("/")
+            assert entry.url.path == "/crowd"
+            assert "Help a robot learn" in entry.text
+            task = browser.post("/crowd/start", data={"consent": "yes"})
+            assert task.url.path == "/crowd/task", task.text
+            video_src = re.search(r'<video id="video" src="([^"]+)"', task.text)
+            assert video_src, task.text
+            assert browser.get(video_src.group(1)).status_code == 200
     finally:
         demo.send_signal(signal.SIGINT)  # what Ctrl-C sends
         out, _ = demo.communicate(timeout=60)

@@ -73,7 +73,8 @@ def db_state(factory: SessionFactory) -> tuple[Any, ...]:
             session.scalar(select(func.count()).select_from(LabelSegment)),
             sorted(tuple(r) for r in session.execute(select(Assignment.id, Assignment.status))),
             sorted(
-                tuple(r) for r in session.execute(select(LabelingSession.id, LabelingSession.status))
+                tuple(r)
+                for r in session.execute(select(LabelingSession.id, LabelingSession.status))
             ),
             sorted(
                 tuple(r)
@@ -87,10 +88,25 @@ def db_state(factory: SessionFactory) -> tuple[Any, ...]:
 BadCase = tuple[str, Callable[[Body, Body], Body | str | bytes], int, str]
 
 BAD_SUBMISSIONS: list[BadCase] = [
-    ("end before start", lambda t, o: body_for(t, segments=one(1.5, 0.5)), 422, "segments[0].end_s"),
-    ("beyond the duration", lambda t, o: body_for(t, segments=one(0.0, 9.0)), 422, "after the video ends"),
+    (
+        "end before start",
+        lambda t, o: body_for(t, segments=one(1.5, 0.5)),
+        422,
+        "segments[0].end_s",
+    ),
+    (
+        "beyond the duration",
+        lambda t, o: body_for(t, segments=one(0.0, 9.0)),
+        422,
+        "after the video ends",
+    ),
     ("NaN", lambda t, o: json.dumps(body_for(t, segments=one(float("nan"), 1.0))), 422, "finite"),
-    ("Infinity", lambda t, o: json.dumps(body_for(t, segments=one(0.0, float("inf")))), 422, "finite"),
+    (
+        "Infinity",
+        lambda t, o: json.dumps(body_for(t, segments=one(0.0, float("inf")))),
+        422,
+        "finite",
+    ),
     ("negative", lambda t, o: body_for(t, segments=one(-0.5, 1.0)), 422, "segments[0].start_s"),
     (
         "overlapping",
@@ -98,28 +114,80 @@ BAD_SUBMISSIONS: list[BadCase] = [
         422,
         "overlap",
     ),
-    ("unknown label", lambda t, o: body_for(t, segments=one(label="awful")), 422, "segments[0].label"),
+    (
+        "unknown label",
+        lambda t, o: body_for(t, segments=one(label="awful")),
+        422,
+        "segments[0].label",
+    ),
     ("null label", lambda t, o: body_for(t, segments=one(label=None)), 422, "segments[0].label"),
     ("shorter than a frame", lambda t, o: body_for(t, segments=one(0.50, 0.52)), 422, "one frame"),
-    ("unknown trajectory", lambda t, o: body_for(t, trajectory_id="no-such-room-t00"), 404, "no-such-room-t00"),
-    ("unassigned trajectory", lambda t, o: body_for(t, trajectory_id=o["trajectory_id"]), 409, "is for trajectory"),
+    (
+        "unknown trajectory",
+        lambda t, o: body_for(t, trajectory_id="no-such-room-t00"),
+        404,
+        "no-such-room-t00",
+    ),
+    (
+        "unassigned trajectory",
+        lambda t, o: body_for(t, trajectory_id=o["trajectory_id"]),
+        409,
+        "is for trajectory",
+    ),
     ("another annotator's assignment", lambda t, o: body_for(o), 403, "another annotator"),
-    ("unknown assignment", lambda t, o: body_for(t, assignment_id=987654), 404, "assignment 987654"),
+    (
+        "unknown assignment",
+        lambda t, o: body_for(t, assignment_id=987654),
+        404,
+        "assignment 987654",
+    ),
     ("empty list", lambda t, o: body_for(t, segments=[]), 422, "at least one segment"),
     (
         "10,000 segments",
-        lambda t, o: body_for(t, segments=[{"start_s": 0.0, "end_s": 0.1, "label": "bad"}] * 10_000),
+        lambda t, o: body_for(
+            t, segments=[{"start_s": 0.0, "end_s": 0.1, "label": "bad"}] * 10_000
+        ),
         422,
         "at most 100",
     ),
     ("oversized body", lambda t, o: body_for(t, padding="x" * 2_000_000), 413, "bytes"),
-    ("time as text", lambda t, o: body_for(t, segments=one("abc", 1.0)), 422, "segments[0].start_s"),
-    ("time as a boolean", lambda t, o: body_for(t, segments=one(True, 1.0)), 422, "segments[0].start_s"),
-    ("assignment id as text", lambda t, o: body_for(t, assignment_id=str(t["assignment_id"])), 422, "assignment_id"),
+    (
+        "time as text",
+        lambda t, o: body_for(t, segments=one("abc", 1.0)),
+        422,
+        "segments[0].start_s",
+    ),
+    (
+        "time as a boolean",
+        lambda t, o: body_for(t, segments=one(True, 1.0)),
+        422,
+        "segments[0].start_s",
+    ),
+    (
+        "assignment id as text",
+        lambda t, o: body_for(t, assignment_id=str(t["assignment_id"])),
+        422,
+        "assignment_id",
+    ),
     ("segments not a list", lambda t, o: body_for(t, segments={"start_s": 0}), 422, "segments"),
-    ("a segment missing its end", lambda t, o: body_for(t, segments=[{"start_s": 0.0, "label": "bad"}]), 422, "segments[0].end_s"),
-    ("no submission id", lambda t, o: {k: v for k, v in body_for(t).items() if k != "client_submission_id"}, 422, "client_submission_id"),
-    ("malformed submission id", lambda t, o: body_for(t, client_submission_id="x"), 422, "client_submission_id"),
+    (
+        "a segment missing its end",
+        lambda t, o: body_for(t, segments=[{"start_s": 0.0, "label": "bad"}]),
+        422,
+        "segments[0].end_s",
+    ),
+    (
+        "no submission id",
+        lambda t, o: {k: v for k, v in body_for(t).items() if k != "client_submission_id"},
+        422,
+        "client_submission_id",
+    ),
+    (
+        "malformed submission id",
+        lambda t, o: body_for(t, client_submission_id="x"),
+        422,
+        "client_submission_id",
+    ),
     ("unknown field", lambda t, o: body_for(t, annotator_id=1), 422, "annotator_id"),
     ("not JSON", lambda t, o: b"segments=0-1:bad", 422, "JSON"),
     ("a list instead of an object", lambda t, o: json.dumps([body_for(t)]), 422, "body"),
@@ -178,7 +246,9 @@ def test_refusals_that_need_a_stored_submission(
         (
             client.post(
                 "/api/v1/labels",
-                json=body_for(bobs_task, client_submission_id=body_for(task)["client_submission_id"]),
+                json=body_for(
+                    bobs_task, client_submission_id=body_for(task)["client_submission_id"]
+                ),
                 headers=bob,
             ),
             409,
@@ -215,7 +285,8 @@ def test_a_repeated_submission_is_stored_once(
 def test_the_session_completes_after_its_tasks(
     client: TestClient, session_factory: SessionFactory
 ) -> None:
-    auth, task = start(client, "alice")
+    auth, first = start(client, "alice")
+    task: Body | None = first
     seen = []
     while task is not None:
         seen.append(task["trajectory_id"])
@@ -223,12 +294,15 @@ def test_the_session_completes_after_its_tasks(
         progress = client.get("/api/v1/crowd/progress", headers=auth).json()
         task = progress["task"]
     assert len(seen) == len(set(seen)) == 2
-    assert progress["completed"] and progress["n_done"] == 2
-    assert progress["completion_code"] and len(progress["completion_code"]) == 8
+    assert progress["completed"]
+    assert progress["n_done"] == 2
+    assert progress["completion_code"]
+    assert len(progress["completion_code"]) == 8
     with session_factory() as session:
-        assert session.scalars(select(LabelingSession.status)).all().count(
-            SessionStatus.completed
-        ) == 1
+        assert (
+            session.scalars(select(LabelingSession.status)).all().count(SessionStatus.completed)
+            == 1
+        )
 
 
 def test_gold_answers_set_the_annotators_reliability(
@@ -245,6 +319,9 @@ def test_gold_answers_set_the_annotators_reliability(
         assert client.post("/api/v1/labels", json=half, headers=auth).status_code == 201
     with session_factory() as session:
         carol = session.scalars(select(Annotator).where(Annotator.external_id == "carol")).one()
-        agreements = sorted(session.scalars(select(LabelSubmission.gold_agreement)))
+        agreements = sorted(
+            a or 0.0 for a in session.scalars(select(LabelSubmission.gold_agreement))
+        )
     assert agreements == [0.5, 1.0]
-    assert (carol.n_gold_scored, carol.reliability) == (2, pytest.approx(0.75))
+    assert carol.n_gold_scored == 2
+    assert carol.reliability == pytest.approx(0.75)

@@ -46,7 +46,8 @@ def test_fifty_annotators_at_once(settings: Settings, session_factory: SessionFa
             tasks = list(pool.map(take_task, range(N_ANNOTATORS)))
         loads = Counter(task["trajectory_id"] for _, task in tasks)
         assert sum(loads.values()) == N_ANNOTATORS
-        assert max(loads.values()) - min(loads.values()) <= 1 and len(loads) == N_TRAJECTORIES
+        assert max(loads.values()) - min(loads.values()) <= 1
+        assert len(loads) == N_TRAJECTORIES
 
         # Each annotator sends their labels twice at once, as a client retrying a slow request.
         submit = threading.Barrier(2 * N_ANNOTATORS)

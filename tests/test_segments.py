@@ -28,7 +28,8 @@ def test_snapping_lands_on_frame_boundaries() -> None:
     for t in rng.uniform(-1, 3, 200):
         snapped = snap_to_frame(float(t), FPS, N)
         k = snapped * FPS
-        assert abs(k - round(k)) < 1e-9 and 0 <= round(k) <= N
+        assert abs(k - round(k)) < 1e-9
+        assert 0 <= round(k) <= N
         assert abs(snapped - min(max(t, 0), N / FPS)) <= 0.5 / FPS + 1e-12
 
 
@@ -51,9 +52,7 @@ def test_valid_segments_come_back_snapped_and_ordered() -> None:
         ([Segment(0.0, 1.0, "bad"), Segment(0.8, 1.5, "good")], "segments[1]", "overlap"),
     ],
 )
-def test_invalid_segments_name_the_problem(
-    segments: list[Segment], field: str, words: str
-) -> None:
+def test_invalid_segments_name_the_problem(segments: list[Segment], field: str, words: str) -> None:
     with pytest.raises(SegmentError, match=words) as caught:
         _valid(*segments)
     assert caught.value.field == field
@@ -83,6 +82,7 @@ def test_agreement_matches_a_frame_by_frame_count() -> None:
     rng = np.random.default_rng(3)
     labels = ["bad", "neutral", "good"]
     for _ in range(100):
+
         def random_segments() -> list[Segment]:
             cuts = sorted(set(rng.integers(0, N + 1, 6).tolist()))
             return [

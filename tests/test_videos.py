@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 
 import cv2
 import httpx
@@ -22,7 +21,6 @@ from tests.helpers import CHROMIUM, CHROMIUM_FLAGS, serving
 from tests.world_fixtures import base_spec
 from worker.handlers import HANDLERS
 from worker.runner import Worker
-
 
 
 @pytest.fixture

@@ -68,9 +68,7 @@ def progress(session: Session, labeling: LabelingSession, settings: Settings) ->
     """Where the session stands, reserving its next task if it needs one."""
     task = None
     if labeling.status is not SessionStatus.completed:
-        held = assignment.next_assignment(
-            session, labeling, assignment_policy(settings), utcnow()
-        )
+        held = assignment.next_assignment(session, labeling, assignment_policy(settings), utcnow())
         task = None if held is None else task_out(session, held, labeling.n_tasks)
     completed = labeling.status is SessionStatus.completed
     return ProgressOut(

@@ -18,8 +18,8 @@ from sqlalchemy.orm import Session
 from app.api.crowd import progress, set_session_cookie
 from app.api.deps import (
     ANNOTATOR_COOKIE,
-    SessionTokenDep,
     SessionDep,
+    SessionTokenDep,
     SettingsDep,
 )
 from app.models import SessionStatus, Video, utcnow
@@ -115,16 +115,17 @@ def start(
     try:
         arrival = annotators.arrival_from_params(params, anonymous_id=anonymous_id[:200])
     except Invalid as exc:
-        return _entry(
-            request, session, settings, token, {}, error=str(exc), status_code=422
-        )
-    new, token = annotators.start_session(
+        return _entry(request, session, settings, token, {}, error=str(exc), status_code=422)
+    _, token = annotators.start_session(
         session, arrival, n_tasks=settings.crowd_tasks_per_session, now=utcnow()
     )
     response = _redirect("/crowd/task")
     set_session_cookie(response, token, settings)
     response.set_cookie(
-        ANNOTATOR_COOKIE, anonymous_id, max_age=ANNOTATOR_COOKIE_MAX_AGE_S, httponly=True,
+        ANNOTATOR_COOKIE,
+        anonymous_id,
+        max_age=ANNOTATOR_COOKIE_MAX_AGE_S,
+        httponly=True,
         samesite="lax",
     )
     return response

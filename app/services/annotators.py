@@ -56,7 +56,8 @@ def _param(params: Mapping[str, str], *names: str) -> str | None:
         if value:
             if len(value) > MAX_EXTERNAL_ID:
                 raise Invalid(
-                    f"{name} is {len(value)} characters long; at most {MAX_EXTERNAL_ID} are accepted",
+                    f"{name} is {len(value)} characters long; "
+                    f"at most {MAX_EXTERNAL_ID} are accepted",
                     field=name,
                 )
             return value
@@ -88,7 +89,9 @@ def arrival_from_params(params: Mapping[str, str], anonymous_id: str) -> Arrival
     return Arrival(AnnotatorSource.anonymous, anonymous_id)
 
 
-def get_or_create_annotator(session: Session, source: AnnotatorSource, external_id: str) -> Annotator:
+def get_or_create_annotator(
+    session: Session, source: AnnotatorSource, external_id: str
+) -> Annotator:
     """The annotator with this (source, external id), created if new; safe under concurrency."""
     values = {"source": source, "external_id": external_id, "n_gold_scored": 0}
     insert = postgresql_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
@@ -153,14 +156,17 @@ def optional_session(session: Session, token: str | None) -> LabelingSession | N
 
 def tasks_done(session: Session, labeling: LabelingSession) -> int:
     """How many of the session's tasks have been submitted."""
-    return session.scalar(
-        select(func.count())
-        .select_from(Assignment)
-        .where(
-            Assignment.session_id == labeling.id,
-            Assignment.status == AssignmentStatus.submitted,
+    return (
+        session.scalar(
+            select(func.count())
+            .select_from(Assignment)
+            .where(
+                Assignment.session_id == labeling.id,
+                Assignment.status == AssignmentStatus.submitted,
+            )
         )
-    ) or 0
+        or 0
+    )
 
 
 def complete_session(session: Session, labeling: LabelingSession, now: dt.datetime) -> None:

@@ -107,7 +107,7 @@ def expire_reservations(session: Session, now: dt.datetime) -> int:
         .values(status=AssignmentStatus.expired)
         .execution_options(synchronize_session=False)
     )
-    return result.rowcount or 0
+    return result.rowcount or 0  # type: ignore[attr-defined]
 
 
 def current_assignment(session: Session, labeling: LabelingSession) -> Assignment | None:

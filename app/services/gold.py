@@ -50,7 +50,7 @@ def set_gold(
 def remove_gold(session: Session, trajectory_id: str) -> int:
     """Make a trajectory regular again; returns how many gold segments were removed."""
     result = session.execute(delete(GoldSegment).where(GoldSegment.trajectory_id == trajectory_id))
-    return result.rowcount or 0
+    return result.rowcount or 0  # type: ignore[attr-defined]
 
 
 def gold_summary(session: Session) -> list[tuple[str, int]]:

@@ -19,9 +19,7 @@ depends_on: str | Sequence[str] | None = None
 def upgrade() -> None:
     with op.batch_alter_table("assignments", schema=None) as batch_op:
         # Assignments made before this revision become their session's first task.
-        batch_op.add_column(
-            sa.Column("position", sa.Integer(), nullable=False, server_default="0")
-        )
+        batch_op.add_column(sa.Column("position", sa.Integer(), nullable=False, server_default="0"))
     with op.batch_alter_table("assignments", schema=None) as batch_op:
         batch_op.alter_column("position", server_default=None)
 
