@@ -10,7 +10,15 @@ import pytest
 from sqlalchemy import func, select
 
 from app.db import SessionFactory, transaction
-from app.models import Assignment, AssignmentStatus, LabelSubmission
+from app.models import (
+    Annotator,
+    AnnotatorSource,
+    Assignment,
+    AssignmentStatus,
+    LabelingSession,
+    LabelSource,
+    LabelSubmission,
+)
 from app.services import assignment, labels
 from app.services.assignment import AssignmentPolicy, is_gold_slot
 from planit.segments import Segment
@@ -117,10 +125,7 @@ def test_an_annotator_never_gets_a_trajectory_twice(session_factory: SessionFact
         _submit(session_factory, sid, task)
     assert sorted(given) == ids
     # The same annotator again, in a new session: nothing left for them.
-    with transaction(session_factory) as session:
-        annotator_id = load_session(session_factory, sid).annotator_id
-    from app.models import LabelingSession
-
+    annotator_id = load_session(session_factory, sid).annotator_id
     with transaction(session_factory) as session:
         second = LabelingSession(annotator_id=annotator_id, n_tasks=3, consented_at=T0)
         session.add(second)
@@ -192,3 +197,39 @@ def test_trajectories_without_a_video_wait(session_factory: SessionFactory) -> N
     seed_trajectories(session_factory, 2, with_video=False)
     sid, _ = open_session(session_factory, "w", n_tasks=1)
     assert _next(session_factory, sid, POLICY) is None
+
+
+def test_an_annotator_who_saw_the_least_loaded_gets_the_next_least(
+    session_factory: SessionFactory,
+) -> None:
+    t0, t1, t2 = seed_trajectories(session_factory, 3)
+    policy = AssignmentPolicy(target=10, gold_rate=0.0, reservation_s=600.0)
+    alice, _ = open_session(session_factory, "alice", n_tasks=2)
+    first = _next(session_factory, alice, policy)
+    assert first is not None
+    _submit(session_factory, alice, first)
+    # Make the trajectory Alice labelled the least loaded: imported labels on the others.
+    labelled = first.trajectory_id
+    rest = [t for t in (t0, t1, t2) if t != labelled]
+    with transaction(session_factory) as session:
+        importer = Annotator(source=AnnotatorSource.expert, external_id="import", n_gold_scored=0)
+        session.add(importer)
+        session.flush()
+        for n, tid in zip((2, 3), rest, strict=True):
+            session.add_all(
+                LabelSubmission(
+                    client_submission_id=f"import-{tid}-{i}",
+                    annotator_id=importer.id,
+                    trajectory_id=tid,
+                    source=LabelSource.imported,
+                )
+                for i in range(n)
+            )
+    assert _loads(session_factory, [labelled, *rest], T0) == {labelled: 1, rest[0]: 2, rest[1]: 3}
+    again = _next(session_factory, alice, policy)
+    assert again is not None
+    assert again.trajectory_id == rest[0]  # the least loaded she has not seen
+    bob, _ = open_session(session_factory, "bob", n_tasks=1)
+    fresh = _next(session_factory, bob, policy)
+    assert fresh is not None
+    assert fresh.trajectory_id == labelled  # the least loaded of all

@@ -181,6 +181,16 @@ def test_an_annotator_labels_two_videos_and_gets_a_code(
     assert resized[0] == before[0]
     assert resized[1] > before[1] + 5 / fps
 
+    # Move the good one right by dragging its middle.
+    good_before = _segments(page)[1]
+    middle = page.locator(".segment.good").bounding_box()
+    assert middle is not None
+    x_mid = middle["x"] + middle["width"] / 2
+    timeline.drag(x_mid, x_mid + timeline.box["width"] * 0.05)
+    good_after = _segments(page)[1]
+    assert good_after[0] > good_before[0]
+    assert good_after[1] - good_after[0] == pytest.approx(good_before[1] - good_before[0])
+
     # Delete the good one, then undo the deletion.
     page.locator(".segment.good").click()
     page.keyboard.press("Delete")

@@ -74,8 +74,6 @@ def _check_assignment(
             f"assignment {assignment_id} is for trajectory {assignment.trajectory_id!r}, "
             f"not {trajectory_id!r}"
         )
-    if assignment.status is AssignmentStatus.submitted:
-        raise Conflict(f"assignment {assignment_id} was already submitted")
     return assignment
 
 
@@ -145,6 +143,12 @@ def submit_labels(
     if stored is not None:
         return _replay(stored, annotator_id, assignment_id)
     assignment = _check_assignment(session, annotator_id, assignment_id, trajectory_id)
+    if assignment.status is AssignmentStatus.submitted:
+        # Perhaps by a copy of this very request, committed since we looked above.
+        stored = _stored(session, client_submission_id)
+        if stored is not None:
+            return _replay(stored, annotator_id, assignment_id)
+        raise Conflict(f"assignment {assignment_id} was already submitted")
     video = video_of(session, trajectory_id)
     snapped = checked_segments(segments, video.fps, video.n_frames, max_segments)
 
