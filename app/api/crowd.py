@@ -10,8 +10,14 @@ from fastapi import APIRouter, HTTPException, Response, status
 from sqlalchemy.orm import Session
 
 from app.api.deps import SESSION_COOKIE, SessionDep, SessionTokenDep, SettingsDep
-from app.models import Assignment, Environment, SessionStatus, Trajectory, utcnow
-from app.models.crowd import LabelingSession
+from app.models import (
+    Assignment,
+    Environment,
+    LabelingSession,
+    SessionStatus,
+    Trajectory,
+    utcnow,
+)
 from app.schemas.crowd import (
     EnvironmentOut,
     ProgressOut,
@@ -50,7 +56,7 @@ def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
         n_tasks=n_tasks,
         expires_at=task.expires_at,
         video=VideoOut(
-            url=f"/media/{video.path}",
+            url=f"/media/{video.path}",  # served with Range support (app.main)
             poster_url=media_url(video.poster_path),
             fps=video.fps,
             n_frames=video.n_frames,
