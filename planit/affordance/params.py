@@ -1,0 +1,158 @@
+"""The model's parameters: per activity type 4 or 6 numbers, plus the global priors η.
+
+Held as arrays indexed by :data:`TYPES` so the E- and M-steps stay vectorised;
+stored as JSON keyed by activity name, with μ as a unit vector like the paper's
+parameter files, under a ``schema_version`` so a model stored today can be read
+later (:func:`params_from_json` refuses versions it does not know).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from planit.affordance.densities import FloatArray
+from planit.world.vocabulary import ActivityType
+
+#: The order of the parameter arrays.
+TYPES: tuple[ActivityType, ...] = tuple(ActivityType)
+N_TYPES = len(TYPES)
+TYPE_INDEX = {t: i for i, t in enumerate(TYPES)}
+#: At-a-distance types have a target-side von Mises and an edge Beta; the others a Gaussian.
+AT_A_DISTANCE = np.array([t.at_a_distance for t in TYPES])
+
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class AffordanceParams:
+    """Parameters of every activity type, arrays of shape (6,) in :data:`TYPES` order.
+
+    Angles ``mu_h``, ``mu_o`` in radians in each activity's local frame. Entries
+    that do not apply to a type (``mu_o``, ``kappa_o``, ``alpha``, ``beta`` of a
+    close-proximity type; ``g``, ``s2`` of an at-a-distance type) are NaN.
+    ``eta`` is positive and sums to 1.
+    """
+
+    mu_h: FloatArray
+    kappa_h: FloatArray
+    mu_o: FloatArray
+    kappa_o: FloatArray
+    alpha: FloatArray
+    beta: FloatArray
+    g: FloatArray
+    s2: FloatArray
+    eta: FloatArray
+
+    def replace(self, **arrays: FloatArray) -> AffordanceParams:
+        return replace(self, **arrays)
+
+    def copy(self) -> AffordanceParams:
+        return AffordanceParams(**{k: np.array(v, dtype=float) for k, v in self.__dict__.items()})
+
+
+def _unit(angle: float) -> list[float]:
+    return [float(np.cos(angle)), float(np.sin(angle))]
+
+
+def _angle(vector: Any, where: str) -> float:
+    try:
+        x, y = (float(v) for v in vector)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: expected a unit vector [x, y], got {vector!r}") from None
+    if not np.isfinite([x, y]).all() or np.hypot(x, y) < 1e-9:
+        raise ValueError(f"{where}: {vector!r} is not a direction")
+    return float(np.arctan2(y, x))
+
+
+def params_to_json(p: AffordanceParams) -> dict[str, Any]:
+    """A JSON document of ``p`` (schema version :data:`SCHEMA_VERSION`)."""
+    activities: dict[str, Any] = {}
+    for i, t in enumerate(TYPES):
+        entry: dict[str, Any] = {
+            "human": {"mu": _unit(p.mu_h[i]), "kappa": float(p.kappa_h[i])},
+        }
+        if AT_A_DISTANCE[i]:
+            entry["target"] = {"mu": _unit(p.mu_o[i]), "kappa": float(p.kappa_o[i])}
+            entry["edge"] = {"alpha": float(p.alpha[i]), "beta": float(p.beta[i])}
+        else:
+            entry["distance"] = {"mean_m": float(p.g[i]), "variance_m2": float(p.s2[i])}
+        activities[t.value] = entry
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "activities": activities,
+        "eta": {t.value: float(p.eta[i]) for i, t in enumerate(TYPES)},
+    }
+
+
+def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
+    """Parameters from :func:`params_to_json`'s document; ValueError naming what is wrong."""
+    version = doc.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise ValueError(
+            f"schema_version {version!r} is not readable by this code (it reads {SCHEMA_VERSION})"
+        )
+    arrays = {k: np.full(N_TYPES, np.nan) for k in AffordanceParams.__dataclass_fields__}
+    try:
+        for i, t in enumerate(TYPES):
+            entry = doc["activities"][t.value]
+            arrays["mu_h"][i] = _angle(entry["human"]["mu"], f"activities.{t.value}.human.mu")
+            arrays["kappa_h"][i] = float(entry["human"]["kappa"])
+            if AT_A_DISTANCE[i]:
+                where = f"activities.{t.value}.target.mu"
+                arrays["mu_o"][i] = _angle(entry["target"]["mu"], where)
+                arrays["kappa_o"][i] = float(entry["target"]["kappa"])
+                arrays["alpha"][i] = float(entry["edge"]["alpha"])
+                arrays["beta"][i] = float(entry["edge"]["beta"])
+            else:
+                arrays["g"][i] = float(entry["distance"]["mean_m"])
+                arrays["s2"][i] = float(entry["distance"]["variance_m2"])
+            arrays["eta"][i] = float(doc["eta"][t.value])
+    except KeyError as exc:
+        raise ValueError(f"parameters lack {exc.args[0]!r}") from None
+    eta = arrays["eta"]
+    if not (eta > 0).all():
+        raise ValueError("eta: every prior must be positive")
+    arrays["eta"] = eta / eta.sum()
+    return AffordanceParams(**arrays)
+
+
+def _reference() -> AffordanceParams:
+    """The "true" preferences of the crowd simulator (PLANIT_MODEL.md, reference values).
+
+    The note's table comes from a bedroom parameter file. What it leaves out is
+    our choice (docs/learning.md): interacting's target side equals its human
+    side (the partner is a talker too, and the target frame is the partner's own
+    frame) with a symmetric edge Beta(1.5, 1.5); the close-proximity Gaussians
+    put the cost just outside a person's reach.
+    """
+    nan = np.nan
+    deg = np.arctan2
+    # walking, watching, interacting, sitting, working, reaching
+    mu_h = np.array(
+        [
+            deg(-0.368, 0.930),
+            deg(0.308, 0.951),
+            deg(0.074, 0.997),
+            deg(0.195, 0.981),
+            deg(-0.095, -0.996),
+            deg(-0.738, -0.675),
+        ]
+    )
+    eta = np.array([1.17, 0.30, 0.17, 0.10, 0.23, 0.21])
+    return AffordanceParams(
+        mu_h=mu_h,
+        kappa_h=np.array([2.47, 0.89, 8.20, 4.11, 2.35, 2.40]),
+        mu_o=np.array([deg(0.345, 0.938), deg(-0.139, 0.990), deg(0.074, 0.997), nan, nan, nan]),
+        kappa_o=np.array([3.31, 3.95, 8.20, nan, nan, nan]),
+        alpha=np.array([1.11, 1.98, 1.5, nan, nan, nan]),
+        beta=np.array([0.85, 1.04, 1.5, nan, nan, nan]),
+        g=np.array([nan, nan, nan, 0.55, 0.6, 0.5]),
+        s2=np.array([nan, nan, nan, 0.3**2, 0.3**2, 0.35**2]),
+        eta=eta / eta.sum(),
+    )
+
+
+REFERENCE_PARAMS = _reference()
