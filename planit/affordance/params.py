@@ -147,8 +147,10 @@ def _reference() -> AffordanceParams:
         kappa_h=np.array([2.47, 0.89, 8.20, 4.11, 2.35, 2.40]),
         mu_o=np.array([deg(0.345, 0.938), deg(-0.139, 0.990), deg(0.074, 0.997), nan, nan, nan]),
         kappa_o=np.array([3.31, 3.95, 8.20, nan, nan, nan]),
-        alpha=np.array([1.11, 1.98, 1.5, nan, nan, nan]),
-        beta=np.array([0.85, 1.04, 1.5, nan, nan, nan]),
+        # The file's edge coordinate runs from the target (0) to the human (1), its
+        # "(target side)"; ours runs from the human, so its alpha and beta swap here.
+        alpha=np.array([0.85, 1.04, 1.5, nan, nan, nan]),
+        beta=np.array([1.11, 1.98, 1.5, nan, nan, nan]),
         g=np.array([nan, nan, nan, 0.55, 0.6, 0.5]),
         s2=np.array([nan, nan, nan, 0.3**2, 0.3**2, 0.35**2]),
         eta=eta / eta.sum(),

@@ -12,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from planit.world import geometry
 from planit.world.spec import EnvironmentSpec, SceneObject
 from planit.world.vocabulary import ActivityType, ObjectType, Posture
 
@@ -58,6 +59,11 @@ TRAJECTORY_COLOURS: list[BGR] = [
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
 
+#: Blank border around the room and the title band above it, pixels.
+MARGIN_PX = 50
+HEADER_PX = 40
+
+
 class _Canvas:
     def __init__(self, spec: EnvironmentSpec, px_per_m: float, margin_px: int) -> None:
         x0, y0, x1, y1 = spec.room.bounds
@@ -65,15 +71,29 @@ class _Canvas:
         self.scale = px_per_m
         self.margin = margin_px
         width = math.ceil((x1 - x0) * px_per_m) + 2 * margin_px
-        height = math.ceil((y1 - y0) * px_per_m) + 2 * margin_px + 40
+        height = math.ceil((y1 - y0) * px_per_m) + 2 * margin_px + HEADER_PX
         self.image = np.full((height, width, 3), 255, dtype=np.uint8)
 
     def px(self, xy: np.ndarray) -> np.ndarray:
         """Metres (..., 2) to integer pixels, y up."""
         xy = np.asarray(xy, dtype=float)
         u = (xy[..., 0] - self.x0) * self.scale + self.margin
-        v = (self.y1 - xy[..., 1]) * self.scale + self.margin + 40
+        v = (self.y1 - xy[..., 1]) * self.scale + self.margin + HEADER_PX
         return np.stack([u, v], axis=-1).round().astype(np.int32)
+
+
+def metres_of_pixels(
+    spec: EnvironmentSpec, shape: tuple[int, int], px_per_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """For a drawing of ``spec`` (:func:`draw_environment` at ``px_per_m``) of ``shape`` (H, W):
+    the floor position of every pixel centre (H, W, 2), and which pixels lie inside the room."""
+    x0, _, _, y1 = spec.room.bounds
+    rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
+    x = x0 + (cols - MARGIN_PX) / px_per_m
+    y = y1 - (rows - MARGIN_PX - HEADER_PX) / px_per_m
+    coords = np.stack([x, y], axis=-1)
+    inside = geometry.points_in_polygon(coords.reshape(-1, 2), spec.room.polygon).reshape(shape)
+    return coords, inside
 
 
 def draw_environment(
@@ -87,7 +107,7 @@ def draw_environment(
 
     ``trajectories`` are (T, >=2) arrays of waypoints (x, y, …), drawn on top.
     """
-    canvas = _Canvas(spec, px_per_m, margin_px=50)
+    canvas = _Canvas(spec, px_per_m, margin_px=MARGIN_PX)
     img = canvas.image
     cv2.fillPoly(img, [canvas.px(spec.room.polygon)], (245, 245, 240))
     cv2.polylines(img, [canvas.px(spec.room.polygon)], True, (60, 60, 60), 4, cv2.LINE_AA)
