@@ -51,7 +51,8 @@ def waypoint_costs(
 def thresholds(
     costs: Sequence[FloatArray], *, bad_share: float = 0.2, good_share: float = 0.4
 ) -> tuple[float, float]:
-    """(bad_above, good_below): the costs above which the top ``bad_share`` of waypoints lie, etc."""
+    """(bad_above, good_below): the top ``bad_share`` of the costs are bad, the lowest
+    ``good_share`` good."""
     every = np.concatenate([np.asarray(c, dtype=float) for c in costs])
     return float(np.quantile(every, 1.0 - bad_share)), float(np.quantile(every, good_share))
 
