@@ -19,7 +19,7 @@ import click
 from sqlalchemy import select
 
 from app import migrate
-from app.cli_crowd import gold_group
+from app.cli_crowd import crowd_group, gold_group, learn_command
 from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
 from app.db import build_engine, build_session_factory, transaction
 from app.logs import configure_logging
@@ -168,6 +168,8 @@ cli.add_command(render)
 cli.add_command(trajectories_group)
 cli.add_command(data)
 cli.add_command(gold_group)
+cli.add_command(crowd_group)
+cli.add_command(learn_command)
 
 
 @cli.group("jobs")

@@ -1,4 +1,4 @@
-"""``planit gold``: the expert's reference segments that annotators are scored against."""
+"""``planit gold``, ``planit crowd simulate`` and ``planit learn``: the crowd and the model."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pydantic import TypeAdapter, ValidationError
 from app.api.errors import field_path
 from app.cli_support import one_transaction
 from app.schemas.crowd import SegmentIn
-from app.services import gold
+from app.services import gold, learning, simulation
 from app.services.errors import ServiceError
 from app.settings import get_settings
 from planit.segments import Segment
@@ -84,3 +84,70 @@ def gold_list() -> None:
         )
     for trajectory_id, n in rows:
         click.echo(f"{trajectory_id}\t{n} segment(s)")
+
+
+@click.group("crowd")
+def crowd_group() -> None:
+    """The simulated crowd."""
+
+
+@crowd_group.command("simulate")
+@click.option("--annotators", default=20, show_default=True, type=click.IntRange(min=1))
+@click.option("--labels-per-trajectory", default=3, show_default=True, type=click.IntRange(min=1))
+@click.option(
+    "--noise",
+    default=0.1,
+    show_default=True,
+    type=click.FloatRange(0, 1),
+    help="Chance that a segment's label is replaced by another.",
+)
+@click.option(
+    "--spammers",
+    default=0.0,
+    show_default=True,
+    type=click.FloatRange(0, 1),
+    help="Share of annotators who answer at random.",
+)
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+def crowd_simulate(
+    annotators: int, labels_per_trajectory: int, noise: float, spammers: float, seed: int
+) -> None:
+    """Label every trajectory with simulated annotators whose true preferences are the
+    reference parameters (stored as simulated labels, through the labels service)."""
+    from app.cli_support import session_factory
+
+    spec = simulation.CrowdSpec(annotators, labels_per_trajectory, noise, spammers, seed)
+    with session_factory() as factory:
+        try:
+            outcome = simulation.simulate_crowd(
+                factory,
+                get_settings(),
+                spec,
+                progress=lambda done, total: click.echo(f"  {done}/{total} trajectories"),
+            )
+        except ValueError as exc:
+            raise click.ClickException(str(exc)) from None
+    shares = ", ".join(f"{k} {v}" for k, v in sorted(outcome.labels.items()))
+    click.echo(
+        f"stored {outcome.stored} simulated labels on {outcome.trajectories} trajectories "
+        f"({outcome.replayed} already there); segments: {shares}"
+    )
+
+
+@click.command("learn")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+def learn_command(seed: int) -> None:
+    """Fit the model from every label now, publish its heatmaps and make it current."""
+    from app.cli_support import session_factory
+
+    with session_factory() as factory:
+        try:
+            summary = learning.learn(factory, get_settings(), seed=seed)
+        except learning.NothingToLearn as exc:
+            raise click.ClickException(str(exc)) from None
+    click.echo(
+        f"model version {summary['model_version']} is current: {summary['n_waypoints']} "
+        f"waypoints from {summary['n_labels']} labels, {summary['n_iter']} iterations "
+        f"({'converged' if summary['converged'] else 'not converged'}), "
+        f"{summary['heatmaps']} heatmaps"
+    )

@@ -10,7 +10,7 @@ import anyio
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.api import crowd, health, labels
+from app.api import crowd, health, labels, models
 from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
@@ -89,6 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router)
     app.include_router(crowd.router)
     app.include_router(labels.router)
+    app.include_router(models.router)
     app.include_router(crowd_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.
     app.mount("/static", StaticFiles(directory=asset_dir("static")), name="static")

@@ -91,6 +91,18 @@ class Settings(BaseSettings):
         1_048_576, ge=1024, description="Largest request body accepted, bytes (413 above)."
     )
 
+    learn_waypoints_per_segment: int = Field(
+        10, ge=1, le=1000, description="k: waypoints taken from each bad segment."
+    )
+    learn_min_new_labels: int = Field(
+        1, ge=1, description="New label submissions that make the current model stale."
+    )
+    learn_delay_s: float = Field(
+        5.0, ge=0, description="A learn waits this long after the label that asked for it."
+    )
+    learn_restarts: int = Field(3, ge=1, le=50, description="EM starts (the first warm).")
+    learn_max_iter: int = Field(200, ge=1, description="Most EM iterations per start.")
+
     job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")
     job_poll_s: float = Field(1.0, gt=0, description="Worker sleep when no job is ready.")
     job_max_attempts: int = Field(5, ge=1, description="Attempts before a job is failed.")

@@ -76,34 +76,43 @@ def judge(
     bad_above: float,
     good_below: float,
     duration_s: float,
+    fps: float,
     rng: np.random.Generator,
 ) -> list[Segment]:
     """The segments ``annotator`` marks on a trajectory with ``costs`` at its waypoints.
 
-    Segment edges fall midway between waypoints (clipped to [0, duration_s]);
-    segments come back in time order, non-overlapping, at least 0.05 s long.
+    Segment edges fall midway between waypoints, moved by the annotator's
+    sloppiness, and land on frame boundaries ``k / fps`` in [0, duration_s], as
+    the labeling page would send them; segments come back in time order,
+    non-overlapping, each at least one frame long.
     """
+
+    def frame(t: float) -> int:
+        return int(np.clip(round(t * fps), 0, int(duration_s * fps)))
+
     times = np.asarray(waypoints, dtype=float)[:, 3]
+    last = frame(duration_s)
     if annotator.spammer:
-        cuts = np.sort(rng.uniform(0.0, duration_s, size=int(rng.integers(1, 4)) * 2))
+        cuts = np.unique(
+            [frame(t) for t in rng.uniform(0.0, duration_s, int(rng.integers(1, 4)) * 2)]
+        )
         return [
-            Segment(float(a), float(b), str(rng.choice(LABELS)))
-            for a, b in zip(cuts[::2], cuts[1::2], strict=True)
-            if b - a >= 0.05
-        ] or [Segment(0.0, duration_s, str(rng.choice(LABELS)))]
+            Segment(a / fps, b / fps, str(rng.choice(LABELS)))
+            for a, b in zip(cuts[::2], cuts[1::2], strict=False)
+            if b > a
+        ] or [Segment(0.0, last / fps, str(rng.choice(LABELS)))]
     levels = ["bad" if c >= bad_above else "good" if c <= good_below else "neutral" for c in costs]
     mids = np.concatenate([[0.0], (times[1:] + times[:-1]) / 2.0, [duration_s]])
     segments: list[Segment] = []
-    previous_end = 0.0
-    for first, last, level in _runs(levels):
-        start = mids[first] + rng.normal(0.0, annotator.boundary_sd_s) if first else 0.0
-        end = mids[last] + rng.normal(0.0, annotator.boundary_sd_s)
-        start = float(np.clip(start, previous_end, duration_s))
-        end = float(np.clip(end, start, duration_s))
+    previous_end = 0
+    for begin, stop, level in _runs(levels):
+        start = frame(mids[begin] + rng.normal(0.0, annotator.boundary_sd_s)) if begin else 0
+        end = frame(mids[stop] + rng.normal(0.0, annotator.boundary_sd_s))
+        start, end = max(start, previous_end), min(end, last)
         label = level
         if rng.uniform() < annotator.noise:
             label = str(rng.choice([x for x in LABELS if x != level]))
-        if end - start >= 0.05:
-            segments.append(Segment(start, end, label))
+        if end > start:
+            segments.append(Segment(start / fps, end / fps, label))
             previous_end = end
-    return segments or [Segment(0.0, duration_s, levels[0])]
+    return segments or [Segment(0.0, last / fps, levels[0])]

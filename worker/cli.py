@@ -8,7 +8,7 @@ from app.cli import cli
 from app.db import build_engine, build_session_factory
 from app.main import DatabaseNotReady, check_database
 from app.settings import get_settings
-from worker.handlers import HANDLERS
+from worker.handlers import FOLLOW_UPS, HANDLERS
 from worker.runner import Worker
 
 
@@ -34,6 +34,7 @@ def worker_command(
             settings=settings,
             session_factory=build_session_factory(engine),
             handlers=HANDLERS,
+            follow_ups=FOLLOW_UPS,
             worker_id=worker_id,
             kinds=kinds.split(",") if kinds else None,
         )

@@ -12,8 +12,8 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-from app.services import videos
-from worker.runner import Handler, JobContext
+from app.services import learning, videos
+from worker.runner import FollowUp, Handler, JobContext
 
 
 class PingFailure(RuntimeError):
@@ -54,7 +54,19 @@ def render_video(ctx: JobContext) -> Mapping[str, Any]:
     return outcome.as_result()
 
 
+def learn(ctx: JobContext) -> Mapping[str, Any]:
+    """Refit the model from every label, publish its heatmaps, make it current."""
+    try:
+        return learning.learn(ctx.session_factory, ctx.settings, job_id=ctx.job.id)
+    except learning.NothingToLearn as exc:
+        return {"skipped": str(exc)}
+
+
 HANDLERS: dict[str, Handler] = {
     "ping": ping,
     "render_video": render_video,
+    "learn": learn,
 }
+
+#: After a learn, labels that arrived while it ran ask for the next one.
+FOLLOW_UPS: dict[str, FollowUp] = {"learn": learning.request_relearn}

@@ -21,6 +21,7 @@ from types import FrameType
 from typing import Any
 
 from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
 from app.models import JobStatus
@@ -50,6 +51,8 @@ class JobContext:
 
 
 Handler = Callable[[JobContext], Mapping[str, Any] | None]
+#: Run in the transaction that marks a job of its kind done.
+FollowUp = Callable[[Session, Settings], object]
 
 
 class ShutdownNow(BaseException):
@@ -71,6 +74,7 @@ class Worker:
         handlers: Mapping[str, Handler],
         worker_id: str | None = None,
         kinds: list[str] | None = None,
+        follow_ups: Mapping[str, FollowUp] | None = None,
     ) -> None:
         unknown = set(kinds or ()) - set(handlers)
         if unknown:
@@ -78,6 +82,7 @@ class Worker:
         self.settings = settings
         self.session_factory = session_factory
         self.handlers = dict(handlers)
+        self.follow_ups = dict(follow_ups or {})
         self.worker_id = worker_id or default_worker_id()
         self.kinds = list(kinds) if kinds else sorted(handlers)
         self._stop = threading.Event()
@@ -154,6 +159,11 @@ class Worker:
         heartbeat.stop()
         with transaction(self.session_factory) as session:
             ours = jobs.complete(session, job, result)
+            follow_up = self.follow_ups.get(job.kind)
+            if ours and follow_up is not None:
+                # Same transaction: the job is no longer active, so a singleton
+                # kind may queue its successor (a learn for labels that came meanwhile).
+                follow_up(session, self.settings)
         elapsed = time.monotonic() - started
         if ours:
             log.info("job %d (%s) done in %.2fs", job.id, job.kind, elapsed)

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Response, status
 from app.api.deps import SessionDep, SessionTokenDep, SettingsDep
 from app.models import utcnow
 from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
-from app.services import annotators, labels
+from app.services import annotators, labels, learning
 from planit.segments import Segment
 
 router = APIRouter(prefix="/api/v1", tags=["labels"])
@@ -41,6 +41,8 @@ def submit_labels(
         now=utcnow(),
     )
     response.headers[REPLAYED_HEADER] = "true" if outcome.replayed else "false"
+    if not outcome.replayed:
+        learning.request_relearn(session, settings)  # same transaction as the label
     stored = outcome.submission
     return LabelSubmissionOut(
         id=stored.id,

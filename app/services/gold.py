@@ -7,9 +7,9 @@ from collections.abc import Sequence
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
-from app.models import GoldSegment, SegmentLabel, Trajectory, Video
+from app.models import GoldSegment, SegmentLabel, Trajectory
 from app.services.errors import NotFound
-from app.services.labels import checked_segments
+from app.services.labels import checked_segments, frame_grid
 from app.settings import Settings
 from planit.segments import Segment
 
@@ -22,16 +22,9 @@ def set_gold(
     They are checked like an annotator's labels, against the trajectory's video,
     or against the video it will get at the configured fps if it has none yet.
     """
-    trajectory = session.get(Trajectory, trajectory_id)
-    if trajectory is None:
+    if session.get(Trajectory, trajectory_id) is None:
         raise NotFound(f"trajectory {trajectory_id!r} does not exist")
-    video = session.scalars(select(Video).where(Video.trajectory_id == trajectory_id)).one_or_none()
-    if video is None:
-        from planit.render.video import frame_count  # opencv; only needed here
-
-        fps, n_frames = settings.video_fps, frame_count(trajectory.duration_s, settings.video_fps)
-    else:
-        fps, n_frames = video.fps, video.n_frames
+    fps, n_frames = frame_grid(session, trajectory_id, settings.video_fps)
     snapped = checked_segments(segments, fps, n_frames, settings.crowd_max_segments)
     session.execute(delete(GoldSegment).where(GoldSegment.trajectory_id == trajectory_id))
     session.add_all(

@@ -42,7 +42,7 @@ class SubmitOutcome:
     replayed: bool
 
 
-def _stored(session: Session, client_submission_id: str) -> LabelSubmission | None:
+def stored_submission(session: Session, client_submission_id: str) -> LabelSubmission | None:
     return session.scalars(
         select(LabelSubmission)
         .where(LabelSubmission.client_submission_id == client_submission_id)
@@ -82,6 +82,21 @@ def video_of(session: Session, trajectory_id: str) -> Video:
     if video is None:
         raise Conflict(f"trajectory {trajectory_id!r} has no video yet, so it cannot be labelled")
     return video
+
+
+def frame_grid(
+    session: Session, trajectory_id: str, fallback_fps: float | None = None
+) -> tuple[float, int]:
+    """(fps, n_frames) of its video, or of the video it would get at ``fallback_fps``."""
+    video = session.scalars(select(Video).where(Video.trajectory_id == trajectory_id)).one_or_none()
+    if video is not None:
+        return video.fps, video.n_frames
+    if fallback_fps is None:
+        raise Conflict(f"trajectory {trajectory_id!r} has no video yet, so it cannot be labelled")
+    from planit.render.video import frame_count  # opencv; only needed here
+
+    trajectory = session.get_one(Trajectory, trajectory_id)
+    return fallback_fps, frame_count(trajectory.duration_s, fallback_fps)
 
 
 def checked_segments(
@@ -132,32 +147,36 @@ def submit_labels(
     segments: Sequence[Segment],
     max_segments: int,
     now: dt.datetime,
+    source: LabelSource = LabelSource.crowd,
+    fallback_fps: float | None = None,
 ) -> SubmitOutcome:
     """Store the segments of one task, or return the submission already stored under this id.
 
     Raises NotFound, Forbidden, Conflict or Invalid (with the offending field)
-    before anything is written.
+    before anything is written. Times are checked against the trajectory's
+    video; a simulated annotator, who watches no video, may instead give
+    ``fallback_fps`` for the frames a video would have.
     """
     annotator_id = labeling.annotator_id
-    stored = _stored(session, client_submission_id)
+    stored = stored_submission(session, client_submission_id)
     if stored is not None:
         return _replay(stored, annotator_id, assignment_id)
     assignment = _check_assignment(session, annotator_id, assignment_id, trajectory_id)
     if assignment.status is AssignmentStatus.submitted:
         # Perhaps by a copy of this very request, committed since we looked above.
-        stored = _stored(session, client_submission_id)
+        stored = stored_submission(session, client_submission_id)
         if stored is not None:
             return _replay(stored, annotator_id, assignment_id)
         raise Conflict(f"assignment {assignment_id} was already submitted")
-    video = video_of(session, trajectory_id)
-    snapped = checked_segments(segments, video.fps, video.n_frames, max_segments)
+    fps, n_frames = frame_grid(session, trajectory_id, fallback_fps)
+    snapped = checked_segments(segments, fps, n_frames, max_segments)
 
     submission = LabelSubmission(
         client_submission_id=client_submission_id,
         assignment_id=assignment.id,
         annotator_id=annotator_id,
         trajectory_id=trajectory_id,
-        source=LabelSource.crowd,
+        source=source,
         created_at=now,
         segments=[
             LabelSegment(start_s=s.start_s, end_s=s.end_s, label=SegmentLabel(s.label))
@@ -171,7 +190,7 @@ def submit_labels(
     except IntegrityError:
         # A concurrent copy of this request (or another submission of this
         # assignment) committed first; what it stored decides the answer.
-        stored = _stored(session, client_submission_id)
+        stored = stored_submission(session, client_submission_id)
         if stored is not None:
             return _replay(stored, annotator_id, assignment_id)
         raise Conflict(f"assignment {assignment_id} was already submitted") from None
@@ -179,7 +198,7 @@ def submit_labels(
     assignment.status = AssignmentStatus.submitted
     assignment.submitted_at = now
     if assignment.is_gold:
-        _score_gold(session, submission, snapped, video.fps)
+        _score_gold(session, submission, snapped, fps)
     task_session = session.get(LabelingSession, assignment.session_id)
     if task_session is not None and tasks_done(session, task_session) >= task_session.n_tasks:
         complete_session(session, task_session, now)

@@ -1,0 +1,73 @@
+"""The learned models: the current one, any version by id, and the list."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.api.deps import SessionDep
+from app.models import Artefact, ModelVersion
+from app.schemas.models import HeatmapOut, ModelSummaryOut, ModelVersionOut
+from app.services.errors import NotFound
+from app.services.learning import current_version
+
+router = APIRouter(prefix="/api/v1/models", tags=["models"])
+
+
+def version_out(session: Session, version: ModelVersion) -> ModelVersionOut:
+    artefacts = session.scalars(
+        select(Artefact)
+        .where(Artefact.model_version_id == version.id)
+        .order_by(Artefact.kind, Artefact.key)
+    )
+    return ModelVersionOut(
+        id=version.id,
+        is_current=version.is_current,
+        created_at=version.created_at,
+        published_at=version.published_at,
+        schema_version=version.schema_version,
+        parameters=version.parameters,
+        log_likelihood_trace=version.log_likelihood_trace,
+        n_iter=version.n_iter,
+        converged=version.converged,
+        n_labels=version.n_labels,
+        n_waypoints=version.n_waypoints,
+        n_annotators=version.n_annotators,
+        fit_seconds=version.fit_seconds,
+        heatmaps=[HeatmapOut(kind=a.kind, key=a.key, url=f"/media/{a.path}") for a in artefacts],
+    )
+
+
+@router.get("/latest")
+def latest_model(session: SessionDep) -> ModelVersionOut:
+    """The current model: its parameters, log-likelihood trace and heatmaps."""
+    version = current_version(session)
+    if version is None:
+        raise NotFound("no model has been learned yet: label some videos (or run `planit learn`)")
+    return version_out(session, version)
+
+
+@router.get("")
+def list_models(session: SessionDep) -> list[ModelSummaryOut]:
+    """Every model version, newest first."""
+    versions = session.scalars(select(ModelVersion).order_by(ModelVersion.id.desc()))
+    return [
+        ModelSummaryOut(
+            id=v.id,
+            is_current=v.is_current,
+            created_at=v.created_at,
+            n_labels=v.n_labels,
+            n_iter=v.n_iter,
+            converged=v.converged,
+        )
+        for v in versions
+    ]
+
+
+@router.get("/{version_id}")
+def get_model(version_id: int, session: SessionDep) -> ModelVersionOut:
+    version = session.get(ModelVersion, version_id)
+    if version is None:
+        raise NotFound(f"model version {version_id} does not exist")
+    return version_out(session, version)

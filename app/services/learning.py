@@ -1,0 +1,253 @@
+"""Learning from the crowd's labels: when to relearn, the fit, publishing, switching.
+
+A new label makes the current model stale. :func:`request_relearn` runs in the
+same transaction as the label and queues one ``learn`` job (a singleton,
+delayed by ``learn_delay_s`` so a burst of labels makes one job); when that job
+finishes, the worker asks again, so labels that arrived while it ran get their
+own relearn.
+
+:func:`learn` is the job: read a snapshot of every bad-labelled segment not
+excluded, fit EM warm-started from the current model, insert the model version
+(once per job), write its heatmaps under ``heatmaps/v<id>/``, and only then, in
+one transaction, record the heatmaps and make the version current. The current
+heatmaps are those of the current version, so they switch with it, atomically.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sqlalchemy import delete, func, select, update
+from sqlalchemy.orm import Session
+
+from app.db import SessionFactory, transaction
+from app.models import (
+    Artefact,
+    Environment,
+    LabelSegment,
+    LabelSubmission,
+    ModelVersion,
+    SegmentLabel,
+    Trajectory,
+    utcnow,
+)
+from app.services import jobs
+from app.settings import Settings
+from planit.affordance.em import EMConfig, fit, training_set
+from planit.affordance.features import Instances, instances_of
+from planit.affordance.params import (
+    SCHEMA_VERSION,
+    AffordanceParams,
+    params_from_json,
+    params_to_json,
+)
+from planit.affordance.training import segment_waypoints
+from planit.world.spec import EnvironmentSpec
+
+log = logging.getLogger("planit.learning")
+
+HEATMAP_DIR = "heatmaps"
+
+
+class NothingToLearn(ValueError):
+    """No bad-labelled waypoint in a room with an activity: there is nothing to fit."""
+
+
+def current_version(session: Session) -> ModelVersion | None:
+    return session.scalars(select(ModelVersion).where(ModelVersion.is_current)).one_or_none()
+
+
+def current_params(session: Session) -> AffordanceParams | None:
+    version = current_version(session)
+    return None if version is None else params_from_json(version.parameters)
+
+
+def new_labels_since_current(session: Session) -> int:
+    version = current_version(session)
+    since = (version.last_submission_id if version else None) or 0
+    return (
+        session.scalar(
+            select(func.count())
+            .select_from(LabelSubmission)
+            .where(LabelSubmission.id > since, LabelSubmission.excluded.is_(False))
+        )
+        or 0
+    )
+
+
+def request_relearn(session: Session, settings: Settings) -> int | None:
+    """Queue a ``learn`` job if the current model is stale and none is queued or running."""
+    if new_labels_since_current(session) < settings.learn_min_new_labels:
+        return None
+    run_after = utcnow() + dt.timedelta(seconds=settings.learn_delay_s)
+    return jobs.enqueue(session, "learn", {}, run_after=run_after)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What one fit learns from."""
+
+    rooms: list[tuple[np.ndarray, Instances]]
+    n_labels: int
+    n_annotators: int
+    last_submission_id: int | None
+
+
+def snapshot(session: Session, k: int) -> Snapshot:
+    """Every bad segment not excluded, as up to ``k`` waypoints each, grouped by room."""
+    stats = session.execute(
+        select(
+            func.count(LabelSubmission.id),
+            func.count(func.distinct(LabelSubmission.annotator_id)),
+            func.max(LabelSubmission.id),
+        ).where(LabelSubmission.excluded.is_(False))
+    ).one()
+    rows = session.execute(
+        select(LabelSubmission.trajectory_id, LabelSegment.start_s, LabelSegment.end_s)
+        .join(LabelSegment, LabelSegment.submission_id == LabelSubmission.id)
+        .where(LabelSubmission.excluded.is_(False), LabelSegment.label == SegmentLabel.bad)
+    ).all()
+    trajectory_ids = {r.trajectory_id for r in rows}
+    trajectories = {
+        t.id: t
+        for t in session.scalars(select(Trajectory).where(Trajectory.id.in_(trajectory_ids)))
+    }
+    env_ids = {t.environment_id for t in trajectories.values()}
+    specs = {
+        e.id: EnvironmentSpec.model_validate(e.spec)
+        for e in session.scalars(select(Environment).where(Environment.id.in_(env_ids)))
+    }
+    points: dict[str, list[np.ndarray]] = {}
+    for trajectory_id, start_s, end_s in rows:
+        traj = trajectories[trajectory_id]
+        waypoints = np.asarray(traj.waypoints, dtype=float)
+        points.setdefault(traj.environment_id, []).append(
+            segment_waypoints(waypoints, start_s, end_s, k)
+        )
+    rooms = [
+        (np.concatenate(parts), instances_of(specs[env_id]))
+        for env_id, parts in sorted(points.items())
+    ]
+    return Snapshot(rooms, int(stats[0]), int(stats[1]), stats[2])
+
+
+def _write_png(image: np.ndarray, path: Path) -> tuple[int, str]:
+    from planit.world.draw import write_png
+
+    write_png(image, path)
+    data = path.read_bytes()
+    return len(data), hashlib.sha256(data).hexdigest()
+
+
+def publish_heatmaps(
+    session_factory: SessionFactory, settings: Settings, version_id: int, params: AffordanceParams
+) -> list[Artefact]:
+    """Write the version's pictures under the media root; the rows to record them by."""
+    from planit.affordance import heatmaps
+    from planit.affordance.params import AT_A_DISTANCE, TYPES
+
+    base = Path(HEATMAP_DIR) / f"v{version_id}"
+    out: list[Artefact] = []
+
+    def record(kind: str, key: str, image: np.ndarray) -> None:
+        relative = base / f"{kind}-{key}.png"
+        size, sha = _write_png(image, settings.media_root / relative)
+        out.append(
+            Artefact(
+                model_version_id=version_id,
+                kind=kind,
+                key=key,
+                path=relative.as_posix(),
+                media_type="image/png",
+                size_bytes=size,
+                sha256=sha,
+            )
+        )
+
+    for i, activity in enumerate(TYPES):
+        record("activity_heatmap", activity.value, heatmaps.activity_heatmap(params, i))
+        if AT_A_DISTANCE[i]:
+            record("edge_curve", activity.value, heatmaps.edge_curve(params, i))
+    with session_factory() as session:
+        rooms = session.execute(select(Environment.id, Environment.spec)).all()
+    for env_id, spec_doc in rooms:
+        spec = EnvironmentSpec.model_validate(spec_doc)
+        record("cost_map", env_id, heatmaps.room_cost_map(spec, instances_of(spec), params))
+    return out
+
+
+def learn(
+    session_factory: SessionFactory, settings: Settings, *, job_id: int | None = None, seed: int = 0
+) -> dict[str, Any]:
+    """Fit, store, publish and switch to a new model version; a summary of what happened.
+
+    Idempotent per job: a rerun of a job whose version is current does nothing;
+    one whose version exists but was not yet published publishes it.
+    """
+    with transaction(session_factory) as session:
+        version = None
+        if job_id is not None:
+            version = session.scalars(
+                select(ModelVersion).where(ModelVersion.job_id == job_id)
+            ).one_or_none()
+            if version is not None and version.is_current:
+                return {"model_version": version.id, "already_current": True}
+        data = snapshot(session, settings.learn_waypoints_per_segment)
+        warm = current_params(session)
+    if version is None:
+        if not data.rooms:
+            raise NothingToLearn("no bad-labelled segments yet: label some videos first")
+        config = EMConfig(n_restarts=settings.learn_restarts, max_iter=settings.learn_max_iter)
+        result = fit(training_set(data.rooms), np.random.default_rng(seed), config, init=warm)
+        with transaction(session_factory) as session:
+            version = ModelVersion(
+                job_id=job_id,
+                schema_version=SCHEMA_VERSION,
+                parameters=params_to_json(result.params),
+                log_likelihood_trace=result.trace,
+                n_iter=result.n_iter,
+                converged=result.converged,
+                n_labels=data.n_labels,
+                n_waypoints=result.n_waypoints,
+                n_annotators=data.n_annotators,
+                last_submission_id=data.last_submission_id,
+                fit_seconds=result.seconds,
+            )
+            session.add(version)
+            session.flush()
+        log.info(
+            "model version %d: %d waypoints from %d labels, %d iterations, %.2fs",
+            version.id,
+            result.n_waypoints,
+            data.n_labels,
+            result.n_iter,
+            result.seconds,
+        )
+    params = params_from_json(version.parameters)
+    artefacts = publish_heatmaps(session_factory, settings, version.id, params)
+    with transaction(session_factory) as session:
+        session.execute(delete(Artefact).where(Artefact.model_version_id == version.id))
+        session.add_all(artefacts)
+        session.execute(
+            update(ModelVersion).where(ModelVersion.is_current).values(is_current=False)
+        )
+        session.flush()
+        session.execute(
+            update(ModelVersion)
+            .where(ModelVersion.id == version.id)
+            .values(is_current=True, published_at=utcnow())
+        )
+    return {
+        "model_version": version.id,
+        "n_iter": version.n_iter,
+        "converged": version.converged,
+        "n_labels": version.n_labels,
+        "n_waypoints": version.n_waypoints,
+        "heatmaps": len(artefacts),
+    }

@@ -1,0 +1,139 @@
+"""Labels from the simulated crowd (:mod:`planit.crowd_sim`), stored like real ones.
+
+Every simulated label goes through :func:`app.services.labels.submit_labels`,
+the path of ``POST /api/v1/labels``: a simulated annotator (source
+``simulated``), a labeling session, an assignment, a submission flagged
+``simulated``. Client submission ids are derived from the seed, the annotator
+and the trajectory, so running the same simulation twice stores nothing new.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from sqlalchemy import select
+
+from app.db import SessionFactory, transaction
+from app.models import (
+    AnnotatorSource,
+    Assignment,
+    AssignmentStatus,
+    Environment,
+    LabelSource,
+    Trajectory,
+    utcnow,
+)
+from app.services import annotators, labels, learning
+from app.settings import Settings
+from planit.affordance.features import instances_of
+from planit.affordance.params import REFERENCE_PARAMS, AffordanceParams
+from planit.crowd_sim import judge, make_crowd, thresholds, waypoint_costs
+from planit.world.spec import EnvironmentSpec
+
+
+@dataclass(frozen=True)
+class CrowdSpec:
+    n_annotators: int = 20
+    labels_per_trajectory: int = 3
+    noise: float = 0.1
+    spammers: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SimulationOutcome:
+    stored: int
+    replayed: int
+    trajectories: int
+    labels: Counter[str]
+
+
+def simulate_crowd(
+    session_factory: SessionFactory,
+    settings: Settings,
+    crowd: CrowdSpec,
+    *,
+    truth: AffordanceParams = REFERENCE_PARAMS,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationOutcome:
+    """Have ``crowd`` label every trajectory (``labels_per_trajectory`` annotators each)."""
+    rng = np.random.default_rng(crowd.seed)
+    with session_factory() as session:
+        specs = {
+            e.id: EnvironmentSpec.model_validate(e.spec)
+            for e in session.scalars(select(Environment))
+        }
+        trajectories = [
+            (t.id, t.environment_id, np.asarray(t.waypoints, dtype=float), t.duration_s)
+            for t in session.scalars(select(Trajectory).order_by(Trajectory.id))
+        ]
+    if not trajectories:
+        raise ValueError("no trajectories to label: run `planit trajectories sample` first")
+    instances = {env_id: instances_of(spec) for env_id, spec in specs.items()}
+    costs = [waypoint_costs(w, instances[env], truth) for _, env, w, _ in trajectories]
+    bad_above, good_below = thresholds(costs)
+    people = make_crowd(crowd.n_annotators, noise=crowd.noise, spammers=crowd.spammers, rng=rng)
+    k = min(crowd.labels_per_trajectory, len(people))
+    stored = replayed = 0
+    tally: Counter[str] = Counter()
+    now = utcnow()
+    batch = 100
+    for first in range(0, len(trajectories), batch):
+        with transaction(session_factory) as session:
+            for (tid, _env, waypoints, duration), cost in zip(
+                trajectories[first : first + batch], costs[first : first + batch], strict=True
+            ):
+                for index in rng.choice(len(people), size=k, replace=False):
+                    person = people[int(index)]
+                    client_id = f"sim{crowd.seed}-{person.id}-{tid}"[:64]
+                    segments = judge(
+                        waypoints,
+                        cost,
+                        person,
+                        bad_above=bad_above,
+                        good_below=good_below,
+                        duration_s=duration,
+                        fps=settings.video_fps,
+                        rng=rng,
+                    )
+                    if labels.stored_submission(session, client_id) is not None:
+                        replayed += 1  # this simulation ran before
+                        continue
+                    labeling, _token = annotators.start_session(
+                        session,
+                        annotators.Arrival(AnnotatorSource.simulated, person.id),
+                        n_tasks=1,
+                        now=now,
+                    )
+                    task = Assignment(
+                        session_id=labeling.id,
+                        annotator_id=labeling.annotator_id,
+                        trajectory_id=tid,
+                        position=0,
+                        status=AssignmentStatus.reserved,
+                        reserved_at=now,
+                        expires_at=now,
+                    )
+                    session.add(task)
+                    session.flush()
+                    outcome = labels.submit_labels(
+                        session,
+                        labeling,
+                        client_submission_id=client_id,
+                        assignment_id=task.id,
+                        trajectory_id=tid,
+                        segments=segments,
+                        max_segments=settings.crowd_max_segments,
+                        now=now,
+                        source=LabelSource.simulated,
+                        fallback_fps=settings.video_fps,
+                    )
+                    stored += 1
+                    tally.update(s.label.value for s in outcome.submission.segments)
+            learning.request_relearn(session, settings)
+        if progress:
+            progress(min(first + batch, len(trajectories)), len(trajectories))
+    return SimulationOutcome(stored, replayed, len(trajectories), tally)
