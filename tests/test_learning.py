@@ -1,0 +1,262 @@
+"""Learning from labels: staleness, the learn job, versions, heatmaps, the API, end to end."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+
+import cv2
+import httpx
+import numpy as np
+import pytest
+from sqlalchemy import func, select
+
+from app.db import SessionFactory, transaction
+from app.models import (
+    Artefact,
+    Environment,
+    Job,
+    JobStatus,
+    LabelSource,
+    LabelSubmission,
+    ModelVersion,
+    Trajectory,
+    Video,
+)
+from app.services import learning, simulation, world
+from app.settings import Settings
+from planit.affordance.features import instances_of
+from planit.affordance.params import REFERENCE_PARAMS, TYPES
+from planit.crowd_sim import SimulatedAnnotator, judge, thresholds, waypoint_costs
+from planit.dataset import generate_rooms, sample_room
+from planit.planning.sampler import SamplerConfig
+from planit.render.video import frame_count
+from planit.world.spec import EnvironmentSpec
+from tests.helpers import REPO_ROOT, planit_command, serving, settings_env
+from worker.handlers import FOLLOW_UPS, HANDLERS
+from worker.runner import Worker
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def rooms(session_factory: SessionFactory) -> list[str]:
+    """Four generated rooms with five sampled trajectories each, with video rows."""
+    generated = generate_rooms(2, 2, seed=5)
+    with transaction(session_factory) as session:
+        world.add_environments(session, generated)
+        ids = []
+        for room in generated:
+            records = sample_room(room.spec, 5, SamplerConfig(n_trajectories=5))
+            world.add_trajectories(session, records)
+            ids += [r.id for r in records]
+            session.add_all(
+                Video(
+                    trajectory_id=r.id,
+                    path=f"videos/{r.id}.webm",
+                    fps=10.0,
+                    n_frames=frame_count(r.duration_s, 10.0),
+                    duration_s=frame_count(r.duration_s, 10.0) / 10.0,
+                    width=160,
+                    height=120,
+                    codec="vp8",
+                    size_bytes=1,
+                    sha256="0" * 64,
+                )
+                for r in records
+            )
+    return ids
+
+
+@pytest.fixture
+def learn_settings(settings: Settings) -> Settings:
+    return settings.model_copy(update={"learn_delay_s": 0.2, "learn_restarts": 2})
+
+
+def _count(factory: SessionFactory, model: type[object]) -> int:
+    with factory() as session:
+        return session.scalar(select(func.count()).select_from(model)) or 0
+
+
+def test_simulated_crowd_then_learn_publishes_a_current_version(
+    session_factory: SessionFactory, learn_settings: Settings, rooms: list[str]
+) -> None:
+    crowd = simulation.CrowdSpec(n_annotators=6, labels_per_trajectory=3, noise=0.1, seed=1)
+    outcome = simulation.simulate_crowd(session_factory, learn_settings, crowd)
+    assert outcome.stored == 3 * len(rooms)
+    assert outcome.labels["bad"] > 0
+    again = simulation.simulate_crowd(session_factory, learn_settings, crowd)
+    assert (again.stored, again.replayed) == (0, 3 * len(rooms))  # nothing stored twice
+    with session_factory() as session:
+        sources = set(session.scalars(select(LabelSubmission.source)))
+        learn_jobs = session.scalars(select(Job).where(Job.kind == "learn")).all()
+    assert sources == {LabelSource.simulated}
+    assert [j.status for j in learn_jobs] == [JobStatus.queued]  # one, however many labels
+
+    summary = learning.learn(session_factory, learn_settings, job_id=learn_jobs[0].id)
+    with session_factory() as session:
+        version = session.scalars(select(ModelVersion)).one()
+        artefacts = session.scalars(select(Artefact)).all()
+    assert version.is_current
+    assert version.published_at is not None
+    assert version.n_labels == 3 * len(rooms)
+    assert version.n_annotators == 6
+    assert np.all(np.diff(version.log_likelihood_trace) >= -1e-9)
+    kinds = sorted({a.kind for a in artefacts})
+    assert kinds == ["activity_heatmap", "cost_map", "edge_curve"]
+    assert len(artefacts) == len(TYPES) + 3 + 4  # six activities, three edges, four rooms
+    for a in artefacts:
+        image = cv2.imread(str(learn_settings.media_root / a.path))
+        assert image is not None
+        assert image.shape[0] > 100
+    # A rerun of the same job changes nothing.
+    assert learning.learn(session_factory, learn_settings, job_id=learn_jobs[0].id) == {
+        "model_version": summary["model_version"],
+        "already_current": True,
+    }
+    assert _count(session_factory, ModelVersion) == 1
+
+
+def test_a_new_version_replaces_the_current_one(
+    session_factory: SessionFactory, learn_settings: Settings, rooms: list[str]
+) -> None:
+    simulation.simulate_crowd(
+        session_factory, learn_settings, simulation.CrowdSpec(n_annotators=4, seed=2)
+    )
+    first = learning.learn(session_factory, learn_settings)
+    simulation.simulate_crowd(
+        session_factory, learn_settings, simulation.CrowdSpec(n_annotators=4, seed=3)
+    )
+    second = learning.learn(session_factory, learn_settings)
+    with session_factory() as session:
+        current = session.scalars(select(ModelVersion).where(ModelVersion.is_current)).all()
+    assert [v.id for v in current] == [second["model_version"]] != [first["model_version"]]
+
+
+def test_the_worker_learns_and_asks_again_for_labels_that_came_meanwhile(
+    session_factory: SessionFactory, learn_settings: Settings, rooms: list[str]
+) -> None:
+    simulation.simulate_crowd(
+        session_factory, learn_settings, simulation.CrowdSpec(n_annotators=4, seed=4)
+    )
+    worker = Worker(
+        settings=learn_settings.model_copy(update={"learn_delay_s": 0.0}),
+        session_factory=session_factory,
+        handlers=HANDLERS,
+        follow_ups=FOLLOW_UPS,
+        kinds=["learn"],
+    )
+    time.sleep(0.3)
+    assert worker.run(max_jobs=1) == 1
+    assert _count(session_factory, ModelVersion) == 1
+    # Up to date: finishing queued no follow-up.
+    with session_factory() as session:
+        assert session.scalar(select(func.count()).where(Job.status == JobStatus.queued)) == 0
+    # New labels: one new learn job.
+    simulation.simulate_crowd(
+        session_factory, learn_settings, simulation.CrowdSpec(n_annotators=4, seed=5)
+    )
+    with session_factory() as session:
+        assert session.scalar(select(func.count()).where(Job.status == JobStatus.queued)) == 1
+
+
+def test_no_labels_nothing_to_learn(
+    session_factory: SessionFactory, learn_settings: Settings, rooms: list[str]
+) -> None:
+    with pytest.raises(learning.NothingToLearn, match="no bad-labelled segments"):
+        learning.learn(session_factory, learn_settings)
+
+
+@pytest.fixture
+def worker_process(learn_settings: Settings) -> Iterator[subprocess.Popen[bytes]]:
+    child = subprocess.Popen(
+        planit_command("worker"),
+        env=settings_env(learn_settings),
+        cwd=REPO_ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    yield child
+    child.send_signal(signal.SIGTERM)
+    try:
+        child.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        child.wait()
+
+
+def test_labels_through_the_api_produce_a_current_model_within_a_minute(
+    session_factory: SessionFactory,
+    learn_settings: Settings,
+    rooms: list[str],
+    worker_process: subprocess.Popen[bytes],
+) -> None:
+    with session_factory() as session:
+        trajectories = {t.id: t for t in session.scalars(select(Trajectory))}
+        specs = {e.id: e.spec for e in session.scalars(select(Environment))}
+    instances = {k: instances_of(EnvironmentSpec.model_validate(v)) for k, v in specs.items()}
+    costs = {
+        tid: waypoint_costs(np.asarray(t.waypoints), instances[t.environment_id], REFERENCE_PARAMS)
+        for tid, t in trajectories.items()
+    }
+    bad_above, good_below = thresholds(list(costs.values()))
+    rng = np.random.default_rng(0)
+    with serving(learn_settings.model_copy(update={"crowd_gold_rate": 0.0})) as base:
+        began = time.monotonic()
+        for i in range(6):
+            person = SimulatedAnnotator(f"api-sim-{i}", noise=0.1)
+            with httpx.Client(base_url=base, timeout=30) as client:
+                started = client.post(
+                    "/api/v1/crowd/sessions", json={"consent": True, "worker_id": person.id}
+                )
+                auth = {"Authorization": f"Bearer {started.json()['token']}"}
+                while task := client.get("/api/v1/crowd/progress", headers=auth).json()["task"]:
+                    traj = trajectories[task["trajectory_id"]]
+                    segments = judge(
+                        np.asarray(traj.waypoints),
+                        costs[traj.id],
+                        person,
+                        bad_above=bad_above,
+                        good_below=good_below,
+                        duration_s=traj.duration_s,
+                        fps=task["video"]["fps"],
+                        rng=rng,
+                    )
+                    posted = client.post(
+                        "/api/v1/labels",
+                        headers=auth,
+                        json={
+                            "client_submission_id": f"api-sim-{i}-{task['assignment_id']}",
+                            "assignment_id": task["assignment_id"],
+                            "trajectory_id": traj.id,
+                            "segments": [
+                                {"start_s": s.start_s, "end_s": s.end_s, "label": s.label}
+                                for s in segments
+                            ],
+                        },
+                    )
+                    assert posted.status_code == 201, posted.text
+        deadline = began + 60
+        latest = httpx.get(f"{base}/api/v1/models/latest")
+        while latest.status_code == 404 and time.monotonic() < deadline:
+            time.sleep(0.5)
+            latest = httpx.get(f"{base}/api/v1/models/latest")
+        waited = time.monotonic() - began
+        assert latest.status_code == 200, f"no model within 60 s: {latest.text}"
+        model = latest.json()
+        print(f"labels posted and a model current after {waited:.1f} s")
+        assert model["is_current"]
+        assert model["parameters"]["schema_version"] == 1
+        assert len(model["log_likelihood_trace"]) == model["n_iter"] + 1
+        assert {h["kind"] for h in model["heatmaps"]} == {
+            "activity_heatmap",
+            "edge_curve",
+            "cost_map",
+        }
+        picture = httpx.get(base + model["heatmaps"][0]["url"])
+        assert picture.status_code == 200
+        assert picture.headers["content-type"] == "image/png"
+        assert httpx.get(f"{base}/api/v1/models/{model['id']}").json()["id"] == model["id"]
+        assert httpx.get(f"{base}/api/v1/models/9999").status_code == 404
