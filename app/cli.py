@@ -127,7 +127,8 @@ def demo(host: str, port: int) -> None:
     ]
     click.echo(
         f"PlanIt demo: label videos at http://{host}:{port}/crowd  (Ctrl-C stops it)\n"
-        "videos appear there as the worker renders them"
+        "videos appear there as the worker renders them; the learned heatmaps are at "
+        f"http://{host}:{port}/models"
     )
     sys.exit(_supervise(children))
 

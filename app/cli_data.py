@@ -10,7 +10,7 @@ from sqlalchemy import func, select
 from app.cli_support import one_transaction, session_factory
 from app.db import transaction
 from app.models import Environment, Trajectory
-from app.services import datasets, jobs, videos, world
+from app.services import datasets, jobs, simulation, videos, world
 from app.settings import get_settings
 from planit.dataset import DatasetError, EnvironmentRecord, generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
@@ -136,6 +136,8 @@ def trajectories_sample(per_env: int, seed: int, speed: float) -> None:
 
 #: What ``planit demo`` puts in an empty database.
 DEMO_ROOMS = {"bedrooms": 6, "living_rooms": 6, "per_env": 5, "seed": 0}
+#: The simulated crowd that labels them on first start.
+DEMO_CROWD = simulation.CrowdSpec(n_annotators=10, labels_per_trajectory=3, noise=0.1, seed=0)
 
 
 def seed_demo_rooms() -> None:
@@ -157,6 +159,13 @@ def seed_demo_rooms() -> None:
         # The worker renders them in the background; each is usable as soon as it exists.
         queued = videos.enqueue_missing(session)
     click.echo(f"queued {queued} videos for the worker to render")
+    # A simulated crowd labels them, so the worker has something to learn from at once.
+    with session_factory("planit-demo") as factory:
+        crowd = simulation.simulate_crowd(factory, get_settings(), DEMO_CROWD)
+    click.echo(
+        f"a simulated crowd of {DEMO_CROWD.n_annotators} left {crowd.stored} labels; "
+        "the worker learns from them (see /models)"
+    )
 
 
 @click.command("render")

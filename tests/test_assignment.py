@@ -208,7 +208,7 @@ def test_an_annotator_who_saw_the_least_loaded_gets_the_next_least(
     first = _next(session_factory, alice, policy)
     assert first is not None
     _submit(session_factory, alice, first)
-    # Make the trajectory Alice labelled the least loaded: imported labels on the others.
+    # Make the trajectory Alice labelled the least loaded: labels by others on the rest.
     labelled = first.trajectory_id
     rest = [t for t in (t0, t1, t2) if t != labelled]
     with transaction(session_factory) as session:
@@ -221,7 +221,7 @@ def test_an_annotator_who_saw_the_least_loaded_gets_the_next_least(
                     client_submission_id=f"import-{tid}-{i}",
                     annotator_id=importer.id,
                     trajectory_id=tid,
-                    source=LabelSource.imported,
+                    source=LabelSource.crowd,
                 )
                 for i in range(n)
             )

@@ -63,6 +63,19 @@ def test_demo_from_nothing(tmp_path: Path) -> None:
             video_src = re.search(r'<video id="video" src="([^"]+)"', task.text)
             assert video_src, task.text
             assert browser.get(video_src.group(1)).status_code == 200
+
+        # The simulated crowd's labels were learned from: the heatmaps are shown.
+        deadline = time.monotonic() + 90
+        latest = httpx.get(f"{base}/api/v1/models/latest")
+        while latest.status_code != 200 and time.monotonic() < deadline:
+            time.sleep(0.5)
+            latest = httpx.get(f"{base}/api/v1/models/latest")
+        assert latest.status_code == 200, latest.text
+        page = httpx.get(f"{base}/models")
+        assert "Planning affordances, model version" in page.text
+        first_heatmap = latest.json()["heatmaps"][0]["url"]
+        assert f'src="{first_heatmap}"' in page.text
+        assert httpx.get(base + first_heatmap).status_code == 200
     finally:
         demo.send_signal(signal.SIGINT)  # what Ctrl-C sends
         out, _ = demo.communicate(timeout=60)

@@ -2,8 +2,9 @@
 
 The policy (see docs/crowd.md):
 
-- A trajectory's *load* is its labels so far (submissions not excluded) plus the
-  reservations in flight (handed out, not submitted, not expired). Only
+- A trajectory's *load* is its crowd labels so far (submissions not excluded;
+  simulated and imported labels do not count toward K) plus the reservations
+  in flight (handed out, not submitted, not expired). Only
   trajectories with a rendered video are handed out, and none with a load of
   ``target`` (K labels) or more.
 - The annotator gets the trajectory of least load among those they were never
@@ -41,6 +42,7 @@ from app.models import (
     AssignmentStatus,
     GoldSegment,
     LabelingSession,
+    LabelSource,
     LabelSubmission,
     Trajectory,
     Video,
@@ -124,7 +126,10 @@ def candidates(session: Session, annotator_id: int) -> list[Candidate]:
     """Every trajectory with a video that ``annotator_id`` has never been given nor labelled."""
     labels = (
         select(LabelSubmission.trajectory_id, func.count().label("n"))
-        .where(LabelSubmission.excluded.is_(False))
+        .where(
+            LabelSubmission.excluded.is_(False),
+            LabelSubmission.source == LabelSource.crowd,
+        )
         .group_by(LabelSubmission.trajectory_id)
         .subquery()
     )

@@ -59,7 +59,8 @@ JOB_SPECS: dict[str, JobSpec] = {
     # Diagnostic: proves the loop end to end. ``{"exclusive": K}`` makes it a singleton per K.
     "ping": JobSpec("ping", lock_key=_ping_lock_key),
     # Refit the model from every label; one at a time (a later one sees all labels anyway).
-    "learn": JobSpec("learn", max_attempts=3, lock_key=lambda _payload: "learn"),
+    # Before renders (priority 10): a model is quick, and what annotators and researchers wait for.
+    "learn": JobSpec("learn", max_attempts=3, priority=10, lock_key=lambda _payload: "learn"),
     # Render one trajectory's video: {"trajectory_id": ID}; never two at once for one trajectory.
     "render_video": JobSpec(
         "render_video", max_attempts=3, lock_key=_per_trajectory("render_video")
