@@ -13,18 +13,22 @@ Gaussian mean in metres.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
+from planit.affordance import heatmaps
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.features import instances_of
-from planit.affordance.params import AT_A_DISTANCE, REFERENCE_PARAMS, TYPES
+from planit.affordance.params import AT_A_DISTANCE, REFERENCE_PARAMS, TYPES, params_to_json
 from planit.affordance.training import segment_waypoints
 from planit.crowd_sim import judge, make_crowd, thresholds, waypoint_costs
 from planit.dataset import generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
+from planit.world.draw import write_png
 
 
 def main() -> None:
@@ -34,6 +38,7 @@ def main() -> None:
     parser.add_argument("--annotators-per", type=int, default=3)
     parser.add_argument("--noise", type=float, default=0.1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--heatmaps", type=Path, help="Write the learned model's pictures here.")
     args = parser.parse_args()
     began = time.perf_counter()
     rooms = generate_rooms(args.rooms // 2, args.rooms - args.rooms // 2, seed=args.seed)
@@ -91,6 +96,21 @@ def main() -> None:
         else:
             line += f"; Gaussian mean {q.g[i]:.2f} vs {truth.g[i]:.2f} m"
         print(line)
+    if args.heatmaps:
+        for i, kind in enumerate(TYPES):
+            write_png(heatmaps.activity_heatmap(q, i), args.heatmaps / f"learned-{kind.value}.png")
+            if AT_A_DISTANCE[i]:
+                write_png(
+                    heatmaps.edge_curve(q, i), args.heatmaps / f"learned-edge-{kind.value}.png"
+                )
+        room = rooms[0]
+        write_png(
+            heatmaps.room_cost_map(room.spec, instances[room.id], q),
+            args.heatmaps / f"learned-cost-map-{room.id}.png",
+        )
+        (args.heatmaps / "learned-parameters.json").write_text(
+            json.dumps(params_to_json(q), indent=2) + "\n"
+        )
 
 
 if __name__ == "__main__":

@@ -258,3 +258,25 @@ def test_parameters_round_trip_through_json() -> None:
     del doc["activities"]["sitting"]["distance"]
     with pytest.raises(ValueError, match="distance"):
         params_from_json(doc)
+
+
+def test_reference_heatmaps_show_the_papers_shapes() -> None:
+    from planit.affordance.heatmaps import activity_heatmap, psi_grid
+    from planit.affordance.params import TYPE_INDEX
+    from planit.world.vocabulary import ActivityType
+
+    def grid(kind: ActivityType) -> np.ndarray:
+        return psi_grid(REFERENCE_PARAMS, TYPE_INDEX[kind], n=101)
+
+    def spread(values: np.ndarray) -> int:
+        return int((values > values.max() / 2).sum())  # pixels above half the peak
+
+    assert spread(grid(ActivityType.watching)) > 1.5 * spread(grid(ActivityType.interacting))
+    working = grid(ActivityType.working)
+    assert working[:, :50].sum() > 5 * working[:, 51:].sum()  # behind the worker (x < 0)
+    d = np.linspace(0.01, 0.99, 99)
+    watching_edge = log_beta(d, REFERENCE_PARAMS.alpha[1], REFERENCE_PARAMS.beta[1])
+    assert d[np.argmax(watching_edge)] < 0.2  # highest near the human
+    image = activity_heatmap(REFERENCE_PARAMS, TYPE_INDEX[ActivityType.watching])
+    assert image.ndim == 3
+    assert image.shape[2] == 3
