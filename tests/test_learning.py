@@ -5,13 +5,15 @@ from __future__ import annotations
 import signal
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
+from typing import Any
 
 import cv2
 import httpx
 import numpy as np
 import pytest
 from sqlalchemy import func, select
+from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
 from app.models import (
@@ -36,7 +38,7 @@ from planit.render.video import frame_count
 from planit.world.spec import EnvironmentSpec
 from tests.helpers import REPO_ROOT, planit_command, serving, settings_env
 from worker.handlers import FOLLOW_UPS, HANDLERS
-from worker.runner import Worker
+from worker.runner import JobContext, Worker
 
 pytestmark = pytest.mark.slow
 
@@ -135,31 +137,61 @@ def test_a_new_version_replaces_the_current_one(
     assert [v.id for v in current] == [second["model_version"]] != [first["model_version"]]
 
 
-def test_the_worker_learns_and_asks_again_for_labels_that_came_meanwhile(
+def test_labels_that_arrive_during_a_learn_get_the_next_one(
     session_factory: SessionFactory, learn_settings: Settings, rooms: list[str]
 ) -> None:
+    settings = learn_settings.model_copy(update={"learn_delay_s": 0.0})
     simulation.simulate_crowd(
-        session_factory, learn_settings, simulation.CrowdSpec(n_annotators=4, seed=4)
+        session_factory, settings, simulation.CrowdSpec(n_annotators=4, seed=4)
     )
+    queued_during: list[int] = []
+
+    def learn_while_labels_arrive(ctx: JobContext) -> Mapping[str, Any]:
+        result = HANDLERS["learn"](ctx)
+        # More labels while this job still runs: the singleton refuses a second learn now.
+        simulation.simulate_crowd(
+            session_factory, settings, simulation.CrowdSpec(n_annotators=4, seed=5)
+        )
+        with session_factory() as session:
+            queued_during.append(_queued_learns(session))
+        return result or {}
+
     worker = Worker(
-        settings=learn_settings.model_copy(update={"learn_delay_s": 0.0}),
+        settings=settings,
+        session_factory=session_factory,
+        handlers={**HANDLERS, "learn": learn_while_labels_arrive},
+        follow_ups=FOLLOW_UPS,
+        kinds=["learn"],
+    )
+    assert worker.run(max_jobs=1) == 1
+    assert _count(session_factory, ModelVersion) == 1
+    assert queued_during == [0]
+    with session_factory() as session:
+        assert _queued_learns(session) == 1  # queued by the follow-up as the job finished
+    # That one learns from everything; afterwards nothing is stale, nothing queued.
+    plain = Worker(
+        settings=settings,
         session_factory=session_factory,
         handlers=HANDLERS,
         follow_ups=FOLLOW_UPS,
         kinds=["learn"],
     )
-    time.sleep(0.3)
-    assert worker.run(max_jobs=1) == 1
-    assert _count(session_factory, ModelVersion) == 1
-    # Up to date: finishing queued no follow-up.
+    assert plain.run(max_jobs=1) == 1
     with session_factory() as session:
-        assert session.scalar(select(func.count()).where(Job.status == JobStatus.queued)) == 0
-    # New labels: one new learn job.
-    simulation.simulate_crowd(
-        session_factory, learn_settings, simulation.CrowdSpec(n_annotators=4, seed=5)
+        assert _queued_learns(session) == 0
+        current = session.scalars(select(ModelVersion).where(ModelVersion.is_current)).one()
+        assert current.n_labels == 2 * 3 * len(rooms)
+
+
+def _queued_learns(session: Session) -> int:
+    return (
+        session.scalar(
+            select(func.count())
+            .select_from(Job)
+            .where(Job.kind == "learn", Job.status == JobStatus.queued)
+        )
+        or 0
     )
-    with session_factory() as session:
-        assert session.scalar(select(func.count()).where(Job.status == JobStatus.queued)) == 1
 
 
 def test_no_labels_nothing_to_learn(
