@@ -252,30 +252,20 @@ def m_step(
         refused += 1
         return False
 
+    def vm_update(x: FloatArray, w: FloatArray, mu: float, kappa: float) -> tuple[float, float]:
+        fitted = fit_vonmises(x, w, kappa_max=config.kappa_max, newton_steps=config.newton_steps)
+        q_new = float((w * log_vonmises(x, *fitted)).sum())
+        q_old = float((w * log_vonmises(x, mu, kappa)).sum())
+        return fitted if accept(q_new, q_old) else (mu, kappa)
+
     for a in range(N_TYPES):
         mask = f.type_index == a
         w = resp[mask]
         if w.sum() < MIN_TYPE_WEIGHT:
             continue
-        xh = f.xh[mask]
-        mu, kappa = fit_vonmises(
-            xh, w, kappa_max=config.kappa_max, newton_steps=config.newton_steps
-        )
-        if accept(
-            float((w * log_vonmises(xh, mu, kappa)).sum()),
-            float((w * log_vonmises(xh, old.mu_h[a], old.kappa_h[a])).sum()),
-        ):
-            new.mu_h[a], new.kappa_h[a] = mu, kappa
+        new.mu_h[a], new.kappa_h[a] = vm_update(f.xh[mask], w, old.mu_h[a], old.kappa_h[a])
         if AT_A_DISTANCE[a]:
-            xo = f.xo[mask]
-            mu, kappa = fit_vonmises(
-                xo, w, kappa_max=config.kappa_max, newton_steps=config.newton_steps
-            )
-            if accept(
-                float((w * log_vonmises(xo, mu, kappa)).sum()),
-                float((w * log_vonmises(xo, old.mu_o[a], old.kappa_o[a])).sum()),
-            ):
-                new.mu_o[a], new.kappa_o[a] = mu, kappa
+            new.mu_o[a], new.kappa_o[a] = vm_update(f.xo[mask], w, old.mu_o[a], old.kappa_o[a])
             d = f.dbar[mask]
             alpha, beta = fit_beta_moments(d, w, fallback=config.beta_fallback)
             if accept(
