@@ -1,0 +1,162 @@
+"""Metrics on hand-worked examples and against scikit-learn; baselines in a hand-made room."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sklearn.metrics import ndcg_score
+
+from planit.affordance.features import instances_of
+from planit.affordance.model import cost_map
+from planit.affordance.params import REFERENCE_PARAMS
+from planit.evaluation.baselines import (
+    hic_cost,
+    hicmcc_cost,
+    interference,
+    mcc_cost,
+    mcp_cost,
+    nearest_object_distance,
+    tpp_features,
+    train_tpp,
+)
+from planit.evaluation.learned import AGGREGATIONS, PRODUCT_EPS, trajectory_cost
+from planit.evaluation.metrics import evaluate, misclassification_rate, ndcg, summarise
+from planit.evaluation.scores import aggregate_scores, annotator_score
+from planit.segments import Segment
+from planit.world.spec import EnvironmentSpec
+from tests.world_fixtures import base_spec
+
+# ---- metrics ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("costs", "scores", "expected"),
+    [
+        ([3, 2, 1], [1, 3, 5], 0.0),  # lower cost for every better trajectory
+        ([1, 2, 3], [1, 3, 5], 1.0),  # exactly backwards
+        ([1, 1, 1], [1, 3, 5], 0.5),  # all tied: each comparison counts one half
+        # T0: S={T2}, cost 1 < 2: right (0). T1: S={T2}, tie (1/2). T2: nobody better.
+        ([2, 1, 1], [1, 1, 5], 0.25),
+        ([5, 1, 3, 2], [3, 3, 3, 3], None),  # nobody is better than anybody
+    ],
+)
+def test_misclassification_by_hand(
+    costs: list[float], scores: list[float], expected: float | None
+) -> None:
+    assert misclassification_rate(costs, scores) == expected
+
+
+def test_ndcg_by_hand() -> None:
+    assert ndcg([1, 2, 3], [5, 3, 1]) == 1.0
+    backwards = (1 + 3 / math.log2(3) + 5 / 2) / (5 + 3 / math.log2(3) + 1 / 2)
+    assert ndcg([3, 2, 1], [5, 3, 1]) == pytest.approx(backwards)
+    assert ndcg([3, 2, 1], [5, 3, 1], k=1) == pytest.approx(1 / 5)
+    # A tie in cost between the best and the worst: their gains are averaged over both places.
+    tied = ((5 + 1) / 2 * (1 + 1 / math.log2(3)) + 3 / 2) / (5 + 3 / math.log2(3) + 1 / 2)
+    assert ndcg([1, 2, 1], [5, 3, 1]) == pytest.approx(tied)
+
+
+@pytest.mark.parametrize("k", [1, 3, 5, None])
+def test_ndcg_agrees_with_scikit_learn(k: int | None) -> None:
+    rng = np.random.default_rng(k or 0)
+    for _ in range(200):
+        n = int(rng.integers(2, 12))
+        scores = rng.choice([1.0, 3.0, 5.0], n)
+        costs = rng.integers(0, 4, n).astype(float)  # many ties
+        expected = ndcg_score([scores], [-costs], k=k)
+        assert ndcg(costs, scores, k) == pytest.approx(expected)
+
+
+def test_summaries_over_environments() -> None:
+    s = summarise([0.2, 0.4, None, 0.6])
+    assert s.mean == pytest.approx(0.4)
+    assert s.n == 3
+    assert s.se == pytest.approx(0.2 / math.sqrt(3))
+    metrics = evaluate([([1, 2, 3], [5, 3, 1]), ([3, 2, 1], [5, 3, 1])])
+    assert metrics["misclassification"].mean == pytest.approx(0.5)
+    assert set(metrics) == {"misclassification", "ndcg@1", "ndcg@3", "ndcg@5", "ndcg@all"}
+
+
+def test_ground_truth_scores() -> None:
+    assert annotator_score([Segment(0, 1, "good"), Segment(1, 2, "bad")]) == 1
+    assert aggregate_scores([1, 3, 5, 5]) == 4.0
+    assert aggregate_scores([1, 3, 5], "min") == 1.0
+    assert aggregate_scores([1, 5], "reliability", [0.9, 0.1]) == pytest.approx(1.4)
+    with pytest.raises(ValueError, match="one reliability per score"):
+        aggregate_scores([1, 5], "reliability")
+
+
+# ---- baselines in the hand-made room ------------------------------------------------------
+
+ROOM = EnvironmentSpec.model_validate(base_spec())
+
+
+def _line(x0: float, y0: float, x1: float, y1: float, n: int = 40) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)
+    return np.stack([x0 + (x1 - x0) * s, y0 + (y1 - y0) * s, np.zeros(n), s * 4.0], axis=1)
+
+
+def test_nearest_object_distance_counts_people_from_their_edge() -> None:
+    # 1 m right of talker-b's centre (3.5, 1.5): 1 - 0.25 m body radius.
+    assert nearest_object_distance(np.array([[4.5, 1.5]]), ROOM)[0] == pytest.approx(0.75)
+
+
+def test_mcp_prefers_the_path_with_more_clearance() -> None:
+    open_path = _line(1.8, 3.2, 4.2, 3.2)
+    by_the_sofa = _line(1.8, 3.8, 4.2, 3.8)
+    assert mcp_cost(open_path, ROOM) < mcp_cost(by_the_sofa, ROOM)
+
+
+def test_mcc_penalises_passing_within_a_metre() -> None:
+    clear = _line(2.0, 3.0, 3.5, 3.0)  # at least 1 m from everything
+    near_talkers = _line(2.0, 2.0, 3.5, 2.0)  # 0.25 m from their bodies
+    assert mcc_cost(clear, ROOM) == 0.0
+    assert mcc_cost(near_talkers, ROOM) > 0.3
+
+
+def test_hic_counts_crossings_of_a_watchers_line_of_sight() -> None:
+    # The watcher (3, 4.4) looks at the TV (0.25, 2.5): the line passes x = 1.5 at y = 3.36.
+    across = _line(1.5, 2.9, 1.5, 3.9)
+    short_of_it = _line(1.5, 2.9, 1.5, 3.2)
+    back_and_forth = np.concatenate([across, across[::-1]])
+    assert interference(across, ROOM).line_of_sight == 1
+    assert interference(short_of_it, ROOM).line_of_sight == 0
+    assert interference(back_and_forth, ROOM).line_of_sight == 2
+    # Between the talkers: their line, and both personal spaces.
+    between = interference(_line(2.75, 0.6, 2.75, 2.4), ROOM)
+    assert (between.line_of_sight, between.personal_space) == (1, 2)
+    # Behind the worker, who sits at (5.05, 2.5) facing the desk on +x.
+    assert interference(_line(4.2, 1.6, 4.2, 3.4), ROOM).behind == 1
+    assert hic_cost(across, ROOM) >= 1
+    assert hicmcc_cost(across, ROOM) == hic_cost(across, ROOM) * mcc_cost(across, ROOM)
+
+
+def test_tpp_learns_to_order_a_separable_set() -> None:
+    rng = np.random.default_rng(0)
+    phi = rng.normal(size=(80, 8))
+    true_w = np.array([1.0, -2.0, 0.5, 0.0, 0.0, 3.0, 0.0, -1.0])
+    cost = phi @ true_w
+    pairs = [(i, j) for i in range(80) for j in range(80) if cost[i] < cost[j] - 0.5]
+    train = [pairs[i] for i in rng.permutation(len(pairs))[: len(pairs) // 2]]
+    model = train_tpp(list(phi), train, rng=rng)
+    right = sum(model.cost(phi[b]) < model.cost(phi[w]) for b, w in pairs)
+    assert right / len(pairs) > 0.97
+    assert tpp_features(_line(1.5, 2.9, 1.5, 3.9), ROOM)[5] == 1  # the crossing feature
+
+
+def test_learned_trajectory_cost_aggregations() -> None:
+    path = _line(1.5, 2.9, 1.5, 3.9)
+    instances = instances_of(ROOM)
+    c = cost_map(path[:, :2], instances, REFERENCE_PARAMS)
+    assert trajectory_cost(path, instances, REFERENCE_PARAMS, "max") == pytest.approx(c.max())
+    assert trajectory_cost(path, instances, REFERENCE_PARAMS, "mean") == pytest.approx(c.mean())
+    product = trajectory_cost(path, instances, REFERENCE_PARAMS, "product")
+    assert product == pytest.approx(float(np.sum(np.log(c + PRODUCT_EPS))))
+    # Crossing the watcher's line costs more than staying short of it, every way.
+    short = _line(1.5, 2.9, 1.5, 3.2)
+    for how in AGGREGATIONS:
+        crossing = trajectory_cost(path, instances, REFERENCE_PARAMS, how)
+        staying = trajectory_cost(short, instances, REFERENCE_PARAMS, how)
+        assert crossing > staying, how
