@@ -151,3 +151,37 @@ def learn_command(seed: int) -> None:
         f"({'converged' if summary['converged'] else 'not converged'}), "
         f"{summary['heatmaps']} heatmaps"
     )
+
+
+@click.command("evaluate")
+@click.option(
+    "--report",
+    "report_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Directory for report.md and its figures.",
+)
+@click.option("--folds", default=5, show_default=True, type=click.IntRange(min=2))
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+def evaluate_command(report_dir: Path, folds: int, seed: int) -> None:
+    """The paper's protocols on the database's labels: baselines, ours within and across
+    categories, nDCG, a learning curve; written as a report."""
+    from app.cli_support import one_transaction
+    from app.services import evaluation
+    from planit.evaluation.protocol import Settings as Protocol
+
+    with one_transaction() as session:
+        rooms = evaluation.load_rooms(session)
+    if not rooms:
+        raise click.ClickException(
+            "no labelled trajectories: label some (or `planit crowd simulate`)"
+        )
+    categories = {r.category for r in rooms}
+    steps = (
+        folds * len(categories) + len(categories) * (len(categories) - 1) + 3 * len(categories) + 1
+    )
+    with click.progressbar(length=steps, label="evaluating", show_pos=True) as bar:
+        path = evaluation.write_report(
+            rooms, report_dir, Protocol(folds=folds, seed=seed), progress=lambda _s: bar.update(1)
+        )
+    click.echo(f"wrote {path}")

@@ -1,0 +1,257 @@
+"""The paper's evaluation protocols over labelled trajectories (PLANIT_MODEL.md, "Metrics").
+
+- *Within category*: the rooms of one category in ``folds`` folds; each fold is
+  scored by a model trained on the other folds' rooms (bedrooms -> new
+  bedrooms, living rooms -> new living rooms).
+- *Cross category*: trained on every room of one category, scored on the other.
+- *Learning curve*: within category, training on only the first m annotators'
+  labels of each trajectory, for m = 1, 2, …, over several seeds.
+
+Metrics are computed per test room and averaged over rooms (with standard
+errors). Ground truth is each trajectory's aggregated score from *all* its
+labels, whatever the training used.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planit.affordance.densities import FloatArray
+from planit.affordance.em import EMConfig, fit, training_set
+from planit.affordance.features import Instances, instances_of
+from planit.affordance.params import AffordanceParams
+from planit.affordance.training import WAYPOINTS_PER_SEGMENT, segment_waypoints
+from planit.evaluation import baselines
+from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
+from planit.evaluation.metrics import Summary, evaluate
+from planit.evaluation.scores import Aggregate, aggregate_scores, annotator_score
+from planit.segments import Segment
+from planit.world.spec import EnvironmentSpec
+
+BASELINES: tuple[str, ...] = ("chance", "mcp", "mcc", "hic", "hicmcc", "tpp")
+LEARNED: tuple[str, ...] = tuple(f"planit-{how}" for how in AGGREGATIONS)
+CATEGORIES: tuple[str, ...] = ("bedroom", "living_room")
+
+
+@dataclass(frozen=True)
+class Labelled:
+    """One trajectory with every annotator's segments: ``labels`` is [(annotator, segments)]."""
+
+    id: str
+    environment_id: str
+    waypoints: FloatArray
+    labels: list[tuple[str, list[Segment]]]
+
+
+@dataclass
+class Room:
+    spec: EnvironmentSpec
+    trajectories: list[Labelled] = field(default_factory=list)
+
+    @property
+    def id(self) -> str:
+        return self.spec.id
+
+    @property
+    def category(self) -> str:
+        return self.spec.category
+
+    @property
+    def instances(self) -> Instances:
+        return instances_of(self.spec)
+
+
+def group_rooms(specs: Sequence[EnvironmentSpec], trajectories: Sequence[Labelled]) -> list[Room]:
+    """Rooms with their labelled trajectories; rooms without any are left out."""
+    rooms = {s.id: Room(s) for s in specs}
+    for t in trajectories:
+        if t.labels:
+            rooms[t.environment_id].trajectories.append(t)
+    return [r for r in rooms.values() if r.trajectories]
+
+
+def truth(t: Labelled, how: Aggregate = "median") -> float:
+    return aggregate_scores([annotator_score(segs) for _, segs in t.labels], how)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What a run of the protocols uses; recorded in the report."""
+
+    folds: int = 5
+    k: int = WAYPOINTS_PER_SEGMENT
+    aggregate: Aggregate = "median"
+    em: EMConfig = field(default_factory=lambda: EMConfig(n_restarts=2))
+    seed: int = 0
+
+
+def fit_rooms(
+    rooms: Sequence[Room], settings: Settings, *, annotators: int | None = None, seed: int = 0
+) -> AffordanceParams:
+    """EM on the bad segments of ``rooms`` (only the first ``annotators`` labels of each)."""
+    data = []
+    for room in rooms:
+        parts = [
+            segment_waypoints(t.waypoints, s.start_s, s.end_s, settings.k)
+            for t in room.trajectories
+            for _, segments in t.labels[:annotators]
+            for s in segments
+            if s.label == "bad"
+        ]
+        if parts:
+            data.append((np.concatenate(parts), room.instances))
+    result = fit(training_set(data), np.random.default_rng(seed), settings.em)
+    return result.params
+
+
+@dataclass
+class Scorers:
+    """Everything trained on the training rooms that the costs need."""
+
+    params: AffordanceParams
+    tpp: baselines.TPPModel
+    rng: np.random.Generator
+
+    def costs(self, method: str, room: Room) -> list[float]:
+        spec, instances = room.spec, room.instances
+        out = []
+        for t in room.trajectories:
+            w = t.waypoints
+            if method == "chance":
+                out.append(baselines.chance_cost(self.rng))
+            elif method == "mcp":
+                out.append(baselines.mcp_cost(w, spec))
+            elif method == "mcc":
+                out.append(baselines.mcc_cost(w, spec))
+            elif method == "hic":
+                out.append(baselines.hic_cost(w, spec))
+            elif method == "hicmcc":
+                out.append(baselines.hicmcc_cost(w, spec))
+            elif method == "tpp":
+                out.append(self.tpp.cost(baselines.tpp_features(w, spec)))
+            else:
+                how = method.removeprefix("planit-")
+                out.append(trajectory_cost(w, instances, self.params, how))  # type: ignore[arg-type]
+        return out
+
+
+def train_tpp_on(
+    rooms: Sequence[Room], settings: Settings, rng: np.random.Generator
+) -> baselines.TPPModel:
+    """TPP on ordered pairs (better, worse) of trajectories within each training room."""
+    features: list[FloatArray] = []
+    pairs: list[tuple[int, int]] = []
+    for room in rooms:
+        start = len(features)
+        scores = [truth(t, settings.aggregate) for t in room.trajectories]
+        features += [baselines.tpp_features(t.waypoints, room.spec) for t in room.trajectories]
+        for i, si in enumerate(scores):
+            for j, sj in enumerate(scores):
+                if si > sj:
+                    pairs.append((start + i, start + j))
+    return baselines.train_tpp(features, pairs, rng=rng)
+
+
+def train(
+    rooms: Sequence[Room], settings: Settings, *, annotators: int | None = None, seed: int = 0
+) -> Scorers:
+    rng = np.random.default_rng(seed)
+    return Scorers(
+        fit_rooms(rooms, settings, annotators=annotators, seed=seed),
+        train_tpp_on(rooms, settings, rng),
+        rng,
+    )
+
+
+Groups = dict[str, list[tuple[list[float], list[float]]]]
+
+
+def _score(
+    scorers: Scorers,
+    test: Sequence[Room],
+    methods: Sequence[str],
+    settings: Settings,
+    groups: Groups,
+) -> None:
+    for room in test:
+        scores = [truth(t, settings.aggregate) for t in room.trajectories]
+        for m in methods:
+            groups.setdefault(m, []).append((scorers.costs(m, room), scores))
+
+
+def folds_of(rooms: Sequence[Room], n: int, rng: np.random.Generator) -> list[list[Room]]:
+    order = rng.permutation(len(rooms))
+    return [[rooms[i] for i in order[f::n]] for f in range(min(n, len(rooms)))]
+
+
+def within_category(
+    rooms: Sequence[Room],
+    category: str,
+    settings: Settings,
+    *,
+    methods: Sequence[str] = BASELINES + LEARNED,
+    annotators: int | None = None,
+    seed: int = 0,
+    tick: Callable[[], None] | None = None,
+) -> dict[str, dict[str, Summary]]:
+    """Cross-validated metrics per method on the rooms of ``category``."""
+    mine = [r for r in rooms if r.category == category]
+    groups: Groups = {}
+    folds = folds_of(mine, settings.folds, np.random.default_rng(seed))
+    for f, test in enumerate(folds):
+        training = [r for g, fold in enumerate(folds) if g != f for r in fold]
+        _score(
+            train(training, settings, annotators=annotators, seed=seed + f),
+            test,
+            methods,
+            settings,
+            groups,
+        )
+        if tick:
+            tick()
+    return {m: evaluate(g) for m, g in groups.items()}
+
+
+def cross_category(
+    rooms: Sequence[Room],
+    train_category: str,
+    test_category: str,
+    settings: Settings,
+    *,
+    methods: Sequence[str] = LEARNED,
+    seed: int = 0,
+) -> dict[str, dict[str, Summary]]:
+    """Metrics on ``test_category`` rooms of methods trained on all ``train_category`` rooms."""
+    training = [r for r in rooms if r.category == train_category]
+    test = [r for r in rooms if r.category == test_category]
+    groups: Groups = {}
+    _score(train(training, settings, seed=seed), test, methods, settings, groups)
+    return {m: evaluate(g) for m, g in groups.items()}
+
+
+def learning_curve(
+    rooms: Sequence[Room],
+    category: str,
+    settings: Settings,
+    *,
+    method: str = "planit-max",
+    seeds: Sequence[int] = (0, 1),
+    tick: Callable[[], None] | None = None,
+) -> list[tuple[int, float, float]]:
+    """(annotators used per trajectory, mean misclassification over seeds, sd over seeds)."""
+    most = max((len(t.labels) for r in rooms for t in r.trajectories), default=0)
+    curve = []
+    for m in range(1, most + 1):
+        rates = [
+            within_category(rooms, category, settings, methods=[method], annotators=m, seed=s)[
+                method
+            ]["misclassification"].mean
+            for s in seeds
+        ]
+        curve.append((m, float(np.mean(rates)), float(np.std(rates))))
+        if tick:
+            tick()
+    return curve
