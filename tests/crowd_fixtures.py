@@ -12,7 +12,8 @@ import datetime as dt
 from app.db import SessionFactory, transaction
 from app.models import AnnotatorSource, GoldSegment, LabelingSession, SegmentLabel, Video
 from app.services import annotators, world
-from planit.dataset import EnvironmentRecord, TrajectoryRecord
+from planit.dataset import EnvironmentRecord, TrajectoryRecord, generate_rooms, sample_room
+from planit.planning.sampler import SamplerConfig
 from planit.render.video import frame_count
 from planit.world.describe import describe
 from planit.world.spec import EnvironmentSpec
@@ -102,3 +103,33 @@ def open_session(
 def load_session(factory: SessionFactory, session_id: int) -> LabelingSession:
     with factory() as session:
         return session.get_one(LabelingSession, session_id)
+
+
+def seed_sampled_rooms(
+    factory: SessionFactory, *, per_category: int = 2, per_room: int = 5
+) -> list[str]:
+    """Generated rooms with sampled trajectories and video rows; returns the trajectory ids."""
+    generated = generate_rooms(per_category, per_category, seed=5)
+    ids: list[str] = []
+    with transaction(factory) as session:
+        world.add_environments(session, generated)
+        for room in generated:
+            records = sample_room(room.spec, 5, SamplerConfig(n_trajectories=per_room))
+            world.add_trajectories(session, records)
+            ids += [r.id for r in records]
+            session.add_all(
+                Video(
+                    trajectory_id=r.id,
+                    path=f"videos/{r.id}.webm",
+                    fps=FPS,
+                    n_frames=frame_count(r.duration_s, FPS),
+                    duration_s=frame_count(r.duration_s, FPS) / FPS,
+                    width=160,
+                    height=120,
+                    codec="vp8",
+                    size_bytes=1,
+                    sha256="0" * 64,
+                )
+                for r in records
+            )
+    return ids

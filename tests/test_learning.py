@@ -15,7 +15,7 @@ import pytest
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from app.db import SessionFactory, transaction
+from app.db import SessionFactory
 from app.models import (
     Artefact,
     Environment,
@@ -25,17 +25,14 @@ from app.models import (
     LabelSubmission,
     ModelVersion,
     Trajectory,
-    Video,
 )
-from app.services import learning, simulation, world
+from app.services import learning, simulation
 from app.settings import Settings
 from planit.affordance.features import instances_of
 from planit.affordance.params import REFERENCE_PARAMS, TYPES
 from planit.crowd_sim import SimulatedAnnotator, judge, thresholds, waypoint_costs
-from planit.dataset import generate_rooms, sample_room
-from planit.planning.sampler import SamplerConfig
-from planit.render.video import frame_count
 from planit.world.spec import EnvironmentSpec
+from tests.crowd_fixtures import seed_sampled_rooms
 from tests.helpers import REPO_ROOT, planit_command, serving, settings_env
 from worker.handlers import FOLLOW_UPS, HANDLERS
 from worker.runner import JobContext, Worker
@@ -45,31 +42,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture
 def rooms(session_factory: SessionFactory) -> list[str]:
-    """Four generated rooms with five sampled trajectories each, with video rows."""
-    generated = generate_rooms(2, 2, seed=5)
-    with transaction(session_factory) as session:
-        world.add_environments(session, generated)
-        ids = []
-        for room in generated:
-            records = sample_room(room.spec, 5, SamplerConfig(n_trajectories=5))
-            world.add_trajectories(session, records)
-            ids += [r.id for r in records]
-            session.add_all(
-                Video(
-                    trajectory_id=r.id,
-                    path=f"videos/{r.id}.webm",
-                    fps=10.0,
-                    n_frames=frame_count(r.duration_s, 10.0),
-                    duration_s=frame_count(r.duration_s, 10.0) / 10.0,
-                    width=160,
-                    height=120,
-                    codec="vp8",
-                    size_bytes=1,
-                    sha256="0" * 64,
-                )
-                for r in records
-            )
-    return ids
+    return seed_sampled_rooms(session_factory)
 
 
 @pytest.fixture

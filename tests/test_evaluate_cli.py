@@ -1,0 +1,49 @@
+"""``planit evaluate`` on a simulated crowd's labels: the report and its figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import pytest
+
+from app.db import SessionFactory
+from app.services import simulation
+from app.settings import Settings
+from tests.crowd_fixtures import seed_sampled_rooms
+from tests.helpers import run_planit
+
+pytestmark = pytest.mark.slow
+
+
+def test_evaluate_writes_a_table_one_report(
+    settings: Settings, session_factory: SessionFactory, tmp_path: Path
+) -> None:
+    seed_sampled_rooms(session_factory, per_category=3)
+    simulation.simulate_crowd(
+        session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=1)
+    )
+    out = tmp_path / "report"
+    result = run_planit(settings, "evaluate", "--report", str(out), "--folds", "3")
+    assert result.returncode == 0, result.stderr
+    text = (out / "report.md").read_text()
+    assert "| method | bedroom | living room |" in text
+    for row in (
+        "| chance |",
+        "| tpp |",
+        "ours (max), within category",
+        "ours (max), cross category",
+    ):
+        assert row in text
+    for figure in ("ndcg-bedroom.png", "ndcg-living_room.png", "learning-curve.png"):
+        assert f"]({figure})" in text
+        assert cv2.imread(str(out / figure)) is not None
+    assert (out / "heatmap-watching.png").exists()
+
+
+def test_evaluate_without_labels_says_so(
+    settings: Settings, session_factory: SessionFactory, tmp_path: Path
+) -> None:
+    result = run_planit(settings, "evaluate", "--report", str(tmp_path / "r"))
+    assert result.returncode == 1
+    assert "no labelled trajectories" in result.stderr
