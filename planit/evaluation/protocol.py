@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -116,26 +117,22 @@ class Scorers:
     rng: np.random.Generator
 
     def costs(self, method: str, room: Room) -> list[float]:
+        """The cost by ``method`` (one of BASELINES or LEARNED) of each trajectory of ``room``."""
         spec, instances = room.spec, room.instances
-        out = []
-        for t in room.trajectories:
-            w = t.waypoints
-            if method == "chance":
-                out.append(baselines.chance_cost(self.rng))
-            elif method == "mcp":
-                out.append(baselines.mcp_cost(w, spec))
-            elif method == "mcc":
-                out.append(baselines.mcc_cost(w, spec))
-            elif method == "hic":
-                out.append(baselines.hic_cost(w, spec))
-            elif method == "hicmcc":
-                out.append(baselines.hicmcc_cost(w, spec))
-            elif method == "tpp":
-                out.append(self.tpp.cost(baselines.tpp_features(w, spec)))
-            else:
-                how = method.removeprefix("planit-")
-                out.append(trajectory_cost(w, instances, self.params, how))  # type: ignore[arg-type]
-        return out
+        by_method: dict[str, Callable[[FloatArray], float]] = {
+            "chance": lambda _w: baselines.chance_cost(self.rng),
+            "mcp": lambda w: baselines.mcp_cost(w, spec),
+            "mcc": lambda w: baselines.mcc_cost(w, spec),
+            "hic": lambda w: baselines.hic_cost(w, spec),
+            "hicmcc": lambda w: baselines.hicmcc_cost(w, spec),
+            "tpp": lambda w: self.tpp.cost(baselines.tpp_features(w, spec)),
+        }
+        for how in AGGREGATIONS:
+            by_method[f"planit-{how}"] = partial(
+                trajectory_cost, instances=instances, params=self.params, how=how
+            )
+        cost = by_method[method]
+        return [cost(t.waypoints) for t in room.trajectories]
 
 
 def train_tpp_on(
