@@ -280,3 +280,52 @@ def test_reference_heatmaps_show_the_papers_shapes() -> None:
     image = activity_heatmap(REFERENCE_PARAMS, TYPE_INDEX[ActivityType.watching])
     assert image.ndim == 3
     assert image.shape[2] == 3
+
+
+def _noisy_rooms(
+    seed: int, noise_share: float
+) -> tuple[list[tuple[np.ndarray, Instances]], list[float]]:
+    """Waypoints drawn in proportion to the reference cost, plus a share of uniform noise."""
+    rng = np.random.default_rng(seed)
+    rooms, areas = [], []
+    for _ in range(20):
+        inst = _room(rng, 3)
+        candidates = rng.uniform(-4, 4, (6000, 2))
+        c = cost_map(candidates, inst, REFERENCE_PARAMS)
+        model_points = candidates[rng.uniform(0, c.max(), len(c)) < c][:200]
+        noise = rng.uniform(-4, 4, (int(len(model_points) * noise_share / (1 - noise_share)), 2))
+        rooms.append((np.concatenate([model_points, noise]), inst))
+        areas.append(64.0)
+    return rooms, areas
+
+
+def test_the_background_component_absorbs_uniform_noise() -> None:
+    rooms, areas = _noisy_rooms(11, noise_share=0.3)
+    data = training_set(rooms, areas=areas)
+    config = EMConfig(background=True, n_restarts=2, max_iter=300)
+    result = fit(data, np.random.default_rng(0), config)
+    assert result.params.background
+    assert 0.15 < float(result.params.eta0[0]) < 0.6  # about the 30 % of noise (some explainable)
+    assert np.all(np.diff(result.trace) >= -1e-12)
+    doc = params_to_json(result.params)
+    assert params_from_json(doc).eta0[0] == pytest.approx(result.params.eta0[0])
+    plain = fit(data, np.random.default_rng(0), EMConfig(n_restarts=2, max_iter=300))
+    assert not plain.params.background
+    assert "background_eta" not in params_to_json(plain.params)
+
+
+def test_waypoint_weights_scale_the_fit() -> None:
+    rooms, _ = _noisy_rooms(12, noise_share=0.0)
+    ones = training_set(rooms)
+    twos = training_set(rooms, weights=[np.full(len(p), 2.0) for p, _ in rooms])
+    start = random_params(np.random.default_rng(3))
+    a, _ = m_step(ones, e_step(ones, start)[0], start, EMConfig())
+    b, _ = m_step(twos, e_step(twos, start)[0], start, EMConfig())
+    for name in ("mu_h", "kappa_h", "eta", "alpha", "g"):
+        assert np.allclose(getattr(a, name), getattr(b, name), equal_nan=True)
+    assert e_step(twos, start)[1] == pytest.approx(2 * e_step(ones, start)[1])
+    # Random weights: still a monotone (generalised) EM.
+    rng = np.random.default_rng(4)
+    weighted = training_set(rooms, weights=[rng.uniform(0.1, 1.0, len(p)) for p, _ in rooms])
+    result = fit(weighted, np.random.default_rng(5), EMConfig(n_restarts=1, max_iter=300))
+    assert np.all(np.diff(result.trace) >= -1e-12)

@@ -20,6 +20,11 @@ closed-form update can, rarely, lower the expected log-likelihood Q. With
 its previous value, which makes this a generalised EM whose log-likelihood
 never decreases. ``FitResult.safeguarded`` counts how often that happened.
 
+Beyond the paper, both switchable and off by default: a uniform background
+component per room (``EMConfig.background``) and per-waypoint weights
+(``TrainingSet.weight``, e.g. annotator reliabilities) that scale each
+waypoint's responsibilities in the M-step and its log-likelihood term.
+
 Pairs that no parameters can explain (an at-a-distance instance whose edge
 coordinate is outside [0, 1], where the Beta is 0) are dropped up front, and so
 are waypoints left without any pair (``TrainingSet.n_dropped``): their
@@ -71,6 +76,11 @@ class EMConfig:
     #: Smallest prior of a type.
     eta_floor: float = 1e-6
     safeguard: bool = True
+    #: Beyond the paper (PLANIT_MODEL.md "Deviation"): a uniform component over each room
+    #: that absorbs bad labels no activity explains. Needs ``training_set(areas=)``.
+    background: bool = False
+    #: The background's share of the priors at a start.
+    background_start: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -88,22 +98,43 @@ class TrainingSet:
     starts: IntArray
     type_counts: FloatArray
     n_dropped: int = 0
+    #: log of the room's floor area (W,), for the optional uniform background component.
+    log_area: FloatArray | None = None
+    #: Weight of each waypoint (W,), e.g. its annotator's reliability; None: all 1.
+    weight: FloatArray | None = None
 
     @property
     def n_waypoints(self) -> int:
         return len(self.starts)
 
+    @property
+    def weights(self) -> FloatArray:
+        return np.ones(self.n_waypoints) if self.weight is None else self.weight
 
-def training_set(rooms: Sequence[tuple[FloatArray, Instances]]) -> TrainingSet:
-    """Pairs of every labelled waypoint (N_r, 2) with every instance of its room."""
+
+def training_set(
+    rooms: Sequence[tuple[FloatArray, Instances]],
+    *,
+    areas: Sequence[float] | None = None,
+    weights: Sequence[FloatArray] | None = None,
+) -> TrainingSet:
+    """Pairs of every labelled waypoint (N_r, 2) with every instance of its room.
+
+    ``areas`` (m², one per room) enable the background component; ``weights``
+    (one array (N_r,) per room) weight each waypoint in the fit.
+    """
     features: list[PairFeatures] = []
     waypoint: list[IntArray] = []
     counts: list[FloatArray] = []
+    log_area: list[FloatArray] = []
+    weight: list[FloatArray] = []
     offset = 0
-    for points, instances in rooms:
+    for r, (points, instances) in enumerate(rooms):
         n, m = len(points), len(instances)
         if n == 0:
             continue
+        log_area.append(np.full(n, np.log(areas[r]) if areas is not None else 0.0))
+        weight.append(np.asarray(weights[r], dtype=float) if weights is not None else np.ones(n))
         if m == 0:
             offset += n
             counts.append(np.zeros((n, N_TYPES)))
@@ -126,6 +157,8 @@ def training_set(rooms: Sequence[tuple[FloatArray, Instances]]) -> TrainingSet:
         starts=np.flatnonzero(np.r_[True, wp[1:] != wp[:-1]]).astype(np.int64),
         type_counts=np.concatenate(counts)[kept],
         n_dropped=offset - len(kept),
+        log_area=np.concatenate(log_area)[kept] if areas is not None else None,
+        weight=np.concatenate(weight)[kept] if weights is not None else None,
     )
 
 
@@ -151,18 +184,37 @@ def _group_logsumexp(a: FloatArray, data: TrainingSet) -> FloatArray:
         return np.asarray(safe + np.log(total), dtype=float)
 
 
-def _log_priors(data: TrainingSet, eta: FloatArray) -> FloatArray:
+def _log_norms(data: TrainingSet, eta: FloatArray, eta0: float) -> FloatArray:
+    """log of each waypoint's room's prior normaliser Σ_j η_type(j) (+ η0), shape (W,)."""
+    return np.asarray(np.log(data.type_counts @ eta + eta0), dtype=float)
+
+
+def _log_priors(data: TrainingSet, eta: FloatArray, eta0: float = 0.0) -> FloatArray:
     """log p(z_i | E) of every pair, shape (P,)."""
-    norm = np.log(data.type_counts @ eta)
+    norm = _log_norms(data, eta, eta0)
     return np.asarray(np.log(eta)[data.pairs.type_index] - norm[data.waypoint], dtype=float)
 
 
+def _log_background(data: TrainingSet, eta: FloatArray, eta0: float) -> FloatArray:
+    """log of the background's prior times its density 1/area, per waypoint (W,)."""
+    if data.log_area is None:
+        raise ValueError("the background component needs each room's area (training_set(areas=))")
+    return np.asarray(np.log(eta0) - _log_norms(data, eta, eta0) - data.log_area, dtype=float)
+
+
 def e_step(data: TrainingSet, p: AffordanceParams) -> tuple[FloatArray, float]:
-    """Responsibilities of every pair (P,) and the total log-likelihood Σ_w log c(t_w | E)."""
-    joint = _log_priors(data, p.eta) + log_psi(data.pairs, p)
+    """Responsibilities of every pair (P,) and the (weighted) log-likelihood Σ_w log c(t_w | E).
+
+    With a background component, a waypoint's pairs' responsibilities sum to
+    less than 1; the rest is the background's.
+    """
+    eta0 = float(p.eta0[0])
+    joint = _log_priors(data, p.eta, eta0) + log_psi(data.pairs, p)
     log_c = _group_logsumexp(joint, data)
+    if eta0 > 0:
+        log_c = np.logaddexp(log_c, _log_background(data, p.eta, eta0))
     resp = np.exp(joint - log_c[data.waypoint])
-    return resp, float(log_c.sum())
+    return resp, float((data.weights * log_c).sum())
 
 
 # ---- M-step pieces: each a pure function of weighted samples ----------------------
@@ -233,8 +285,14 @@ def _better(new: float, old: float) -> bool:
     return new >= old - Q_RTOL * max(1.0, abs(old))
 
 
-def _eta_q(data: TrainingSet, resp: FloatArray, eta: FloatArray) -> float:
-    return float((resp * _log_priors(data, eta)).sum())
+def _eta_q(
+    data: TrainingSet, resp: FloatArray, background: FloatArray, eta: FloatArray, eta0: float
+) -> float:
+    """The priors' part of Q: pairs' (weighted) responsibilities, and the background's."""
+    q = float((resp * _log_priors(data, eta, eta0)).sum())
+    if eta0 > 0:
+        q += float((background * _log_background(data, eta, eta0)).sum())
+    return q
 
 
 def m_step(
@@ -244,6 +302,10 @@ def m_step(
     new = old.copy()
     refused = 0
     f = data.pairs
+    weights = data.weights
+    # Weighted responsibilities: a waypoint of weight 2 counts as two.
+    resp = resp * weights[data.waypoint]
+    background = weights - np.add.reduceat(resp, data.starts) if old.background else None
 
     def accept(q_new: float, q_old: float) -> bool:
         nonlocal refused
@@ -276,11 +338,19 @@ def m_step(
         else:
             r = f.r[mask]
             new.g[a], new.s2[a] = fit_gaussian(r, w, variance_floor=config.variance_floor)
-    weight = np.bincount(f.type_index, weights=resp, minlength=N_TYPES)
-    eta = np.maximum(weight / data.n_waypoints, config.eta_floor)
-    eta /= eta.sum()
-    if accept(_eta_q(data, resp, eta), _eta_q(data, resp, old.eta)):
+    total = float(weights.sum())
+    share = np.bincount(f.type_index, weights=resp, minlength=N_TYPES) / total
+    eta = np.maximum(share, config.eta_floor)
+    eta0 = 0.0
+    if background is not None:
+        eta0 = max(float(np.clip(background, 0.0, None).sum()) / total, config.eta_floor)
+    scale = eta.sum() + eta0
+    eta, eta0 = eta / scale, eta0 / scale
+    bg = background if background is not None else np.zeros(0)
+    old_eta0 = float(old.eta0[0])
+    if accept(_eta_q(data, resp, bg, eta, eta0), _eta_q(data, resp, bg, old.eta, old_eta0)):
         new.eta[:] = eta
+        new.eta0[:] = eta0
     return new, refused
 
 
@@ -366,6 +436,14 @@ def fit(
     starts = [init.copy()] if init is not None else []
     while len(starts) < max(config.n_restarts, 1):
         starts.append(random_params(rng))
+    if config.background:
+        share = config.background_start
+        starts = [
+            s if s.background else s.replace(eta=s.eta * (1 - share), eta0=np.array([share]))
+            for s in starts
+        ]
+    else:
+        starts = [s.replace(eta=s.eta / s.eta.sum(), eta0=np.zeros(1)) for s in starts]
     runs = [_run(data, start, config) for start in starts]
     best = max(runs, key=lambda r: r.log_likelihood)
     if not best.converged:

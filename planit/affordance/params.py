@@ -8,7 +8,7 @@ later (:func:`params_from_json` refuses versions it does not know).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -33,7 +33,8 @@ class AffordanceParams:
     Angles ``mu_h``, ``mu_o`` in radians in each activity's local frame. Entries
     that do not apply to a type (``mu_o``, ``kappa_o``, ``alpha``, ``beta`` of a
     close-proximity type; ``g``, ``s2`` of an at-a-distance type) are NaN.
-    ``eta`` is positive and sums to 1.
+    ``eta`` is positive; with ``eta0`` (shape (1,), the prior of the optional
+    uniform background component, 0 when it is off) it sums to 1.
     """
 
     mu_h: FloatArray
@@ -45,6 +46,11 @@ class AffordanceParams:
     g: FloatArray
     s2: FloatArray
     eta: FloatArray
+    eta0: FloatArray = field(default_factory=lambda: np.zeros(1))
+
+    @property
+    def background(self) -> bool:
+        return bool(self.eta0[0] > 0)
 
     def replace(self, **arrays: FloatArray) -> AffordanceParams:
         return replace(self, **arrays)
@@ -80,11 +86,14 @@ def params_to_json(p: AffordanceParams) -> dict[str, Any]:
         else:
             entry["distance"] = {"mean_m": float(p.g[i]), "variance_m2": float(p.s2[i])}
         activities[t.value] = entry
-    return {
+    doc: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "activities": activities,
         "eta": {t.value: float(p.eta[i]) for i, t in enumerate(TYPES)},
     }
+    if p.background:
+        doc["background_eta"] = float(p.eta0[0])
+    return doc
 
 
 def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
@@ -94,7 +103,9 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
         raise ValueError(
             f"schema_version {version!r} is not readable by this code (it reads {SCHEMA_VERSION})"
         )
-    arrays = {k: np.full(N_TYPES, np.nan) for k in AffordanceParams.__dataclass_fields__}
+    arrays = {
+        k: np.full(N_TYPES, np.nan) for k in AffordanceParams.__dataclass_fields__ if k != "eta0"
+    }
     try:
         for i, t in enumerate(TYPES):
             entry = doc["activities"][t.value]
@@ -115,8 +126,12 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
     eta = arrays["eta"]
     if not (eta > 0).all():
         raise ValueError("eta: every prior must be positive")
-    arrays["eta"] = eta / eta.sum()
-    return AffordanceParams(**arrays)
+    # Optional (absent: no background component), so older documents read the same.
+    eta0 = float(doc.get("background_eta", 0.0))
+    if not 0.0 <= eta0 < 1.0:
+        raise ValueError(f"background_eta: {eta0} is not in [0, 1)")
+    arrays["eta"] = eta / eta.sum() * (1.0 - eta0)
+    return AffordanceParams(**arrays, eta0=np.array([eta0]))
 
 
 def _reference() -> AffordanceParams:
