@@ -163,7 +163,14 @@ def learn_command(seed: int) -> None:
 )
 @click.option("--folds", default=5, show_default=True, type=click.IntRange(min=2))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
-def evaluate_command(report_dir: Path, folds: int, seed: int) -> None:
+@click.option(
+    "--options/--no-options",
+    "compare_options",
+    default=True,
+    show_default=True,
+    help="Also compare the background component and reliability weights (simulated crowds).",
+)
+def evaluate_command(report_dir: Path, folds: int, seed: int, compare_options: bool) -> None:
     """The paper's protocols on the database's labels: baselines, ours within and across
     categories, nDCG, a learning curve; written as a report."""
     from app.cli_support import one_transaction
@@ -182,6 +189,10 @@ def evaluate_command(report_dir: Path, folds: int, seed: int) -> None:
     )
     with click.progressbar(length=steps, label="evaluating", show_pos=True) as bar:
         path = evaluation.write_report(
-            rooms, report_dir, Protocol(folds=folds, seed=seed), progress=lambda _s: bar.update(1)
+            rooms,
+            report_dir,
+            Protocol(folds=folds, seed=seed),
+            compare_options=compare_options,
+            progress=lambda _s: bar.update(1),
         )
     click.echo(f"wrote {path}")

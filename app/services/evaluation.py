@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session, selectinload
 from app.models import Environment, LabelSubmission, Trajectory
 from planit.affordance import heatmaps
 from planit.affordance.params import AT_A_DISTANCE, TYPES
-from planit.evaluation import report
+from planit.evaluation import options, report
 from planit.evaluation.metrics import Summary
 from planit.evaluation.protocol import (
     BASELINES,
@@ -65,6 +65,7 @@ def write_report(
     settings: Settings,
     *,
     curve_seeds: tuple[int, ...] = (0, 1),
+    compare_options: bool = True,
     progress: Callable[[str], None] = lambda _step: None,
 ) -> Path:
     """Run every protocol on ``rooms`` and write ``directory/report.md``; returns its path."""
@@ -88,6 +89,10 @@ def write_report(
         )
         for c in categories
     }
+    option_lines: list[str] = []
+    if compare_options:
+        compared = options.compare(rooms, categories, settings, tick=lambda: progress("option"))
+        option_lines = _options_table(compared, categories)
     model = fit_rooms(rooms, settings, seed=settings.seed)
     progress("heatmaps")
     figures = [
@@ -140,6 +145,7 @@ def write_report(
         "",
         *_curve_table(curves),
         "",
+        *option_lines,
         "## The evaluated model (fit on every room)",
         "",
         *[f"![{p}]({p})" for p in pictures],
@@ -176,6 +182,36 @@ def _table_rows(
             for m in LEARNED
         ]
     return rows
+
+
+def _options_table(
+    compared: dict[float, dict[str, dict[str, Summary]]], categories: list[str]
+) -> list[str]:
+    """The beyond-the-paper options against the plain model, per spammer share."""
+    head = "| spammers | variant | " + " | ".join(c.replace("_", " ") for c in categories) + " |"
+    rows = [head, "|---|---|" + "---|" * len(categories)]
+    mean_by_variant: dict[str, list[float]] = {}
+    for share, variants in compared.items():
+        for variant, by_category in variants.items():
+            cells = " | ".join(report.cell(by_category.get(c)) for c in categories)
+            rows.append(f"| {share:.0%} | {variant} | {cells} |")
+            mean_by_variant.setdefault(variant, []).extend(
+                by_category[c].mean for c in categories if c in by_category
+            )
+    best = min(mean_by_variant, key=lambda v: float(np.mean(mean_by_variant[v])))
+    summary = ", ".join(f"{v} {np.mean(m):.3f}" for v, m in mean_by_variant.items())
+    return [
+        "## Beyond the paper: background component and reliability weights",
+        "",
+        "Misclassification rate (standard error) of ours (max), within category, on the "
+        "same trajectories labelled again by simulated crowds with 0 %, 10 % and 30 % "
+        "spammers (30 annotators, 3 labels per trajectory, 10 % label noise).",
+        "",
+        *rows,
+        "",
+        f"Mean over spammer shares and categories: {summary}; best: **{best}**.",
+        "",
+    ]
 
 
 def _curve_table(curves: dict[str, list[tuple[int, float, float]]]) -> list[str]:

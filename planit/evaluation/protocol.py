@@ -15,7 +15,7 @@ labels, whatever the training used.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
@@ -30,6 +30,7 @@ from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
 from planit.evaluation.metrics import Summary, evaluate
 from planit.evaluation.scores import Aggregate, aggregate_scores, annotator_score
 from planit.segments import Segment
+from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
 
 BASELINES: tuple[str, ...] = ("chance", "mcp", "mcc", "hic", "hicmcc", "tpp")
@@ -87,25 +88,60 @@ class Settings:
     aggregate: Aggregate = "median"
     em: EMConfig = field(default_factory=lambda: EMConfig(n_restarts=2))
     seed: int = 0
+    #: Beyond the paper: the uniform background component (EMConfig.background).
+    background: bool = False
+    #: Beyond the paper: weight each annotator's waypoints by their reliability.
+    reliability_weights: bool = False
+
+
+def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
+    """Each annotator's agreement with the others, in [0, 1].
+
+    For every trajectory an annotator labelled alongside others: 1 - |their
+    score - the others' aggregate| / 4 (scores run 1 to 5), averaged. Annotators
+    who never labelled alongside anyone get 0.5. (A stand-in for gold-task
+    reliability, which simulated crowds do not have.)
+    """
+    agreement: dict[str, list[float]] = {}
+    for room in rooms:
+        for t in room.trajectories:
+            scores = [(a, annotator_score(segs)) for a, segs in t.labels]
+            for i, (annotator, score) in enumerate(scores):
+                others = [s for j, (_, s) in enumerate(scores) if j != i]
+                if others:
+                    gap = abs(score - aggregate_scores(others, how)) / 4.0
+                    agreement.setdefault(annotator, []).append(1.0 - gap)
+    return {a: float(np.mean(v)) for a, v in agreement.items()}
 
 
 def fit_rooms(
     rooms: Sequence[Room], settings: Settings, *, annotators: int | None = None, seed: int = 0
 ) -> AffordanceParams:
     """EM on the bad segments of ``rooms`` (only the first ``annotators`` labels of each)."""
-    data = []
+    reliability = (
+        annotator_reliability(rooms, settings.aggregate) if settings.reliability_weights else {}
+    )
+    data, areas, weights = [], [], []
     for room in rooms:
-        parts = [
-            segment_waypoints(t.waypoints, s.start_s, s.end_s, settings.k)
-            for t in room.trajectories
-            for _, segments in t.labels[:annotators]
-            for s in segments
-            if s.label == "bad"
-        ]
+        parts, part_weights = [], []
+        for t in room.trajectories:
+            for annotator, segments in t.labels[:annotators]:
+                for s in segments:
+                    if s.label == "bad":
+                        points = segment_waypoints(t.waypoints, s.start_s, s.end_s, settings.k)
+                        parts.append(points)
+                        part_weights.append(np.full(len(points), reliability.get(annotator, 0.5)))
         if parts:
             data.append((np.concatenate(parts), room.instances))
-    result = fit(training_set(data), np.random.default_rng(seed), settings.em)
-    return result.params
+            areas.append(geometry.polygon_area(room.spec.room.polygon))
+            weights.append(np.concatenate(part_weights))
+    training = training_set(
+        data,
+        areas=areas if settings.background else None,
+        weights=weights if settings.reliability_weights else None,
+    )
+    config = replace(settings.em, background=settings.background)
+    return fit(training, np.random.default_rng(seed), config).params
 
 
 @dataclass
