@@ -23,6 +23,8 @@ from planit.evaluation.baselines import (
 )
 from planit.evaluation.learned import AGGREGATIONS, PRODUCT_EPS, trajectory_cost
 from planit.evaluation.metrics import evaluate, misclassification_rate, ndcg, summarise
+from planit.evaluation.options import relabel
+from planit.evaluation.protocol import Labelled, Room, annotator_reliability
 from planit.evaluation.scores import aggregate_scores, annotator_score
 from planit.segments import Segment
 from planit.world.spec import EnvironmentSpec
@@ -160,3 +162,35 @@ def test_learned_trajectory_cost_aggregations() -> None:
         crossing = trajectory_cost(path, instances, REFERENCE_PARAMS, how)
         staying = trajectory_cost(short, instances, REFERENCE_PARAMS, how)
         assert crossing > staying, how
+
+
+def _labelled(tid: str, labels: list[tuple[str, str]]) -> Labelled:
+    return Labelled(
+        tid,
+        ROOM.id,
+        _line(1.5, 2.9, 1.5, 3.9),
+        [(a, [Segment(0.0, 1.0, lab)]) for a, lab in labels],
+    )
+
+
+def test_annotators_who_disagree_are_less_reliable() -> None:
+    room = Room(
+        ROOM,
+        [
+            _labelled("t0", [("ann", "bad"), ("bob", "bad"), ("odd", "good")]),
+            _labelled("t1", [("ann", "good"), ("bob", "good"), ("odd", "bad")]),
+        ],
+    )
+    reliability = annotator_reliability([room])
+    assert reliability["ann"] == reliability["bob"] > reliability["odd"]
+    assert reliability["odd"] == pytest.approx(0.0)  # a full 4 points off the others, twice
+
+
+def test_relabel_keeps_the_trajectories_and_adds_spammers() -> None:
+    room = Room(ROOM, [_labelled(f"t{i}", [("x", "neutral")]) for i in range(6)])
+    relabelled = relabel([room], spammers=0.5, n_annotators=4, labels_per_trajectory=2, seed=1)
+    assert [t.id for t in relabelled[0].trajectories] == [t.id for t in room.trajectories]
+    assert all(len(t.labels) == 2 for t in relabelled[0].trajectories)
+    assert {a for t in relabelled[0].trajectories for a, _ in t.labels} <= {
+        f"sim-{i:04d}" for i in range(4)
+    }
