@@ -101,6 +101,11 @@ class Settings(BaseSettings):
         5.0, ge=0, description="A learn waits this long after the label that asked for it."
     )
     learn_restarts: int = Field(3, ge=1, le=50, description="EM starts (the first warm).")
+    learn_background: bool = Field(
+        True,
+        description="Fit a uniform background component that absorbs unexplained bad labels "
+        "(beyond the paper; measured better, docs/evaluation.md).",
+    )
     learn_max_iter: int = Field(200, ge=1, description="Most EM iterations per start.")
 
     job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")

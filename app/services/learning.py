@@ -48,6 +48,7 @@ from planit.affordance.params import (
     params_to_json,
 )
 from planit.affordance.training import segment_waypoints
+from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
 
 log = logging.getLogger("planit.learning")
@@ -94,6 +95,8 @@ class Snapshot:
     """What one fit learns from."""
 
     rooms: list[tuple[np.ndarray, Instances]]
+    #: Floor area of each room, m², for the background component.
+    areas: list[float]
     n_labels: int
     n_annotators: int
     last_submission_id: int | None
@@ -130,11 +133,10 @@ def snapshot(session: Session, k: int) -> Snapshot:
         points.setdefault(traj.environment_id, []).append(
             segment_waypoints(waypoints, start_s, end_s, k)
         )
-    rooms = [
-        (np.concatenate(parts), instances_of(specs[env_id]))
-        for env_id, parts in sorted(points.items())
-    ]
-    return Snapshot(rooms, int(stats[0]), int(stats[1]), stats[2])
+    ordered = sorted(points.items())
+    rooms = [(np.concatenate(parts), instances_of(specs[env_id])) for env_id, parts in ordered]
+    areas = [polygon_area(specs[env_id].room.polygon) for env_id, _ in ordered]
+    return Snapshot(rooms, areas, int(stats[0]), int(stats[1]), stats[2])
 
 
 def _write_png(image: np.ndarray, path: Path) -> tuple[int, str]:
@@ -203,8 +205,13 @@ def learn(
     if version is None:
         if not data.rooms:
             raise NothingToLearn("no bad-labelled segments yet: label some videos first")
-        config = EMConfig(n_restarts=settings.learn_restarts, max_iter=settings.learn_max_iter)
-        result = fit(training_set(data.rooms), np.random.default_rng(seed), config, init=warm)
+        config = EMConfig(
+            n_restarts=settings.learn_restarts,
+            max_iter=settings.learn_max_iter,
+            background=settings.learn_background,
+        )
+        training = training_set(data.rooms, areas=data.areas)
+        result = fit(training, np.random.default_rng(seed), config, init=warm)
         with transaction(session_factory) as session:
             version = ModelVersion(
                 job_id=job_id,

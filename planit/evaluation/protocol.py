@@ -88,8 +88,9 @@ class Settings:
     aggregate: Aggregate = "median"
     em: EMConfig = field(default_factory=lambda: EMConfig(n_restarts=2))
     seed: int = 0
-    #: Beyond the paper: the uniform background component (EMConfig.background).
-    background: bool = False
+    #: Beyond the paper: the uniform background component (EMConfig.background). On by
+    #: default because it measured better at 0, 10 and 30 % spammers (docs/evaluation.md).
+    background: bool = True
     #: Beyond the paper: weight each annotator's waypoints by their reliability.
     reliability_weights: bool = False
 
