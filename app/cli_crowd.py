@@ -161,6 +161,12 @@ def learn_command(seed: int) -> None:
     type=click.Path(file_okay=False, path_type=Path),
     help="Directory for report.md and its figures.",
 )
+@click.option(
+    "--dataset",
+    "dataset_dir",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="Evaluate an exported dataset (planit data export) instead of the database.",
+)
 @click.option("--folds", default=5, show_default=True, type=click.IntRange(min=2))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option(
@@ -170,15 +176,25 @@ def learn_command(seed: int) -> None:
     show_default=True,
     help="Also compare the background component and reliability weights (simulated crowds).",
 )
-def evaluate_command(report_dir: Path, folds: int, seed: int, compare_options: bool) -> None:
-    """The paper's protocols on the database's labels: baselines, ours within and across
-    categories, nDCG, a learning curve; written as a report."""
+def evaluate_command(
+    report_dir: Path, dataset_dir: Path | None, folds: int, seed: int, compare_options: bool
+) -> None:
+    """The paper's protocols on the labels (of the database, or of --dataset): baselines,
+    ours within and across categories, nDCG, a learning curve; written as a report."""
     from app.cli_support import one_transaction
     from app.services import evaluation
+    from planit.dataset import DatasetError, read_dataset
     from planit.evaluation.protocol import Settings as Protocol
+    from planit.evaluation.protocol import rooms_from_dataset
 
-    with one_transaction() as session:
-        rooms = evaluation.load_rooms(session)
+    if dataset_dir is not None:
+        try:
+            rooms = rooms_from_dataset(read_dataset(dataset_dir))
+        except DatasetError as exc:
+            raise click.ClickException(str(exc)) from None
+    else:
+        with one_transaction() as session:
+            rooms = evaluation.load_rooms(session)
     if not rooms:
         raise click.ClickException(
             "no labelled trajectories: label some (or `planit crowd simulate`)"

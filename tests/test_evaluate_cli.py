@@ -44,6 +44,40 @@ def test_evaluate_writes_a_table_one_report(
         assert share in text
 
 
+def test_evaluate_an_exported_dataset(
+    settings: Settings, session_factory: SessionFactory, tmp_path: Path
+) -> None:
+    seed_sampled_rooms(session_factory, per_category=3)
+    simulation.simulate_crowd(
+        session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=2)
+    )
+    exported = run_planit(settings, "data", "export", str(tmp_path / "data"))
+    assert exported.returncode == 0, exported.stderr
+    from_db = run_planit(
+        settings, "evaluate", "--report", str(tmp_path / "a"), "--folds", "3", "--no-options"
+    )
+    from_files = run_planit(
+        settings,
+        "evaluate",
+        "--dataset",
+        str(tmp_path / "data"),
+        "--report",
+        str(tmp_path / "b"),
+        "--folds",
+        "3",
+        "--no-options",
+    )
+    assert from_db.returncode == 0, from_db.stderr
+    assert from_files.returncode == 0, from_files.stderr
+
+    def table(directory: Path) -> str:
+        text = (directory / "report.md").read_text()
+        return text[text.index("| method |") : text.index("## nDCG")]
+
+    # The same labels give the same Table I, whichever way they are read.
+    assert table(tmp_path / "a") == table(tmp_path / "b")
+
+
 def test_evaluate_without_labels_says_so(
     settings: Settings, session_factory: SessionFactory, tmp_path: Path
 ) -> None:

@@ -219,7 +219,7 @@ def _curve_table(curves: dict[str, list[tuple[int, float, float]]]) -> list[str]
     head = "| category | " + " | ".join(f"{m} annotator(s)" for m in sizes) + " |"
     rows = [
         f"| {c.replace('_', ' ')} | "
-        + " | ".join(f"{v:.3f} (sd {sd:.3f})" for _, v, sd in curve)
+        + " | ".join(f"{v:.3f} (sd {sd:.3f})" if np.isfinite(v) else "n/a" for _, v, sd in curve)
         + " |"
         for c, curve in curves.items()
     ]

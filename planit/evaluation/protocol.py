@@ -25,6 +25,7 @@ from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.features import Instances, instances_of
 from planit.affordance.params import AffordanceParams
 from planit.affordance.training import WAYPOINTS_PER_SEGMENT, segment_waypoints
+from planit.dataset import Dataset
 from planit.evaluation import baselines
 from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
 from planit.evaluation.metrics import Summary, evaluate
@@ -285,7 +286,27 @@ def learning_curve(
             ]["misclassification"].mean
             for s in seeds
         ]
-        curve.append((m, float(np.mean(rates)), float(np.std(rates))))
+        defined = [r for r in rates if np.isfinite(r)]  # a seed whose rooms all tie is n/a
+        mean = float(np.mean(defined)) if defined else float("nan")
+        sd = float(np.std(defined)) if defined else float("nan")
+        curve.append((m, mean, sd))
         if tick:
             tick()
     return curve
+
+
+def rooms_from_dataset(dataset: Dataset) -> list[Room]:
+    """Rooms with their labelled trajectories from an exported dataset (labels not excluded)."""
+    labels: dict[str, list[tuple[str, list[Segment]]]] = {}
+    for label in sorted(dataset.labels, key=lambda r: (r.created_at, r.id)):
+        if label.excluded:
+            continue
+        annotator = f"{label.annotator.source}:{label.annotator.external_id}"
+        segments = [Segment(s.start_s, s.end_s, s.label) for s in label.segments]
+        labels.setdefault(label.trajectory_id, []).append((annotator, segments))
+    trajectories = [
+        Labelled(t.id, t.environment_id, np.asarray(t.waypoints, dtype=float), labels[t.id])
+        for t in dataset.trajectories
+        if t.id in labels
+    ]
+    return group_rooms([e.spec for e in dataset.environments], trajectories)

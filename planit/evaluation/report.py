@@ -113,12 +113,13 @@ def curve_chart(title: str, curves: Mapping[str, Sequence[tuple[int, float, floa
     cv2.putText(
         image, "annotators per trajectory used for training", (left, height - 8), FONT, 0.42, INK, 1
     )
-    for i, (name, curve) in enumerate(curves.items()):
+    for i, (name, full) in enumerate(curves.items()):
         colour = PALETTE[i % len(PALETTE)]
+        curve = [(m, v, sd) for m, v, sd in full if math.isfinite(v)]  # n/a points are not drawn
         points = [px(m, v) for m, v, _ in curve]
         for (m, v, sd), p in zip(curve, points, strict=True):
             cv2.circle(image, p, 4, colour, -1, cv2.LINE_AA)
-            if sd > 0:
+            if math.isfinite(sd) and sd > 0:
                 cv2.line(image, px(m, v - sd), px(m, v + sd), colour, 1)
         if len(points) > 1:
             cv2.polylines(image, [np.array(points, dtype=np.int32)], False, colour, 2, cv2.LINE_AA)
