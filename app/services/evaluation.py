@@ -135,6 +135,8 @@ def write_report(
         "",
         report.table_one(_table_rows(within, cross, categories), categories),
         "",
+        *_margins(within, categories),
+        "",
         "## nDCG",
         "",
         *[f"![{f}]({f})" for f in figures],
@@ -182,6 +184,22 @@ def _table_rows(
             for m in LEARNED
         ]
     return rows
+
+
+def _margins(within: ByCategory, categories: list[str], ours: str = "planit-max") -> list[str]:
+    """How far ours (max) is below the best baseline, per category, with a combined se."""
+    lines = []
+    for c in categories:
+        rate = {m: within[c][m]["misclassification"] for m in (*BASELINES, ours)}
+        best = min(BASELINES, key=lambda m: rate[m].mean)
+        margin = rate[best].mean - rate[ours].mean
+        se = float(np.hypot(rate[best].se, rate[ours].se))
+        verdict = "below" if margin > 0 else "above"
+        lines.append(
+            f"- {c.replace('_', ' ')}s: ours (max) {rate[ours]} is {abs(margin):.3f} "
+            f"(se {se:.3f}, unpaired) {verdict} the best baseline, {best} {rate[best]}."
+        )
+    return lines
 
 
 def _options_table(
