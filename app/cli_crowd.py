@@ -15,6 +15,7 @@ from app.schemas.crowd import SegmentIn
 from app.services import gold, learning, simulation
 from app.services.errors import ServiceError
 from app.settings import get_settings
+from planit.evaluation.scores import Aggregate
 from planit.segments import Segment
 
 SEGMENT_LIST = TypeAdapter(list[SegmentIn])
@@ -170,6 +171,13 @@ def learn_command(seed: int) -> None:
 @click.option("--folds", default=5, show_default=True, type=click.IntRange(min=2))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option(
+    "--aggregate",
+    type=click.Choice(["median", "min"]),
+    default="median",
+    show_default=True,
+    help="How annotators' scores of a trajectory become its ground truth.",
+)
+@click.option(
     "--options/--no-options",
     "compare_options",
     default=True,
@@ -177,7 +185,12 @@ def learn_command(seed: int) -> None:
     help="Also compare the background component and reliability weights (simulated crowds).",
 )
 def evaluate_command(
-    report_dir: Path, dataset_dir: Path | None, folds: int, seed: int, compare_options: bool
+    report_dir: Path,
+    dataset_dir: Path | None,
+    folds: int,
+    seed: int,
+    aggregate: Aggregate,
+    compare_options: bool,
 ) -> None:
     """The paper's protocols on the labels (of the database, or of --dataset): baselines,
     ours within and across categories, nDCG, a learning curve; written as a report."""
@@ -207,7 +220,7 @@ def evaluate_command(
         path = evaluation.write_report(
             rooms,
             report_dir,
-            Protocol(folds=folds, seed=seed),
+            Protocol(folds=folds, seed=seed, aggregate=aggregate),
             compare_options=compare_options,
             progress=lambda _s: bar.update(1),
         )
