@@ -151,8 +151,13 @@ class Scorers:
     """Everything trained on the training rooms that the costs need."""
 
     params: AffordanceParams
-    tpp: baselines.TPPModel
+    tpp: baselines.TPPModel | None
     rng: np.random.Generator
+
+    def _tpp(self) -> baselines.TPPModel:
+        if self.tpp is None:
+            raise ValueError("TPP was not trained: pass with_tpp=True to train()")
+        return self.tpp
 
     def costs(self, method: str, room: Room) -> list[float]:
         """The cost by ``method`` (one of BASELINES or LEARNED) of each trajectory of ``room``."""
@@ -163,7 +168,7 @@ class Scorers:
             "mcc": lambda w: baselines.mcc_cost(w, spec),
             "hic": lambda w: baselines.hic_cost(w, spec),
             "hicmcc": lambda w: baselines.hicmcc_cost(w, spec),
-            "tpp": lambda w: self.tpp.cost(baselines.tpp_features(w, spec)),
+            "tpp": lambda w: self._tpp().cost(baselines.tpp_features(w, spec)),
         }
         for how in AGGREGATIONS:
             by_method[f"planit-{how}"] = partial(
@@ -191,12 +196,18 @@ def train_tpp_on(
 
 
 def train(
-    rooms: Sequence[Room], settings: Settings, *, annotators: int | None = None, seed: int = 0
+    rooms: Sequence[Room],
+    settings: Settings,
+    *,
+    annotators: int | None = None,
+    seed: int = 0,
+    with_tpp: bool = True,
 ) -> Scorers:
+    """The learned model and (when asked for) TPP, trained on ``rooms``."""
     rng = np.random.default_rng(seed)
     return Scorers(
         fit_rooms(rooms, settings, annotators=annotators, seed=seed),
-        train_tpp_on(rooms, settings, rng),
+        train_tpp_on(rooms, settings, rng) if with_tpp else None,
         rng,
     )
 
@@ -239,7 +250,9 @@ def within_category(
     for f, test in enumerate(folds):
         training = [r for g, fold in enumerate(folds) if g != f for r in fold]
         _score(
-            train(training, settings, annotators=annotators, seed=seed + f),
+            train(
+                training, settings, annotators=annotators, seed=seed + f, with_tpp="tpp" in methods
+            ),
             test,
             methods,
             settings,
@@ -263,7 +276,8 @@ def cross_category(
     training = [r for r in rooms if r.category == train_category]
     test = [r for r in rooms if r.category == test_category]
     groups: Groups = {}
-    _score(train(training, settings, seed=seed), test, methods, settings, groups)
+    scorers = train(training, settings, seed=seed, with_tpp="tpp" in methods)
+    _score(scorers, test, methods, settings, groups)
     return {m: evaluate(g) for m, g in groups.items()}
 
 
