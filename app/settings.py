@@ -107,6 +107,13 @@ class Settings(BaseSettings):
         "(beyond the paper; measured better, docs/evaluation.md).",
     )
     learn_max_iter: int = Field(200, ge=1, description="Most EM iterations per start.")
+    learn_prior_strength: float = Field(
+        10.0,
+        ge=0,
+        le=10_000,
+        description="MAP-EM: weight of the weak priors in pseudo-waypoints per activity type "
+        "(0: the paper's maximum likelihood; docs/learning.md).",
+    )
 
     job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")
     job_poll_s: float = Field(1.0, gt=0, description="Worker sleep when no job is ready.")

@@ -9,7 +9,10 @@ same number of points, timed over one iteration (``max_iter=1``, initialised
 from random data points, which is cheap). Peak memory is the tracemalloc peak
 (numpy reports its buffers) from building the training set through our
 iterations, the data included. Timings on a shared 2-core
-machine are noisy: read the ratio, measured in the same run.
+machine are noisy: read the ratio, measured in the same run. Both sides run
+with ``--blas-threads`` BLAS threads (default 1): with two, a busy second core
+makes OpenBLAS's threads wait on each other and either side can slow down
+tenfold, which says nothing about the algorithms.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import warnings
 
 import numpy as np
 
-from planit.affordance.em import EMConfig, TrainingSet, e_step, m_step, random_params
+from planit.affordance.em import EMConfig, TrainingSet, assemble, e_step, m_step, random_params
 from planit.affordance.features import pair_features
 from planit.affordance.params import N_TYPES
 
@@ -41,12 +44,7 @@ def synthetic(n: int, rng: np.random.Generator) -> TrainingSet:
     )
     counts = np.zeros((n, N_TYPES))
     np.add.at(counts, (np.repeat(np.arange(n), m), types), 1.0)
-    return TrainingSet(
-        pairs=pairs,
-        waypoint=np.repeat(np.arange(n, dtype=np.int64), m),
-        starts=np.arange(0, n * m, m, dtype=np.int64),
-        type_counts=counts,
-    )
+    return assemble(pairs, np.repeat(np.arange(n, dtype=np.int64), m), counts)
 
 
 def ours(data: TrainingSet, repeats: int) -> tuple[float, float]:
@@ -84,16 +82,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--blas-threads", type=int, default=1)
     args = parser.parse_args()
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(args.blas_threads, user_api="blas"):
+        run(args.sizes, args.repeats)
+
+
+def run(sizes: list[int], repeats: int) -> None:
+    """Print one line per size."""
     print(
         f"{'waypoints':>10} {'ours s/iter':>12} {'sklearn s/iter':>15} {'ratio':>6} {'peak GiB':>9}"
     )
-    for n in args.sizes:
+    for n in sizes:
         tracemalloc.start()
         data = synthetic(n, np.random.default_rng(0))
-        seconds, peak = ours(data, args.repeats)
+        seconds, peak = ours(data, repeats)
         del data
-        reference = peer(n, args.repeats)
+        reference = peer(n, repeats)
         print(
             f"{n:>10} {seconds:>12.3f} {reference:>15.3f} {seconds / reference:>6.2f} {peak:>9.2f}"
         )

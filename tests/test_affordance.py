@@ -196,8 +196,10 @@ def _random_training_set(seed: int, n_rooms: int = 12, per_room: int = 60) -> Tr
 
 def test_e_step_matches_a_per_waypoint_computation() -> None:
     rng = np.random.default_rng(6)
-    rooms = [(rng.uniform(-3, 3, (20, 2)), _room(rng)) for _ in range(3)]
+    # Rooms of 4, 1 and 3 instances: three blocks, stored out of room order.
+    rooms = [(rng.uniform(-3, 3, (20, 2)), _room(rng, k)) for k in (4, 1, 3)]
     data = training_set(rooms)
+    assert len(data.blocks) >= 2
     p = random_params(np.random.default_rng(7))
     resp, ll = e_step(data, p)
     naive_ll = 0.0

@@ -39,7 +39,7 @@ from app.models import (
 )
 from app.services import jobs
 from app.settings import Settings
-from planit.affordance.em import EMConfig, fit, training_set
+from planit.affordance.em import EMConfig, NothingToLearn, fit, training_set
 from planit.affordance.features import Instances, instances_of
 from planit.affordance.params import (
     SCHEMA_VERSION,
@@ -47,6 +47,7 @@ from planit.affordance.params import (
     params_from_json,
     params_to_json,
 )
+from planit.affordance.priors import Prior
 from planit.affordance.training import segment_waypoints
 from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
@@ -54,10 +55,6 @@ from planit.world.spec import EnvironmentSpec
 log = logging.getLogger("planit.learning")
 
 HEATMAP_DIR = "heatmaps"
-
-
-class NothingToLearn(ValueError):
-    """No bad-labelled waypoint in a room with an activity: there is nothing to fit."""
 
 
 def current_version(session: Session) -> ModelVersion | None:
@@ -209,6 +206,7 @@ def learn(
             n_restarts=settings.learn_restarts,
             max_iter=settings.learn_max_iter,
             background=settings.learn_background,
+            prior=Prior(settings.learn_prior_strength),
         )
         training = training_set(data.rooms, areas=data.areas)
         result = fit(training, np.random.default_rng(seed), config, init=warm)

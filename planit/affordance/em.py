@@ -1,9 +1,10 @@
 """Fitting the planning affordances to bad-labelled waypoints by EM (PLANIT_MODEL.md).
 
-The data are waypoints, each from one room with its activity instances. The
-E-step gives every (waypoint, instance) pair its responsibility
-p(z_i | t, E) ∝ p(z_i | E) Ψ_type(i)(t), in log space; the M-step refits each
-type's factors from the weighted pairs of its instances in closed form:
+The data are waypoints, each from one room with its activity instances
+(:class:`~planit.affordance.training.TrainingSet`). The E-step gives every
+(waypoint, instance) pair its responsibility p(z_i | t, E) ∝ p(z_i | E) Ψ_type(i)(t),
+in log space; the M-step refits each type's factors in closed form from the
+weighted sufficient statistics of its instances' pairs:
 
 - von Mises: μ = Σwx/|Σwx|; κ from R̄ = |Σwx|/Σw by Sra's (2012) first-order
   form R̄(2 - R̄²)/(1 - R̄²), capped at ``kappa_max``, optionally refined by
@@ -14,21 +15,31 @@ type's factors from the weighted pairs of its instances in closed form:
 - η_a = Σw over type a / number of waypoints (floored at ``eta_floor`` so a
   type absent from the data still has a cost map).
 
+Speed: log Ψ is linear in fixed pair features (:mod:`planit.affordance.design`),
+so an E-step is one product of the (P, 9) design matrix with the (9, 6)
+natural parameters and a log-sum-exp over reshaped blocks of waypoints, and
+an M-step's statistics are one (6, P) by (P, 9) product. No feature, sine or
+Bessel function is evaluated per pair inside the loop.
+
 Sra's κ and the moment-matched Beta only approximate the weighted maximum, so a
 closed-form update can, rarely, lower the expected log-likelihood Q. With
 ``safeguard`` on (the default) such an update is not taken: the factor keeps
-its previous value, which makes this a generalised EM whose log-likelihood
-never decreases. ``FitResult.safeguarded`` counts how often that happened.
+its previous value, which makes this a generalised EM whose objective never
+decreases. ``FitResult.safeguarded`` counts how often that happened.
 
-Beyond the paper, both switchable and off by default: a uniform background
-component per room (``EMConfig.background``) and per-waypoint weights
-(``TrainingSet.weight``, e.g. annotator reliabilities) that scale each
-waypoint's responsibilities in the M-step and its log-likelihood term.
+Beyond the paper, each switchable:
 
-Pairs that no parameters can explain (an at-a-distance instance whose edge
-coordinate is outside [0, 1], where the Beta is 0) are dropped up front, and so
-are waypoints left without any pair (``TrainingSet.n_dropped``): their
-likelihood would be 0 whatever the parameters.
+- MAP-EM (``EMConfig.prior``, :mod:`planit.affordance.priors`): weak conjugate
+  priors worth ``strength`` pseudo-waypoints per type, added to the
+  statistics; the objective (and the trace) is then the log posterior.
+  ``strength = 0`` (the default here) is the paper's maximum likelihood.
+- A uniform background component per room (``EMConfig.background``).
+- Per-waypoint weights (``TrainingSet.weight``, e.g. annotator reliabilities)
+  that scale each waypoint's responsibilities and its log-likelihood term.
+
+Waypoints that no parameters can explain (every pair an at-a-distance instance
+whose edge coordinate is outside [0, 1], where the Beta is 0) are dropped when
+the training set is built (``TrainingSet.n_dropped``).
 """
 
 from __future__ import annotations
@@ -36,17 +47,41 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import i0e, i1e
+from scipy.special import betaln, i0e, i1e
 
-from planit.affordance.densities import FloatArray, log_beta, log_vonmises
-from planit.affordance.features import Instances, IntArray, PairFeatures, grid_features
-from planit.affordance.model import log_psi
+from planit.affordance.densities import LOG_2PI, FloatArray, log_i0
+from planit.affordance.design import LOG_1MD, LOG_D, ONE, U2, XH, XO, U, natural_params
 from planit.affordance.params import AT_A_DISTANCE, N_TYPES, AffordanceParams
+from planit.affordance.priors import Prior, log_prior, pseudo_statistics
+from planit.affordance.training import NothingToLearn, TrainingSet, assemble, training_set
+
+__all__ = [
+    "ConvergenceWarning",
+    "EMConfig",
+    "FitResult",
+    "NothingToLearn",
+    "TrainingSet",
+    "assemble",
+    "e_step",
+    "fit",
+    "fit_beta_moments",
+    "fit_gaussian",
+    "fit_vonmises",
+    "log_posterior",
+    "m_step",
+    "newton_kappa",
+    "random_params",
+    "responsibilities_by_type",
+    "sra_kappa",
+    "sufficient_statistics",
+    "training_set",
+    "weighted_moments",
+]
 
 #: Weights below this (summed over a type) leave that type's parameters as they were.
 MIN_TYPE_WEIGHT = 1e-8
@@ -55,15 +90,15 @@ Q_RTOL = 1e-12
 
 
 class ConvergenceWarning(UserWarning):
-    """EM stopped at ``max_iter`` before the log-likelihood gain fell below ``tol``."""
+    """EM stopped at ``max_iter`` before the objective's gain fell below ``tol``."""
 
 
 @dataclass(frozen=True)
 class EMConfig:
-    """Settings of :func:`fit`; the defaults are what the service uses."""
+    """Settings of :func:`fit`."""
 
     max_iter: int = 200
-    #: Stop when the mean log-likelihood per waypoint gains less than this.
+    #: Stop when the mean objective per waypoint gains less than this.
     tol: float = 1e-6
     n_restarts: int = 3
     kappa_max: float = 500.0
@@ -81,125 +116,30 @@ class EMConfig:
     background: bool = False
     #: The background's share of the priors at a start.
     background_start: float = 0.1
-
-
-@dataclass(frozen=True)
-class TrainingSet:
-    """Labelled waypoints as (waypoint, instance) pairs grouped by waypoint.
-
-    ``pairs`` and ``waypoint`` have length P, with ``waypoint`` non-decreasing
-    in 0 … W-1; ``starts`` (W,) is each waypoint's first pair;
-    ``type_counts`` (W, 6) counts the instances of each type in the waypoint's
-    room (all of them, for the priors, including those whose pair was dropped).
-    """
-
-    pairs: PairFeatures
-    waypoint: IntArray
-    starts: IntArray
-    type_counts: FloatArray
-    n_dropped: int = 0
-    #: log of the room's floor area (W,), for the optional uniform background component.
-    log_area: FloatArray | None = None
-    #: Weight of each waypoint (W,), e.g. its annotator's reliability; None: all 1.
-    weight: FloatArray | None = None
-
-    @property
-    def n_waypoints(self) -> int:
-        return len(self.starts)
-
-    @property
-    def weights(self) -> FloatArray:
-        return np.ones(self.n_waypoints) if self.weight is None else self.weight
-
-
-def training_set(
-    rooms: Sequence[tuple[FloatArray, Instances]],
-    *,
-    areas: Sequence[float] | None = None,
-    weights: Sequence[FloatArray] | None = None,
-) -> TrainingSet:
-    """Pairs of every labelled waypoint (N_r, 2) with every instance of its room.
-
-    ``areas`` (m², one per room) enable the background component; ``weights``
-    (one array (N_r,) per room) weight each waypoint in the fit.
-    """
-    features: list[PairFeatures] = []
-    waypoint: list[IntArray] = []
-    counts: list[FloatArray] = []
-    log_area: list[FloatArray] = []
-    weight: list[FloatArray] = []
-    offset = 0
-    for r, (points, instances) in enumerate(rooms):
-        n, m = len(points), len(instances)
-        if n == 0:
-            continue
-        log_area.append(np.full(n, np.log(areas[r]) if areas is not None else 0.0))
-        weight.append(np.asarray(weights[r], dtype=float) if weights is not None else np.ones(n))
-        if m == 0:
-            offset += n
-            counts.append(np.zeros((n, N_TYPES)))
-            continue
-        features.append(grid_features(np.asarray(points, dtype=float), instances))
-        waypoint.append(offset + np.repeat(np.arange(n, dtype=np.int64), m))
-        per_room = np.bincount(instances.type_index, minlength=N_TYPES).astype(float)
-        counts.append(np.tile(per_room, (n, 1)))
-        offset += n
-    if not features:
-        raise ValueError("no labelled waypoint lies in a room with an activity")
-    pairs = _concat(features)
-    wp = np.concatenate(waypoint)
-    explainable = ~AT_A_DISTANCE[pairs.type_index] | ((pairs.dbar > 0.0) & (pairs.dbar < 1.0))
-    pairs, wp = pairs.take(explainable), wp[explainable]
-    kept, wp = np.unique(wp, return_inverse=True)
-    return TrainingSet(
-        pairs=pairs,
-        waypoint=wp.astype(np.int64),
-        starts=np.flatnonzero(np.r_[True, wp[1:] != wp[:-1]]).astype(np.int64),
-        type_counts=np.concatenate(counts)[kept],
-        n_dropped=offset - len(kept),
-        log_area=np.concatenate(log_area)[kept] if areas is not None else None,
-        weight=np.concatenate(weight)[kept] if weights is not None else None,
-    )
-
-
-def _concat(parts: Sequence[PairFeatures]) -> PairFeatures:
-    return PairFeatures(
-        np.concatenate([p.type_index for p in parts]),
-        np.concatenate([p.xh for p in parts]),
-        np.concatenate([p.xo for p in parts]),
-        np.concatenate([p.dbar for p in parts]),
-        np.concatenate([p.r for p in parts]),
-    )
+    #: Beyond the paper: MAP-EM with weak conjugate priors (strength 0: maximum likelihood).
+    prior: Prior = field(default_factory=Prior)
 
 
 # ---- E-step -------------------------------------------------------------------
 
 
-def _group_logsumexp(a: FloatArray, data: TrainingSet) -> FloatArray:
-    """log Σ exp(a) over each waypoint's pairs, shape (W,)."""
-    peak = np.maximum.reduceat(a, data.starts)
-    safe = np.where(np.isfinite(peak), peak, 0.0)
-    total = np.add.reduceat(np.exp(a - safe[data.waypoint]), data.starts)
-    with np.errstate(divide="ignore"):
-        return np.asarray(safe + np.log(total), dtype=float)
-
-
 def _log_norms(data: TrainingSet, eta: FloatArray, eta0: float) -> FloatArray:
-    """log of each waypoint's room's prior normaliser Σ_j η_type(j) (+ η0), shape (W,)."""
-    return np.asarray(np.log(data.type_counts @ eta + eta0), dtype=float)
+    """log Σ_j η_type(j) (+ η0) of each distinct room row, shape (R,) (``data.count_rows``)."""
+    return np.asarray(np.log(data.count_rows @ eta + eta0), dtype=float)
 
 
-def _log_priors(data: TrainingSet, eta: FloatArray, eta0: float = 0.0) -> FloatArray:
-    """log p(z_i | E) of every pair, shape (P,)."""
-    norm = _log_norms(data, eta, eta0)
-    return np.asarray(np.log(eta)[data.pairs.type_index] - norm[data.waypoint], dtype=float)
-
-
-def _log_background(data: TrainingSet, eta: FloatArray, eta0: float) -> FloatArray:
-    """log of the background's prior times its density 1/area, per waypoint (W,)."""
-    if data.log_area is None:
-        raise ValueError("the background component needs each room's area (training_set(areas=))")
-    return np.asarray(np.log(eta0) - _log_norms(data, eta, eta0) - data.log_area, dtype=float)
+def _joint(data: TrainingSet, p: AffordanceParams) -> FloatArray:
+    """log η_type + log Ψ_type of every pair (P,), before the room's normaliser; -inf if invalid."""
+    theta = natural_params(p)
+    theta[:, ONE] += np.log(p.eta)
+    by_type = np.empty(data.design.shape[1])
+    for a, rows in enumerate(data.type_rows):
+        # One matrix-vector product per type on contiguous rows of the transposed design:
+        # a (P, 9) @ (9, 6) product instead measured 10x slower with other work on the cores.
+        by_type[rows] = theta[a] @ data.design[:, rows]
+    joint = by_type[data.row_of_pair]
+    joint[data.invalid] = -np.inf
+    return joint
 
 
 def e_step(data: TrainingSet, p: AffordanceParams) -> tuple[FloatArray, float]:
@@ -209,12 +149,31 @@ def e_step(data: TrainingSet, p: AffordanceParams) -> tuple[FloatArray, float]:
     less than 1; the rest is the background's.
     """
     eta0 = float(p.eta0[0])
-    joint = _log_priors(data, p.eta, eta0) + log_psi(data.pairs, p)
-    log_c = _group_logsumexp(joint, data)
-    if eta0 > 0:
-        log_c = np.logaddexp(log_c, _log_background(data, p.eta, eta0))
-    resp = np.exp(joint - log_c[data.waypoint])
-    return resp, float((data.weights * log_c).sum())
+    if eta0 > 0 and data.log_area is None:
+        raise ValueError("the background component needs each room's area (training_set(areas=))")
+    resp = _joint(data, p)  # overwritten block by block with the responsibilities
+    log_mix = np.empty(data.n_waypoints)  # log of each waypoint's unnormalised mixture
+    for b in data.blocks:
+        block = resp[b.pairs].reshape(b.n_instances, b.n_waypoints)
+        peak = block.max(axis=0)
+        if eta0 > 0:
+            assert data.log_area is not None
+            background = math.log(eta0) - data.log_area[b.waypoints]
+            peak = np.maximum(peak, background)
+        np.exp(block - peak, out=block)
+        total = block.sum(axis=0)
+        if eta0 > 0:
+            total += np.exp(background - peak)
+        block /= total
+        log_mix[b.waypoints] = peak + np.log(total)
+    log_c = log_mix - _log_norms(data, p.eta, eta0)[data.count_row]
+    ll = float(log_c.sum()) if data.weight is None else float(data.weight @ log_c)
+    return resp, ll
+
+
+def log_posterior(data: TrainingSet, p: AffordanceParams, prior: Prior) -> float:
+    """The objective EM climbs: the (weighted) log-likelihood plus log p(θ)."""
+    return e_step(data, p)[1] + log_prior(p, prior)
 
 
 # ---- M-step pieces: each a pure function of weighted samples ----------------------
@@ -243,17 +202,23 @@ def newton_kappa(kappa: float, r_bar: float, steps: int, kappa_max: float) -> fl
     return kappa
 
 
+def _vonmises_from_sums(
+    resultant: FloatArray, total: float, kappa_max: float, newton_steps: int
+) -> tuple[float, float]:
+    """(μ, κ) from the weighted vector sum Σwx (2,) and the weight Σw."""
+    r_bar = min(float(np.hypot(resultant[0], resultant[1])) / total, 1.0)
+    kappa = sra_kappa(r_bar, kappa_max)
+    if newton_steps and r_bar < 1.0 - 1e-12:
+        kappa = newton_kappa(kappa, r_bar, newton_steps, kappa_max)
+    return float(math.atan2(resultant[1], resultant[0])), kappa
+
+
 def fit_vonmises(
     x: FloatArray, w: FloatArray, *, kappa_max: float = 500.0, newton_steps: int = 0
 ) -> tuple[float, float]:
     """Weighted von Mises fit of unit vectors ``x`` (n, 2) with weights ``w`` (n,): (μ, κ)."""
     s = (w[:, None] * x).sum(axis=0)
-    length = float(np.hypot(s[0], s[1]))
-    r_bar = min(length / float(w.sum()), 1.0)
-    kappa = sra_kappa(r_bar, kappa_max)
-    if newton_steps and r_bar < 1.0 - 1e-12:
-        kappa = newton_kappa(kappa, r_bar, newton_steps, kappa_max)
-    return float(math.atan2(s[1], s[0])), kappa
+    return _vonmises_from_sums(s, float(w.sum()), kappa_max, newton_steps)
 
 
 def weighted_moments(v: FloatArray, w: FloatArray) -> tuple[float, float]:
@@ -263,13 +228,16 @@ def weighted_moments(v: FloatArray, w: FloatArray) -> tuple[float, float]:
     return mean, float((w * (v - mean) ** 2).sum() / total)
 
 
-def fit_beta_moments(d: FloatArray, w: FloatArray, *, fallback: float) -> tuple[float, float]:
-    """Weighted method-of-moments Beta fit of ``d`` in (0, 1): (alpha, beta), or the fallback."""
-    m, v = weighted_moments(d, w)
+def _beta_from_moments(m: float, v: float, fallback: float) -> tuple[float, float]:
     if not (0.0 < m < 1.0) or v <= 0.0 or v >= m * (1.0 - m):
         return fallback, fallback
     common = m * (1.0 - m) / v - 1.0
     return m * common, (1.0 - m) * common
+
+
+def fit_beta_moments(d: FloatArray, w: FloatArray, *, fallback: float) -> tuple[float, float]:
+    """Weighted method-of-moments Beta fit of ``d`` in (0, 1): (alpha, β), or the fallback."""
+    return _beta_from_moments(*weighted_moments(d, w), fallback)
 
 
 def fit_gaussian(r: FloatArray, w: FloatArray, *, variance_floor: float) -> tuple[float, float]:
@@ -281,18 +249,63 @@ def fit_gaussian(r: FloatArray, w: FloatArray, *, variance_floor: float) -> tupl
 # ---- M-step ---------------------------------------------------------------------
 
 
+def sufficient_statistics(data: TrainingSet, resp: FloatArray) -> FloatArray:
+    """Σ over each type's pairs of (weighted) responsibility times features, shape (6, 9).
+
+    Column ``one`` is the type's total responsibility.
+    """
+    weighted = resp[data.by_type]
+    if data.weight is not None:
+        weighted *= data.weight[data.waypoint[data.by_type]]
+    stats = np.zeros((N_TYPES, data.design.shape[0]))
+    for a, rows in enumerate(data.type_rows):
+        stats[a] = data.design[:, rows] @ weighted[rows]
+    return stats
+
+
+def _vm_objective(s: FloatArray, n: float, mu: float, kappa: float) -> float:
+    """Σ w log VM(x; μ, κ) from the vector sum ``s`` (2,) and the weight ``n``."""
+    return float(
+        kappa * (math.cos(mu) * s[0] + math.sin(mu) * s[1]) - n * (LOG_2PI + log_i0(kappa))
+    )
+
+
+def _beta_objective(s: FloatArray, alpha: float, beta: float) -> float:
+    """Σ w log B(d̄; alpha, β) from a type's statistics row (9,)."""
+    return float(
+        (alpha - 1.0) * s[LOG_D] + (beta - 1.0) * s[LOG_1MD] - s[ONE] * betaln(alpha, beta)
+    )
+
+
+def _gaussian_from_sums(s: FloatArray, floor: float) -> tuple[float, float]:
+    g = s[U] / s[ONE]
+    return float(g), max(float(s[U2] / s[ONE] - g * g), floor)
+
+
+def _eta_objective(
+    data: TrainingSet,
+    row_weights: FloatArray,
+    stats: FloatArray,
+    background: float,
+    eta: FloatArray,
+    eta0: float,
+    prior: Prior,
+) -> float:
+    """The priors' part of Q (plus their Dirichlet prior): Σ_pairs w log p(z | E) + background's.
+
+    Every waypoint's pair and background responsibilities add up to its weight,
+    so the room normalisers enter once per waypoint, weighted: ``row_weights`` (R,)
+    sums the waypoints' weights per distinct room row.
+    """
+    q = float(stats[:, ONE] @ np.log(eta)) - float(row_weights @ _log_norms(data, eta, eta0))
+    q += prior.eta_count * float(np.log(eta).sum())
+    if eta0 > 0:
+        q += (background + prior.eta_count) * math.log(eta0)
+    return q
+
+
 def _better(new: float, old: float) -> bool:
     return new >= old - Q_RTOL * max(1.0, abs(old))
-
-
-def _eta_q(
-    data: TrainingSet, resp: FloatArray, background: FloatArray, eta: FloatArray, eta0: float
-) -> float:
-    """The priors' part of Q: pairs' (weighted) responsibilities, and the background's."""
-    q = float((resp * _log_priors(data, eta, eta0)).sum())
-    if eta0 > 0:
-        q += float((background * _log_background(data, eta, eta0)).sum())
-    return q
 
 
 def m_step(
@@ -301,11 +314,6 @@ def m_step(
     """New parameters from responsibilities ``resp`` (P,), and how many updates were refused."""
     new = old.copy()
     refused = 0
-    f = data.pairs
-    weights = data.weights
-    # Weighted responsibilities: a waypoint of weight 2 counts as two.
-    resp = resp * weights[data.waypoint]
-    background = weights - np.add.reduceat(resp, data.starts) if old.background else None
 
     def accept(q_new: float, q_old: float) -> bool:
         nonlocal refused
@@ -314,47 +322,61 @@ def m_step(
         refused += 1
         return False
 
-    def vm_update(x: FloatArray, w: FloatArray, mu: float, kappa: float) -> tuple[float, float]:
-        fitted = fit_vonmises(x, w, kappa_max=config.kappa_max, newton_steps=config.newton_steps)
-        q_new = float((w * log_vonmises(x, *fitted)).sum())
-        q_old = float((w * log_vonmises(x, mu, kappa)).sum())
-        return fitted if accept(q_new, q_old) else (mu, kappa)
-
+    data_stats = sufficient_statistics(data, resp)
+    stats = data_stats + pseudo_statistics(config.prior)
     for a in range(N_TYPES):
-        mask = f.type_index == a
-        w = resp[mask]
-        if w.sum() < MIN_TYPE_WEIGHT:
+        s = stats[a]
+        if data_stats[a, ONE] < MIN_TYPE_WEIGHT:
             continue
-        new.mu_h[a], new.kappa_h[a] = vm_update(f.xh[mask], w, old.mu_h[a], old.kappa_h[a])
+        sides = [(s[XH], new.mu_h, new.kappa_h)]
         if AT_A_DISTANCE[a]:
-            new.mu_o[a], new.kappa_o[a] = vm_update(f.xo[mask], w, old.mu_o[a], old.kappa_o[a])
-            d = f.dbar[mask]
-            alpha, beta = fit_beta_moments(d, w, fallback=config.beta_fallback)
+            sides.append((s[XO], new.mu_o, new.kappa_o))
+        for resultant, mu, kappa in sides:
+            fitted = _vonmises_from_sums(resultant, s[ONE], config.kappa_max, config.newton_steps)
             if accept(
-                float((w * log_beta(d, alpha, beta)).sum()),
-                float((w * log_beta(d, old.alpha[a], old.beta[a])).sum()),
+                _vm_objective(resultant, s[ONE], *fitted),
+                _vm_objective(resultant, s[ONE], mu[a], kappa[a]),
+            ):
+                mu[a], kappa[a] = fitted
+        if AT_A_DISTANCE[a]:
+            m = s[U] / s[ONE]
+            alpha, beta = _beta_from_moments(m, s[U2] / s[ONE] - m * m, config.beta_fallback)
+            if accept(
+                _beta_objective(s, alpha, beta), _beta_objective(s, old.alpha[a], old.beta[a])
             ):
                 new.alpha[a], new.beta[a] = alpha, beta
         else:
-            r = f.r[mask]
-            new.g[a], new.s2[a] = fit_gaussian(r, w, variance_floor=config.variance_floor)
-    total = float(weights.sum())
-    share = np.bincount(f.type_index, weights=resp, minlength=N_TYPES) / total
-    eta = np.maximum(share, config.eta_floor)
-    eta0 = 0.0
-    if background is not None:
-        eta0 = max(float(np.clip(background, 0.0, None).sum()) / total, config.eta_floor)
-    scale = eta.sum() + eta0
-    eta, eta0 = eta / scale, eta0 / scale
-    bg = background if background is not None else np.zeros(0)
-    old_eta0 = float(old.eta0[0])
-    if accept(_eta_q(data, resp, bg, eta, eta0), _eta_q(data, resp, bg, old.eta, old_eta0)):
-        new.eta[:] = eta
-        new.eta0[:] = eta0
+            new.g[a], new.s2[a] = _gaussian_from_sums(s, config.variance_floor)
+    _update_priors(data, data_stats, old, new, config, accept)
     return new, refused
 
 
-# ---- the loop ---------------------------------------------------------------------
+def _update_priors(
+    data: TrainingSet,
+    stats: FloatArray,
+    old: AffordanceParams,
+    new: AffordanceParams,
+    config: EMConfig,
+    accept: Callable[[float, float], bool],
+) -> None:
+    """η (and η₀): shares of the responsibility plus the Dirichlet counts; in place in ``new``."""
+    weights = data.weights
+    total = float(weights.sum())
+    row_weights = np.bincount(data.count_row, weights=weights, minlength=len(data.count_rows))
+    extra = config.prior.eta_count
+    background = max(total - float(stats[:, ONE].sum()), 0.0) if old.background else 0.0
+    eta = np.maximum((stats[:, ONE] + extra) / total, config.eta_floor)
+    eta0 = max((background + extra) / total, config.eta_floor) if old.background else 0.0
+    scale = eta.sum() + eta0
+    eta, eta0 = eta / scale, eta0 / scale
+    prior = config.prior
+    old_eta0 = float(old.eta0[0])
+    if accept(
+        _eta_objective(data, row_weights, stats, background, eta, eta0, prior),
+        _eta_objective(data, row_weights, stats, background, old.eta, old_eta0, prior),
+    ):
+        new.eta[:] = eta
+        new.eta0[:] = eta0
 
 
 def random_params(rng: np.random.Generator) -> AffordanceParams:
@@ -379,7 +401,8 @@ class FitResult:
     """The best of the restarts, with its bookkeeping."""
 
     params: AffordanceParams
-    #: Mean log-likelihood per waypoint after each iteration (the first: at the start).
+    #: Mean objective per waypoint after each iteration (the first: at the start): the
+    #: log-likelihood, plus log p(θ) under MAP-EM.
     trace: list[float]
     n_iter: int
     converged: bool
@@ -392,7 +415,7 @@ class FitResult:
 
     @property
     def log_likelihood(self) -> float:
-        """Mean log-likelihood per waypoint at the end."""
+        """Mean objective per waypoint at the end (the log posterior under MAP-EM)."""
         return self.trace[-1]
 
 
@@ -400,7 +423,7 @@ def _run(data: TrainingSet, start: AffordanceParams, config: EMConfig) -> FitRes
     began = time.perf_counter()
     params = start.copy()
     resp, ll = e_step(data, params)
-    trace = [ll / data.n_waypoints]
+    trace = [(ll + log_prior(params, config.prior)) / data.n_waypoints]
     refused = 0
     converged = False
     n_iter = 0
@@ -408,7 +431,7 @@ def _run(data: TrainingSet, start: AffordanceParams, config: EMConfig) -> FitRes
         params, refused_now = m_step(data, resp, params, config)
         refused += refused_now
         resp, ll = e_step(data, params)
-        trace.append(ll / data.n_waypoints)
+        trace.append((ll + log_prior(params, config.prior)) / data.n_waypoints)
         if abs(trace[-1] - trace[-2]) < config.tol:
             converged = True
             break
