@@ -21,12 +21,19 @@ from planit.evaluation.baselines import (
     tpp_features,
     train_tpp,
 )
-from planit.evaluation.learned import AGGREGATIONS, PRODUCT_EPS, trajectory_cost
+from planit.evaluation.learned import (
+    AGGREGATIONS,
+    PRODUCT_EPS,
+    REFERENCE_BACKGROUND_SHARE,
+    Aggregation,
+    trajectory_cost,
+)
 from planit.evaluation.metrics import evaluate, misclassification_rate, ndcg, summarise
 from planit.evaluation.options import relabel
 from planit.evaluation.protocol import Labelled, Room, annotator_reliability
 from planit.evaluation.scores import aggregate_scores, annotator_score
 from planit.segments import Segment
+from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
 from tests.world_fixtures import base_spec
 
@@ -93,6 +100,10 @@ def test_ground_truth_scores() -> None:
 # ---- baselines in the hand-made room ------------------------------------------------------
 
 ROOM = EnvironmentSpec.model_validate(base_spec())
+#: Floor points of ROOM (6 m x 5 m) on a grid, (N, 2).
+ROOM_GRID = np.stack(
+    np.meshgrid(np.linspace(0.5, 5.5, 41), np.linspace(0.5, 4.5, 33)), axis=-1
+).reshape(-1, 2)
 
 
 def _line(x0: float, y0: float, x1: float, y1: float, n: int = 40) -> np.ndarray:
@@ -154,14 +165,41 @@ def test_learned_trajectory_cost_aggregations() -> None:
     c = cost_map(path[:, :2], instances, REFERENCE_PARAMS)
     assert trajectory_cost(path, instances, REFERENCE_PARAMS, "max") == pytest.approx(c.max())
     assert trajectory_cost(path, instances, REFERENCE_PARAMS, "mean") == pytest.approx(c.mean())
-    product = trajectory_cost(path, instances, REFERENCE_PARAMS, "product")
-    assert product == pytest.approx(float(np.sum(np.log(c + PRODUCT_EPS))))
+    logsum = trajectory_cost(path, instances, REFERENCE_PARAMS, "logsum")
+    assert logsum == pytest.approx(float(np.sum(np.log(c + PRODUCT_EPS))))
+    area = polygon_area(ROOM.room.polygon)
+    product = trajectory_cost(path, instances, REFERENCE_PARAMS, "product", area=area)
+    c_bg = REFERENCE_BACKGROUND_SHARE / area
+    eta_room = REFERENCE_PARAMS.eta[instances.type_index].sum()
+    q = c * eta_room / (c * eta_room + c_bg)  # P(a bad label here is the activity's)
+    assert product == pytest.approx(float(-np.log1p(-q).sum()))
+    with pytest.raises(ValueError, match="area"):
+        trajectory_cost(path, instances, REFERENCE_PARAMS, "product")
     # Crossing the watcher's line costs more than staying short of it, every way.
     short = _line(1.5, 2.9, 1.5, 3.2)
     for how in AGGREGATIONS:
-        crossing = trajectory_cost(path, instances, REFERENCE_PARAMS, how)
-        staying = trajectory_cost(short, instances, REFERENCE_PARAMS, how)
+        crossing = trajectory_cost(path, instances, REFERENCE_PARAMS, how, area=area)
+        staying = trajectory_cost(short, instances, REFERENCE_PARAMS, how, area=area)
         assert crossing > staying, how
+
+
+def test_the_product_is_cumulative() -> None:
+    """Each waypoint adds a cost >= 0: a longer path never looks better for its length alone."""
+    instances = instances_of(ROOM)
+    area = polygon_area(ROOM.room.polygon)
+    c = cost_map(ROOM_GRID, instances, REFERENCE_PARAMS)
+    far, near = ROOM_GRID[np.argsort(c)[:40]], ROOM_GRID[np.argsort(c)[-5:]]
+    waypoints = np.column_stack([far, np.zeros(len(far))])
+    more = np.column_stack([np.r_[far, near], np.zeros(len(far) + 5)])
+
+    def cost(w: np.ndarray, how: Aggregation) -> float:
+        return trajectory_cost(w, instances, REFERENCE_PARAMS, how, area=area)
+
+    assert cost(waypoints, "product") >= 0
+    assert cost(more, "product") > cost(waypoints, "product")  # annoying waypoints add
+    twice = np.r_[waypoints, waypoints]
+    assert cost(twice, "product") - cost(waypoints, "product") < 0.05  # empty ones hardly do
+    assert cost(twice, "logsum") < cost(waypoints, "logsum") - 10  # the literal form falls
 
 
 def _labelled(tid: str, labels: list[tuple[str, str]]) -> Labelled:

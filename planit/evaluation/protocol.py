@@ -172,7 +172,11 @@ class Scorers:
         }
         for how in AGGREGATIONS:
             by_method[f"planit-{how}"] = partial(
-                trajectory_cost, instances=instances, params=self.params, how=how
+                trajectory_cost,
+                instances=instances,
+                params=self.params,
+                how=how,
+                area=geometry.polygon_area(spec.room.polygon),
             )
         cost = by_method[method]
         return [cost(t.waypoints) for t in room.trajectories]
