@@ -1,13 +1,24 @@
-"""Parameter recovery: simulate a crowd from the reference preferences, fit, compare.
+"""Recovery on predictions: simulate a crowd from the reference preferences, fit, compare maps.
 
-    python benchmarks/recovery.py [--rooms 60] [--per-room 20] [--annotators-per 3] [--noise 0.1]
+    python benchmarks/recovery.py [--rooms 60] [--per-room 20] [--annotators 30]
+        [--labels-per 3] [--noise 0.1] [--prior-strength 10] [--no-background]
 
 Rooms are generated (half bedrooms, half living rooms), trajectories sampled,
-and simulated annotators judge them (planit.crowd_sim); their bad segments
-give the training waypoints (k = 10 per segment) and EM fits from random
-starts. Prints, per activity type, the learned and true parameters and the
-errors the issue's targets are stated in: μ in degrees, κ relative, Beta mean,
-Gaussian mean in metres.
+and simulated annotators (planit.crowd_sim) judge them under the reference
+("true") parameters; their bad segments give the training waypoints (k = 10
+per segment) and EM fits them as the service does (MAP priors, background
+component, a random restart). Printed (planit.evaluation.recovery):
+
+- per activity type, the correlation of learned and true Ψ over the reachable
+  cells of its local 2 m x 2 m grid (the target at the rooms' median
+  human-target distance for that type), with the bad waypoints' share of that
+  type and, for reference, the parameter errors;
+- the correlation of the learned and true room cost maps (mean and minimum
+  over rooms);
+- the misclassification rate of each aggregation against the noise-free
+  truth (every trajectory scored from the true cost, without annotator noise).
+
+The demo's size: ``--rooms 12 --per-room 5 --annotators 10 --labels-per 3``.
 """
 
 from __future__ import annotations
@@ -16,101 +27,205 @@ import argparse
 import json
 import math
 import time
+from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from planit.affordance import heatmaps
-from planit.affordance.em import EMConfig, fit, training_set
-from planit.affordance.features import instances_of
-from planit.affordance.params import AT_A_DISTANCE, REFERENCE_PARAMS, TYPES, params_to_json
-from planit.affordance.training import segment_waypoints
+from planit.affordance.em import EMConfig, FitResult, fit, training_set
+from planit.affordance.features import Instances, instances_of
+from planit.affordance.params import (
+    AT_A_DISTANCE,
+    REFERENCE_PARAMS,
+    TYPES,
+    AffordanceParams,
+    params_to_json,
+)
+from planit.affordance.priors import Prior
+from planit.affordance.training import coverage_weights, segment_waypoints
 from planit.crowd_sim import judge, make_crowd, thresholds, waypoint_costs
-from planit.dataset import generate_rooms, sample_room
+from planit.dataset import EnvironmentRecord, generate_rooms, sample_room
+from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
+from planit.evaluation.metrics import misclassification_rate
+from planit.evaluation.recovery import activity_correlation, noise_free_scores, room_correlation
 from planit.planning.sampler import SamplerConfig
 from planit.world.draw import write_png
+from planit.world.geometry import polygon_area
+from planit.world.vocabulary import ActivityType
+
+
+@dataclass
+class Trajectory:
+    room: EnvironmentRecord
+    waypoints: np.ndarray
+    duration_s: float
+
+
+def sample(args: argparse.Namespace) -> list[Trajectory]:
+    rooms = generate_rooms(args.rooms // 2, args.rooms - args.rooms // 2, seed=args.seed)
+    config = SamplerConfig(n_trajectories=args.per_room)
+    return [
+        Trajectory(room, np.asarray(t.waypoints, dtype=float), t.duration_s)
+        for room in rooms
+        for t in sample_room(room.spec, args.seed, config)
+    ]
+
+
+def label(
+    trajectories: list[Trajectory], costs: list[np.ndarray], args: argparse.Namespace
+) -> tuple[dict[str, list[np.ndarray]], dict[str, list[np.ndarray]]]:
+    """Bad waypoints per room from the simulated crowd, and every waypoint it judged."""
+    bad_above, good_below = thresholds(costs)
+    rng = np.random.default_rng(args.seed)
+    crowd = make_crowd(args.annotators, noise=args.noise, spammers=0.0, rng=rng)
+    points: dict[str, list[np.ndarray]] = defaultdict(list)
+    judged: dict[str, list[np.ndarray]] = defaultdict(list)
+    for t, cost in zip(trajectories, costs, strict=True):
+        for index in rng.choice(len(crowd), size=min(args.labels_per, len(crowd)), replace=False):
+            judged[t.room.id].append(t.waypoints[:, :2])
+            for seg in judge(
+                t.waypoints, cost, crowd[int(index)], bad_above=bad_above,
+                good_below=good_below, duration_s=t.duration_s, fps=10.0, rng=rng,
+            ):  # fmt: skip
+                if seg.label == "bad":
+                    points[t.room.id].append(segment_waypoints(t.waypoints, seg.start_s, seg.end_s))
+    return points, judged
+
+
+def learn(
+    trajectories: list[Trajectory],
+    points: dict[str, list[np.ndarray]],
+    judged: dict[str, list[np.ndarray]],
+    instances: dict[str, Instances],
+    args: argparse.Namespace,
+) -> FitResult:
+    specs = {t.room.id: t.room.spec for t in trajectories}
+    ids = sorted(points)
+    bad = {k: np.concatenate(points[k]) for k in ids}
+    data = training_set(
+        [(bad[k], instances[k]) for k in ids],
+        areas=None if args.no_background else [polygon_area(specs[k].room.polygon) for k in ids],
+        weights=[coverage_weights(bad[k], np.concatenate(judged[k])) for k in ids]
+        if args.coverage
+        else None,
+    )
+    config = EMConfig(
+        n_restarts=args.restarts,
+        max_iter=500,
+        background=not args.no_background,
+        prior=Prior(args.prior_strength),
+    )
+    result = fit(data, np.random.default_rng(args.seed + 1), config)
+    print(
+        f"{data.n_waypoints} bad waypoints ({data.n_dropped} unexplainable dropped), "
+        f"{result.n_iter} iterations, converged {result.converged}, {result.seconds:.1f}s"
+    )
+    return result
+
+
+def typical_distances(instances: dict[str, Instances]) -> dict[int, float]:
+    """Median human-target distance of each at-a-distance type over the rooms."""
+    found: dict[int, list[float]] = defaultdict(list)
+    for inst in instances.values():
+        for t, h, o in zip(inst.type_index, inst.human, inst.target, strict=True):
+            found[int(t)].append(float(np.linalg.norm(o - h)))
+    return {t: float(np.median(v)) for t, v in found.items()}
+
+
+def parameter_errors(q: AffordanceParams, truth: AffordanceParams, i: int) -> str:
+    dmu = math.degrees(abs(math.remainder(q.mu_h[i] - truth.mu_h[i], 2 * math.pi)))
+    line = f"mu_h {dmu:5.1f} deg, kappa_h {q.kappa_h[i]:6.2f}/{truth.kappa_h[i]:4.2f}"
+    if AT_A_DISTANCE[i]:
+        dmo = math.degrees(abs(math.remainder(q.mu_o[i] - truth.mu_o[i], 2 * math.pi)))
+        m = q.alpha[i] / (q.alpha[i] + q.beta[i])
+        mt = truth.alpha[i] / (truth.alpha[i] + truth.beta[i])
+        line += f"; mu_o {dmo:5.1f} deg, kappa_o {q.kappa_o[i]:6.2f}/{truth.kappa_o[i]:4.2f}"
+        return line + f"; Beta mean {m:.2f}/{mt:.2f}"
+    return line + f"; g {q.g[i]:.2f}/{truth.g[i]:.2f} m"
+
+
+def report(
+    q: AffordanceParams,
+    trajectories: list[Trajectory],
+    costs: list[np.ndarray],
+    instances: dict[str, Instances],
+) -> None:
+    truth = REFERENCE_PARAMS
+    distances = typical_distances(instances)
+    eta = q.eta / q.eta.sum()
+    print(f"\n{'activity':12s} {'grid corr':>9s} {'eta':>6s}  parameters (learned/true)")
+    for i, kind in enumerate(TYPES):
+        distance = distances.get(i, 1.0) if AT_A_DISTANCE[i] else 0.5
+        corr = activity_correlation(q, truth, i, distance, seated=kind is ActivityType.sitting)
+        print(f"{kind.value:12s} {corr:9.3f} {eta[i]:6.1%}  {parameter_errors(q, truth, i)}")
+    specs = {t.room.id: t.room.spec for t in trajectories}
+    rooms = [room_correlation(spec, q, truth) for spec in specs.values()]
+    print(f"\nroom cost maps: correlation mean {np.nanmean(rooms):.3f}, min {np.nanmin(rooms):.3f}")
+    bad_above, good_below = thresholds(costs)
+    truth_scores = noise_free_scores(costs, bad_above=bad_above, good_below=good_below)
+    by_room: dict[str, list[int]] = defaultdict(list)
+    for n, t in enumerate(trajectories):
+        by_room[t.room.id].append(n)
+    print("misclassification against the noise-free truth (mean over rooms):")
+    for how in AGGREGATIONS:
+        rates = []
+        for room_id, members in by_room.items():
+            area = polygon_area(specs[room_id].room.polygon)
+            ours = [
+                trajectory_cost(trajectories[n].waypoints, instances[room_id], q, how, area=area)
+                for n in members
+            ]
+            rate = misclassification_rate(ours, list(truth_scores[members]))
+            rates.append(np.nan if rate is None else rate)
+        print(f"  {how:8s} {np.nanmean(rates):.3f}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rooms", type=int, default=60)
     parser.add_argument("--per-room", type=int, default=20)
-    parser.add_argument("--annotators-per", type=int, default=3)
+    parser.add_argument("--annotators", type=int, default=30)
+    parser.add_argument("--labels-per", type=int, default=3)
     parser.add_argument("--noise", type=float, default=0.1)
+    parser.add_argument("--prior-strength", type=float, default=10.0)
+    parser.add_argument("--no-background", action="store_true")
+    parser.add_argument("--coverage", action="store_true", help="Weight by coverage (beyond).")
+    parser.add_argument("--restarts", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--heatmaps", type=Path, help="Write the learned model's pictures here.")
     args = parser.parse_args()
     began = time.perf_counter()
-    rooms = generate_rooms(args.rooms // 2, args.rooms - args.rooms // 2, seed=args.seed)
-    trajectories = []
-    for room in rooms:
-        for t in sample_room(room.spec, args.seed, SamplerConfig(n_trajectories=args.per_room)):
-            trajectories.append((room, np.asarray(t.waypoints, dtype=float), t.duration_s))
-    took = time.perf_counter() - began
-    print(f"{len(rooms)} rooms, {len(trajectories)} trajectories in {took:.0f}s")
-    truth = REFERENCE_PARAMS
-    instances = {room.id: instances_of(room.spec) for room in rooms}
-    costs = [waypoint_costs(w, instances[room.id], truth) for room, w, _ in trajectories]
-    bad_above, good_below = thresholds(costs)
-    rng = np.random.default_rng(args.seed)
-    crowd = make_crowd(max(10, args.annotators_per), noise=args.noise, spammers=0.0, rng=rng)
-    points: dict[str, list[np.ndarray]] = {}
-    for (room, waypoints, duration), cost in zip(trajectories, costs, strict=True):
-        for index in rng.choice(len(crowd), size=args.annotators_per, replace=False):
-            for seg in judge(
-                waypoints,
-                cost,
-                crowd[int(index)],
-                bad_above=bad_above,
-                good_below=good_below,
-                duration_s=duration,
-                fps=10.0,
-                rng=rng,
-            ):
-                if seg.label == "bad":
-                    points.setdefault(room.id, []).append(
-                        segment_waypoints(waypoints, seg.start_s, seg.end_s)
-                    )
-    data = training_set([(np.concatenate(p), instances[k]) for k, p in points.items()])
-    result = fit(data, np.random.default_rng(args.seed + 1), EMConfig(n_restarts=5, max_iter=500))
+    trajectories = sample(args)
+    n_rooms = len({t.room.id for t in trajectories})
     print(
-        f"{data.n_waypoints} bad waypoints ({data.n_dropped} unexplainable dropped), "
-        f"{result.n_iter} iterations, converged {result.converged}, {result.seconds:.1f}s"
+        f"{n_rooms} rooms, {len(trajectories)} trajectories in {time.perf_counter() - began:.0f}s"
     )
+    instances = {t.room.id: instances_of(t.room.spec) for t in trajectories}
+    costs = [
+        waypoint_costs(t.waypoints, instances[t.room.id], REFERENCE_PARAMS) for t in trajectories
+    ]
+    points, judged = label(trajectories, costs, args)
+    result = learn(trajectories, points, judged, instances, args)
     q = result.params
-    for i, kind in enumerate(TYPES):
-        dmu = math.degrees(abs(math.remainder(q.mu_h[i] - truth.mu_h[i], 2 * math.pi)))
-        dk = (q.kappa_h[i] - truth.kappa_h[i]) / truth.kappa_h[i]
-        line = (
-            f"{kind.value:12s} human mu err {dmu:5.1f} deg, "
-            f"kappa {q.kappa_h[i]:6.2f} vs {truth.kappa_h[i]:5.2f} ({dk:+.0%})"
-        )
-        if AT_A_DISTANCE[i]:
-            dmo = math.degrees(abs(math.remainder(q.mu_o[i] - truth.mu_o[i], 2 * math.pi)))
-            dko = (q.kappa_o[i] - truth.kappa_o[i]) / truth.kappa_o[i]
-            m = q.alpha[i] / (q.alpha[i] + q.beta[i])
-            mt = truth.alpha[i] / (truth.alpha[i] + truth.beta[i])
-            line += (
-                f"; target mu err {dmo:5.1f} deg, kappa {dko:+.0%}; Beta mean {m:.2f} vs {mt:.2f}"
-            )
-        else:
-            line += f"; Gaussian mean {q.g[i]:.2f} vs {truth.g[i]:.2f} m"
-        print(line)
+    report(q, trajectories, costs, instances)
     if args.heatmaps:
-        for i, kind in enumerate(TYPES):
-            write_png(heatmaps.activity_heatmap(q, i), args.heatmaps / f"learned-{kind.value}.png")
-            if AT_A_DISTANCE[i]:
-                write_png(
-                    heatmaps.edge_curve(q, i), args.heatmaps / f"learned-edge-{kind.value}.png"
-                )
-        room = rooms[0]
-        write_png(
-            heatmaps.room_cost_map(room.spec, instances[room.id], q),
-            args.heatmaps / f"learned-cost-map-{room.id}.png",
-        )
-        (args.heatmaps / "learned-parameters.json").write_text(
-            json.dumps(params_to_json(q), indent=2) + "\n"
-        )
+        write_pictures(q, trajectories[0].room, instances, args.heatmaps)
+
+
+def write_pictures(
+    q: AffordanceParams, room: EnvironmentRecord, instances: dict[str, Instances], out: Path
+) -> None:
+    for i, kind in enumerate(TYPES):
+        write_png(heatmaps.activity_heatmap(q, i), out / f"learned-{kind.value}.png")
+        if AT_A_DISTANCE[i]:
+            write_png(heatmaps.edge_curve(q, i), out / f"learned-edge-{kind.value}.png")
+    write_png(
+        heatmaps.room_cost_map(room.spec, instances[room.id], q),
+        out / f"learned-cost-map-{room.id}.png",
+    )
+    (out / "learned-parameters.json").write_text(json.dumps(params_to_json(q), indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,58 @@
+"""Recovery measures on predictions, and coverage weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planit.affordance.em import random_params
+from planit.affordance.params import REFERENCE_PARAMS, TYPE_INDEX
+from planit.affordance.training import coverage_weights
+from planit.evaluation.recovery import (
+    activity_correlation,
+    activity_grid,
+    free_cells,
+    noise_free_scores,
+    room_correlation,
+)
+from planit.planning.collision import CollisionWorld
+from planit.planning.robot import INSCRIBED_RADIUS_M
+from planit.world.spec import EnvironmentSpec
+from planit.world.vocabulary import ActivityType
+from tests.world_fixtures import base_spec
+
+ROOM = EnvironmentSpec.model_validate(base_spec())
+
+
+def test_the_truth_correlates_with_itself_and_a_random_model_less() -> None:
+    other = random_params(np.random.default_rng(0))
+    for kind in ActivityType:
+        i = TYPE_INDEX[kind]
+        assert activity_correlation(REFERENCE_PARAMS, REFERENCE_PARAMS, i, 2.0) == pytest.approx(1)
+        assert activity_correlation(other, REFERENCE_PARAMS, i, 2.0) < 0.99
+    assert room_correlation(ROOM, REFERENCE_PARAMS, REFERENCE_PARAMS) == pytest.approx(1.0)
+
+
+def test_grids_hold_only_cells_the_robot_can_reach() -> None:
+    points, _ = activity_grid(TYPE_INDEX[ActivityType.sitting], 0.5, seated=True)
+    assert np.hypot(points[:, 0], points[:, 1]).min() >= 0.35 + INSCRIBED_RADIUS_M
+    cells = free_cells(ROOM)
+    assert len(cells) > 100
+    assert CollisionWorld.from_spec(ROOM).clearance_at(cells).min() >= INSCRIBED_RADIUS_M - 1e-9
+
+
+def test_noise_free_scores_take_the_worst_waypoint() -> None:
+    costs = [np.array([0.1, 0.9, 0.2]), np.array([0.1, 0.5]), np.array([0.0, 0.05])]
+    scores = noise_free_scores(costs, bad_above=0.8, good_below=0.1)
+    assert scores.tolist() == [1.0, 3.0, 5.0]
+
+
+def test_coverage_weights_undo_the_samplers_density() -> None:
+    rng = np.random.default_rng(1)
+    # A corridor the sampler drove through ten times and a spot it passed once.
+    busy = np.repeat(rng.uniform(0, 0.1, (20, 2)), 10, axis=0)
+    quiet = np.array([[3.0, 3.0]])
+    weights = coverage_weights(np.array([[0.05, 0.05], [3.0, 3.0]]), np.r_[busy, quiet])
+    assert weights.mean() == pytest.approx(1.0)
+    assert weights[1] / weights[0] == pytest.approx(200.0)
+    assert coverage_weights(np.zeros((0, 2)), quiet).shape == (0,)
