@@ -39,7 +39,8 @@ from app.models import (
 )
 from app.services import jobs
 from app.settings import Settings
-from planit.affordance.em import EMConfig, NothingToLearn, fit, training_set
+from planit.affordance.em import EMConfig, fit, training_set
+from planit.affordance.em import NothingToLearn as NothingToLearn  # raised by learn()
 from planit.affordance.features import Instances, instances_of
 from planit.affordance.params import (
     SCHEMA_VERSION,

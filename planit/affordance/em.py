@@ -362,7 +362,9 @@ def _update_priors(
     """η (and η₀): shares of the responsibility plus the Dirichlet counts; in place in ``new``."""
     weights = data.weights
     total = float(weights.sum())
-    row_weights = np.bincount(data.count_row, weights=weights, minlength=len(data.count_rows))
+    row_weights = np.bincount(
+        data.count_row, weights=weights, minlength=len(data.count_rows)
+    ).astype(float)
     extra = config.prior.eta_count
     background = max(total - float(stats[:, ONE].sum()), 0.0) if old.background else 0.0
     eta = np.maximum((stats[:, ONE] + extra) / total, config.eta_floor)
