@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import pickle
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -64,13 +65,22 @@ class Trajectory:
 
 
 def sample(args: argparse.Namespace) -> list[Trajectory]:
+    """The rooms' sampled trajectories (from ``--cache`` when it holds this draw)."""
+    key = f"rooms{args.rooms}-per{args.per_room}-seed{args.seed}.pickle"
+    if args.cache and (args.cache / key).exists():
+        cached: list[Trajectory] = pickle.loads((args.cache / key).read_bytes())
+        return cached
     rooms = generate_rooms(args.rooms // 2, args.rooms - args.rooms // 2, seed=args.seed)
     config = SamplerConfig(n_trajectories=args.per_room)
-    return [
+    trajectories = [
         Trajectory(room, np.asarray(t.waypoints, dtype=float), t.duration_s)
         for room in rooms
         for t in sample_room(room.spec, args.seed, config)
     ]
+    if args.cache:
+        args.cache.mkdir(parents=True, exist_ok=True)
+        (args.cache / key).write_bytes(pickle.dumps(trajectories))
+    return trajectories
 
 
 def label(
@@ -155,14 +165,21 @@ def report(
     truth = REFERENCE_PARAMS
     distances = typical_distances(instances)
     eta = q.eta / q.eta.sum()
-    print(f"\n{'activity':12s} {'grid corr':>9s} {'eta':>6s}  parameters (learned/true)")
+    print(f"\n{'activity':12s} {'grid corr':>9s} {'log corr':>9s} {'eta':>6s}  parameters")
     for i, kind in enumerate(TYPES):
         distance = distances.get(i, 1.0) if AT_A_DISTANCE[i] else 0.5
-        corr = activity_correlation(q, truth, i, distance, seated=kind is ActivityType.sitting)
-        print(f"{kind.value:12s} {corr:9.3f} {eta[i]:6.1%}  {parameter_errors(q, truth, i)}")
+        seated = kind is ActivityType.sitting
+        corr = activity_correlation(q, truth, i, distance, seated=seated)
+        log_corr = activity_correlation(q, truth, i, distance, seated=seated, log=True)
+        errors = parameter_errors(q, truth, i)
+        print(f"{kind.value:12s} {corr:9.3f} {log_corr:9.3f} {eta[i]:6.1%}  {errors}")
     specs = {t.room.id: t.room.spec for t in trajectories}
-    rooms = [room_correlation(spec, q, truth) for spec in specs.values()]
-    print(f"\nroom cost maps: correlation mean {np.nanmean(rooms):.3f}, min {np.nanmin(rooms):.3f}")
+    for log in (False, True):
+        rooms = [room_correlation(spec, q, truth, log=log) for spec in specs.values()]
+        print(
+            f"room cost maps{' (log)' if log else ''}: correlation mean {np.nanmean(rooms):.3f}, "
+            f"min {np.nanmin(rooms):.3f}"
+        )
     bad_above, good_below = thresholds(costs)
     truth_scores = noise_free_scores(costs, bad_above=bad_above, good_below=good_below)
     by_room: dict[str, list[int]] = defaultdict(list)
@@ -195,6 +212,7 @@ def main() -> None:
     parser.add_argument("--restarts", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--heatmaps", type=Path, help="Write the learned model's pictures here.")
+    parser.add_argument("--cache", type=Path, help="Keep sampled trajectories here between runs.")
     args = parser.parse_args()
     began = time.perf_counter()
     trajectories = sample(args)

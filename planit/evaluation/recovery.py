@@ -14,6 +14,15 @@ parameters are not exactly identifiable from bad-labelled points
 - :func:`room_correlation`: the same for c(t | E) over a room's free cells.
 - :func:`noise_free_scores`: each trajectory's score from the true cost with
   the crowd's thresholds and no annotator noise, to rank against.
+
+Both correlations also come in log space (``log=True``, over the cells where
+both costs are positive). Preferences reveal only an ordering: annotators who
+mark the places above a cost threshold as bad mark the same places under
+Ψ^s for every s > 0 (with the threshold raised to the same power), so no label
+can tell κ from sκ, alpha - 1 from s(alpha - 1) or 1/sigma² from s/sigma². log Ψ is linear in
+those natural parameters, so its correlation is the same for every such s: it
+measures what labels can identify, and the plain correlation measures that and
+the temperature s together (docs/learning.md).
 """
 
 from __future__ import annotations
@@ -38,8 +47,12 @@ GRID_CELLS = 101
 ROOM_CELL_M = 0.1
 
 
-def pearson(a: FloatArray, b: FloatArray) -> float:
-    """Pearson's correlation of two equally long arrays; NaN when either is constant."""
+def pearson(a: FloatArray, b: FloatArray, *, log: bool = False) -> float:
+    """Pearson's correlation of two equally long arrays of costs (of their logs where both
+    are positive, with ``log``); NaN when either is constant."""
+    if log:
+        both = (a > 0) & (b > 0)
+        a, b = np.log(a[both]), np.log(b[both])
     if len(a) < 2 or np.ptp(a) == 0 or np.ptp(b) == 0:
         return float("nan")
     return float(np.corrcoef(a, b)[0, 1])
@@ -70,11 +83,12 @@ def activity_correlation(
     distance: float,
     *,
     seated: bool = False,
+    log: bool = False,
 ) -> float:
     """Correlation of learned and true Ψ_a over the reachable cells of the local grid."""
     points, instance = activity_grid(type_index, distance, seated=seated)
     f = grid_features(points, instance)
-    return pearson(np.exp(log_psi(f, learned)), np.exp(log_psi(f, truth)))
+    return pearson(np.exp(log_psi(f, learned)), np.exp(log_psi(f, truth)), log=log)
 
 
 def free_cells(spec: EnvironmentSpec, cell_m: float = ROOM_CELL_M) -> FloatArray:
@@ -88,12 +102,14 @@ def free_cells(spec: EnvironmentSpec, cell_m: float = ROOM_CELL_M) -> FloatArray
 
 
 def room_correlation(
-    spec: EnvironmentSpec, learned: AffordanceParams, truth: AffordanceParams
+    spec: EnvironmentSpec, learned: AffordanceParams, truth: AffordanceParams, *, log: bool = False
 ) -> float:
     """Correlation of learned and true c(t | E) over the room's free cells."""
     points = free_cells(spec)
     instances = instances_of(spec)
-    return pearson(cost_map(points, instances, learned), cost_map(points, instances, truth))
+    return pearson(
+        cost_map(points, instances, learned), cost_map(points, instances, truth), log=log
+    )
 
 
 def noise_free_scores(
