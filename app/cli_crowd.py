@@ -16,6 +16,7 @@ from app.services import gold, learning, simulation
 from app.services.errors import ServiceError
 from app.settings import get_settings
 from planit.evaluation.scores import Aggregate
+from planit.preferences import DEFAULT_PREFERENCE, PREFERENCE_NAMES
 from planit.segments import Segment
 
 SEGMENT_LIST = TypeAdapter(list[SegmentIn])
@@ -110,14 +111,29 @@ def crowd_group() -> None:
     help="Share of annotators who answer at random.",
 )
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option(
+    "--preference",
+    type=click.Choice(PREFERENCE_NAMES),
+    default=DEFAULT_PREFERENCE,
+    show_default=True,
+    help="The annotators' true preference: the PlanIt model with its reference parameters, "
+    "or hand-written proxemics outside the model (docs/simulated-crowds.md).",
+)
 def crowd_simulate(
-    annotators: int, labels_per_trajectory: int, noise: float, spammers: float, seed: int
+    annotators: int,
+    labels_per_trajectory: int,
+    noise: float,
+    spammers: float,
+    seed: int,
+    preference: str,
 ) -> None:
-    """Label every trajectory with simulated annotators whose true preferences are the
-    reference parameters (stored as simulated labels, through the labels service)."""
+    """Label every trajectory with simulated annotators who judge by a true preference
+    (stored as simulated labels, through the labels service)."""
     from app.cli_support import session_factory
 
-    spec = simulation.CrowdSpec(annotators, labels_per_trajectory, noise, spammers, seed)
+    spec = simulation.CrowdSpec(
+        annotators, labels_per_trajectory, noise, spammers, seed, preference=preference
+    )
     with session_factory() as factory:
         try:
             outcome = simulation.simulate_crowd(
@@ -130,8 +146,9 @@ def crowd_simulate(
             raise click.ClickException(str(exc)) from None
     shares = ", ".join(f"{k} {v}" for k, v in sorted(outcome.labels.items()))
     click.echo(
-        f"stored {outcome.stored} simulated labels on {outcome.trajectories} trajectories "
-        f"({outcome.replayed} already there); segments: {shares}"
+        f"stored {outcome.stored} simulated labels ({preference} preference) on "
+        f"{outcome.trajectories} trajectories ({outcome.replayed} already there); "
+        f"segments: {shares}"
     )
 
 

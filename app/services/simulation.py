@@ -5,6 +5,8 @@ the path of ``POST /api/v1/labels``: a simulated annotator (source
 ``simulated``), a labeling session, an assignment, a submission flagged
 ``simulated``. Client submission ids are derived from the seed, the annotator
 and the trajectory, so running the same simulation twice stores nothing new.
+A crowd with another preference than ``planit`` is another set of annotators
+(``sim-proxemic-0000`` …), so its labels never replay another crowd's.
 """
 
 from __future__ import annotations
@@ -28,9 +30,8 @@ from app.models import (
 )
 from app.services import annotators, labels, learning
 from app.settings import Settings
-from planit.affordance.features import instances_of
-from planit.affordance.params import REFERENCE_PARAMS, AffordanceParams
-from planit.crowd_sim import judge, make_crowd, thresholds, waypoint_costs
+from planit.crowd_sim import Crowd, make_crowd
+from planit.preferences import DEFAULT_PREFERENCE, get_preference
 from planit.world.spec import EnvironmentSpec
 
 
@@ -41,6 +42,13 @@ class CrowdSpec:
     noise: float = 0.1
     spammers: float = 0.0
     seed: int = 0
+    #: The annotators' true preference, a name in :data:`planit.preferences.PREFERENCES`.
+    preference: str = DEFAULT_PREFERENCE
+
+    @property
+    def prefix(self) -> str:
+        """Annotator ids start with this: one crowd per preference."""
+        return "sim" if self.preference == DEFAULT_PREFERENCE else f"sim-{self.preference}"
 
 
 @dataclass(frozen=True)
@@ -56,10 +64,14 @@ def simulate_crowd(
     settings: Settings,
     crowd: CrowdSpec,
     *,
-    truth: AffordanceParams = REFERENCE_PARAMS,
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationOutcome:
-    """Have ``crowd`` label every trajectory (``labels_per_trajectory`` annotators each)."""
+    """Have ``crowd`` label every trajectory (``labels_per_trajectory`` annotators each).
+
+    Raises :class:`planit.preferences.UnknownPreference` (a ValueError) for an
+    unknown ``crowd.preference``, and ValueError when there is nothing to label.
+    """
+    preference = get_preference(crowd.preference)
     rng = np.random.default_rng(crowd.seed)
     with session_factory() as session:
         specs = {
@@ -72,11 +84,15 @@ def simulate_crowd(
         ]
     if not trajectories:
         raise ValueError("no trajectories to label: run `planit trajectories sample` first")
-    instances = {env_id: instances_of(spec) for env_id, spec in specs.items()}
-    costs = [waypoint_costs(w, instances[env], truth) for _, env, w, _ in trajectories]
-    bad_above, good_below = thresholds(costs)
-    people = make_crowd(crowd.n_annotators, noise=crowd.noise, spammers=crowd.spammers, rng=rng)
-    k = min(crowd.labels_per_trajectory, len(people))
+    costs = [preference(w, specs[env]) for _, env, w, _ in trajectories]
+    people = make_crowd(
+        crowd.n_annotators,
+        noise=crowd.noise,
+        spammers=crowd.spammers,
+        rng=rng,
+        prefix=crowd.prefix,
+    )
+    judges = Crowd.judging(people, costs)
     stored = replayed = 0
     tally: Counter[str] = Counter()
     now = utcnow()
@@ -86,19 +102,16 @@ def simulate_crowd(
             for (tid, _env, waypoints, duration), cost in zip(
                 trajectories[first : first + batch], costs[first : first + batch], strict=True
             ):
-                for index in rng.choice(len(people), size=k, replace=False):
-                    person = people[int(index)]
+                judged = judges.label(
+                    waypoints,
+                    cost,
+                    k=crowd.labels_per_trajectory,
+                    duration_s=duration,
+                    fps=settings.video_fps,
+                    rng=rng,
+                )
+                for person, segments in judged:
                     client_id = f"sim{crowd.seed}-{person.id}-{tid}"[:64]
-                    segments = judge(
-                        waypoints,
-                        cost,
-                        person,
-                        bad_above=bad_above,
-                        good_below=good_below,
-                        duration_s=duration,
-                        fps=settings.video_fps,
-                        rng=rng,
-                    )
                     if labels.stored_submission(session, client_id) is not None:
                         replayed += 1  # this simulation ran before
                         continue

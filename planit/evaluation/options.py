@@ -1,7 +1,8 @@
 """The two options beyond the paper, measured against the plain model on noisier crowds.
 
 The rooms' trajectories are labelled again, in memory, by simulated crowds
-(:mod:`planit.crowd_sim`) with 0 %, 10 % and 30 % spammers, and each crowd's
+(:mod:`planit.crowd_sim`, under a preference of :mod:`planit.preferences`)
+with 0 %, 10 % and 30 % spammers, and each crowd's
 labels are evaluated within category with the plain model, the background
 component, and reliability weights.
 """
@@ -13,10 +14,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from planit.affordance.params import REFERENCE_PARAMS, AffordanceParams
-from planit.crowd_sim import judge, make_crowd, thresholds, waypoint_costs
+from planit.crowd_sim import Crowd, make_crowd
 from planit.evaluation.metrics import Summary
 from planit.evaluation.protocol import Labelled, Room, Settings, within_category
+from planit.preferences import DEFAULT_PREFERENCE, get_preference
 
 SPAMMER_SHARES: tuple[float, ...] = (0.0, 0.1, 0.3)
 #: name -> (background component, reliability weights)
@@ -31,37 +32,34 @@ def relabel(
     rooms: Sequence[Room],
     *,
     spammers: float,
-    truth: AffordanceParams = REFERENCE_PARAMS,
+    preference: str = DEFAULT_PREFERENCE,
     n_annotators: int = 30,
     labels_per_trajectory: int = 3,
     noise: float = 0.1,
     fps: float = 10.0,
     seed: int = 0,
 ) -> list[Room]:
-    """The same rooms and trajectories, labelled by a new simulated crowd."""
+    """The same rooms and trajectories, labelled by a new simulated crowd that judges by
+    the preference named ``preference`` (:class:`planit.preferences.UnknownPreference`
+    if there is none)."""
+    prefer = get_preference(preference)
     rng = np.random.default_rng(seed)
-    costs = [
-        [waypoint_costs(t.waypoints, room.instances, truth) for t in room.trajectories]
-        for room in rooms
-    ]
-    bad_above, good_below = thresholds([c for per_room in costs for c in per_room])
-    crowd = make_crowd(n_annotators, noise=noise, spammers=spammers, rng=rng)
+    costs = [[prefer(t.waypoints, room.spec) for t in room.trajectories] for room in rooms]
+    people = make_crowd(n_annotators, noise=noise, spammers=spammers, rng=rng)
+    crowd = Crowd.judging(people, [c for per_room in costs for c in per_room])
     out = []
     for room, room_costs in zip(rooms, costs, strict=True):
         trajectories = []
         for t, c in zip(room.trajectories, room_costs, strict=True):
-            duration = float(t.waypoints[-1, 3])
-            chosen = rng.choice(len(crowd), size=labels_per_trajectory, replace=False)
-            labels = [
-                (
-                    crowd[int(i)].id,
-                    judge(
-                        t.waypoints, c, crowd[int(i)], bad_above=bad_above,
-                        good_below=good_below, duration_s=duration, fps=fps, rng=rng,
-                    ),
-                )
-                for i in chosen
-            ]  # fmt: skip
+            judged = crowd.label(
+                t.waypoints,
+                c,
+                k=labels_per_trajectory,
+                duration_s=float(t.waypoints[-1, 3]),
+                fps=fps,
+                rng=rng,
+            )
+            labels = [(person.id, segments) for person, segments in judged]
             trajectories.append(Labelled(t.id, t.environment_id, t.waypoints, labels))
         out.append(Room(room.spec, trajectories))
     return out
