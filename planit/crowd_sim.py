@@ -191,7 +191,7 @@ def _spam(duration_s: float, fps: float, rng: np.random.Generator) -> list[Segme
         np.clip(np.round(rng.uniform(0.0, duration_s, int(rng.integers(1, 4)) * 2) * fps), 0, last)
     ).astype(int)
     segments = [
-        Segment(a / fps, b / fps, str(rng.choice(LABELS)))
+        Segment(float(a / fps), float(b / fps), str(rng.choice(LABELS)))
         for a, b in zip(cuts[::2], cuts[1::2], strict=False)
         if b > a
     ]
@@ -244,7 +244,7 @@ def judge(
     firsts = np.flatnonzero(np.concatenate([[True], labels[1:] != labels[:-1]]))
     lasts = np.concatenate([firsts[1:], [len(keep)]]) - 1
     return [
-        Segment(starts[a] / fps, ends[b] / fps, LABELS[int(labels[a])])
+        Segment(float(starts[a] / fps), float(ends[b] / fps), LABELS[int(labels[a])])
         for a, b in zip(firsts, lasts, strict=True)
     ]
 

@@ -50,11 +50,12 @@ with their numbers and why:
    linearly from ``SHOULDER_COST`` = 3 at touching to 0 at a gap of
    ``SHOULDER_REACH_M`` = 1.2 m: someone at a screen feels watched. Seated
    people who are not working only get rule 1.
-5. **Arm reach** (reaching). A capsule around the segment from the reaching
-   person to the object (lamp, bookshelf), of radius the robot's +
-   ``ARM_CLEARANCE_M`` = 0.35 m (about half an arm's length), costs
-   ``REACH_COST`` = 3 flat: an arm is out, and bumping into it is worse than
-   brushing past someone.
+5. **Arm reach** (reaching). The points within the robot's radius +
+   ``ARM_CLEARANCE_M`` = 0.35 m (about half an arm's length) of the segment
+   from the reaching person to the object (lamp, bookshelf), on the object's
+   side of the person (round at the object, cut square at the person's centre),
+   cost ``REACH_COST`` = 3 flat: an arm is out, and bumping into it is worse
+   than brushing past someone.
 
 Every rule is a function ``(points (N, 2), spec) -> (N,)`` in :data:`RULES`,
 vectorised over points and people; :func:`proxemic_cost` is their sum at a
@@ -241,7 +242,8 @@ def arm_reach(points: FloatArray, spec: EnvironmentSpec) -> FloatArray:
         return np.zeros(len(points))
     along, across, length = _along_across(points, *_segments(spec, reaching))
     beyond = along - np.clip(along, 0.0, length)  # 0 beside the segment
-    inside = np.hypot(beyond, across) <= ROBOT_RADIUS_M + ARM_CLEARANCE_M
+    # Round at the object's end; cut square at the person, whose back has no arm.
+    inside = (along >= 0.0) & (np.hypot(beyond, across) <= ROBOT_RADIUS_M + ARM_CLEARANCE_M)
     return np.asarray((inside * REACH_COST).sum(axis=1), dtype=float)
 
 
