@@ -16,12 +16,13 @@ would write by hand instead; they break that family on purpose:
 Distances to a person are *gaps* between bodies: centre distance minus the
 person's radius (0.25 m standing, 0.35 m seated, :mod:`planit.world.vocabulary`)
 minus the robot's radius (:data:`ROBOT_RADIUS_M`, the PR2 footprint's inscribed
-disk). A cost of 1 is "clearly uncomfortable"; rules add, so interfering with
-an activity (3 at worst) weighs more than merely being near someone. The rules,
-with their numbers and why:
+disk), so every cost is that of the robot's centre standing there. Costs are
+in "annoyance" units and rules add: interfering with an activity costs up to 3,
+the personal-space egg up to 2, brushing past (the intimate step) 2 more. The
+rules, with their numbers and why:
 
 1. **Personal space** (every person). An egg in the person's facing frame:
-   the cost falls linearly from ``PERSONAL_COST`` = 1 at touching to 0 at a
+   the cost falls linearly from ``PERSONAL_COST`` = 2 at touching to 0 at a
    gap of ``PERSONAL_FRONT_M`` = 1.2 m in front (the outer edge of Hall's
    personal distance), ``PERSONAL_SIDE_M`` = 0.6 m to the sides and
    ``PERSONAL_BACK_M`` = 0.4 m behind, with elliptic interpolation in between:
@@ -77,7 +78,7 @@ from planit.world.vocabulary import ActivityType
 #: The robot as a disk: the radius the planner keeps clear (PR2 base + safety margin).
 ROBOT_RADIUS_M = INSCRIBED_RADIUS_M
 
-PERSONAL_COST = 1.0
+PERSONAL_COST = 2.0
 PERSONAL_FRONT_M = 1.2
 PERSONAL_SIDE_M = 0.6
 PERSONAL_BACK_M = 0.4

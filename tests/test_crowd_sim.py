@@ -32,6 +32,7 @@ from planit.crowd_sim import (
 from planit.evaluation.options import relabel
 from planit.evaluation.protocol import Labelled, Room
 from planit.evaluation.scores import aggregate_scores, annotator_score
+from planit.preference_map import preference_map, side_by_side
 from planit.preferences import PREFERENCE_NAMES, UnknownPreference, get_preference
 from planit.render.video import frame_count
 from planit.segments import LABELS, Segment, validate_segments
@@ -424,3 +425,15 @@ def test_crowd_simulate_with_the_proxemic_preference(
     wrong = run_planit(settings, *args, "--preference", "bogus")
     assert wrong.returncode == 2
     assert "'planit', 'proxemic'" in wrong.stderr
+
+
+# ---- the picture --------------------------------------------------------------------
+
+
+def test_the_side_by_side_picture_has_a_panel_per_room_and_preference() -> None:
+    single = preference_map(WATCHER, "proxemic", px_per_m=20)
+    both = side_by_side([WATCHER, LONE], ["planit", "proxemic"], px_per_m=20)
+    assert both.shape == (2 * single.shape[0], 2 * single.shape[1], 3)
+    assert both.dtype == np.uint8
+    with pytest.raises(UnknownPreference):
+        preference_map(WATCHER, "nope", px_per_m=20)
