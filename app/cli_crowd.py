@@ -101,7 +101,8 @@ def crowd_group() -> None:
     default=0.1,
     show_default=True,
     type=click.FloatRange(0, 1),
-    help="Chance that a segment's label is replaced by another.",
+    help="Chance that a segment's label is replaced by another (the crowd's average; "
+    "each annotator has their own).",
 )
 @click.option(
     "--spammers",
