@@ -4,12 +4,13 @@
         [--labels-per 3] [--noise 0.1] [--prior-strength 10] [--no-background]
 
 Rooms are generated (half bedrooms, half living rooms), trajectories sampled,
-and simulated annotators (planit.crowd_sim) judge them under the reference
-("true") parameters; their bad segments give the training waypoints (k = 10
+and simulated annotators (planit.crowd_sim, with their quirks) judge them
+under a true preference (``--preference``: ``planit``, the reference
+parameters, or ``proxemic``); their bad segments give the training waypoints (k = 10
 per segment) and EM fits them as the service does (MAP priors, background
 component, a random restart). Printed (planit.evaluation.recovery):
 
-- per activity type, the correlation of learned and true Ψ over the reachable
+- (``planit`` only) per activity type, the correlation of learned and true Ψ over the reachable
   cells of its local 2 m x 2 m grid (the target at the rooms' median
   human-target distance for that type), with the bad waypoints' share of that
   type and, for reference, the parameter errors;
@@ -46,12 +47,13 @@ from planit.affordance.params import (
 )
 from planit.affordance.priors import Prior
 from planit.affordance.training import coverage_weights, segment_waypoints
-from planit.crowd_sim import judge, make_crowd, thresholds, waypoint_costs
+from planit.crowd_sim import Crowd, make_crowd, noise_free_scores
 from planit.dataset import EnvironmentRecord, generate_rooms, sample_room
 from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
 from planit.evaluation.metrics import misclassification_rate
-from planit.evaluation.recovery import activity_correlation, noise_free_scores, room_correlation
+from planit.evaluation.recovery import activity_correlation, room_correlation
 from planit.planning.sampler import SamplerConfig
+from planit.preferences import PREFERENCE_NAMES, Preference, get_preference
 from planit.world.draw import write_png
 from planit.world.geometry import polygon_area
 from planit.world.vocabulary import ActivityType
@@ -87,18 +89,17 @@ def label(
     trajectories: list[Trajectory], costs: list[np.ndarray], args: argparse.Namespace
 ) -> tuple[dict[str, list[np.ndarray]], dict[str, list[np.ndarray]]]:
     """Bad waypoints per room from the simulated crowd, and every waypoint it judged."""
-    bad_above, good_below = thresholds(costs)
     rng = np.random.default_rng(args.seed)
-    crowd = make_crowd(args.annotators, noise=args.noise, spammers=0.0, rng=rng)
+    people = make_crowd(args.annotators, noise=args.noise, spammers=args.spammers, rng=rng)
+    crowd = Crowd.judging(people, costs)
     points: dict[str, list[np.ndarray]] = defaultdict(list)
     judged: dict[str, list[np.ndarray]] = defaultdict(list)
     for t, cost in zip(trajectories, costs, strict=True):
-        for index in rng.choice(len(crowd), size=min(args.labels_per, len(crowd)), replace=False):
+        for _person, segments in crowd.label(
+            t.waypoints, cost, k=args.labels_per, duration_s=t.duration_s, fps=10.0, rng=rng
+        ):
             judged[t.room.id].append(t.waypoints[:, :2])
-            for seg in judge(
-                t.waypoints, cost, crowd[int(index)], bad_above=bad_above,
-                good_below=good_below, duration_s=t.duration_s, fps=10.0, rng=rng,
-            ):  # fmt: skip
+            for seg in segments:
                 if seg.label == "bad":
                     points[t.room.id].append(segment_waypoints(t.waypoints, seg.start_s, seg.end_s))
     return points, judged
@@ -126,6 +127,7 @@ def learn(
         max_iter=500,
         background=not args.no_background,
         prior=Prior(args.prior_strength),
+        nearest_start=not args.random_starts,
     )
     result = fit(data, np.random.default_rng(args.seed + 1), config)
     print(
@@ -156,32 +158,37 @@ def parameter_errors(q: AffordanceParams, truth: AffordanceParams, i: int) -> st
     return line + f"; g {q.g[i]:.2f}/{truth.g[i]:.2f} m"
 
 
-def report(
-    q: AffordanceParams,
-    trajectories: list[Trajectory],
-    costs: list[np.ndarray],
-    instances: dict[str, Instances],
-) -> None:
+def report_activities(q: AffordanceParams, instances: dict[str, Instances]) -> None:
+    """Per activity type: grid correlations against the reference parameters."""
     truth = REFERENCE_PARAMS
     distances = typical_distances(instances)
     eta = q.eta / q.eta.sum()
-    print(f"\n{'activity':12s} {'grid corr':>9s} {'log corr':>9s} {'eta':>6s}  parameters")
+    print(f"\n{'activity':12s} {'grid corr':>9s} {'rank corr':>9s} {'eta':>6s}  parameters")
     for i, kind in enumerate(TYPES):
         distance = distances.get(i, 1.0) if AT_A_DISTANCE[i] else 0.5
         seated = kind is ActivityType.sitting
         corr = activity_correlation(q, truth, i, distance, seated=seated)
-        log_corr = activity_correlation(q, truth, i, distance, seated=seated, log=True)
+        rank_corr = activity_correlation(q, truth, i, distance, seated=seated, rank=True)
         errors = parameter_errors(q, truth, i)
-        print(f"{kind.value:12s} {corr:9.3f} {log_corr:9.3f} {eta[i]:6.1%}  {errors}")
+        print(f"{kind.value:12s} {corr:9.3f} {rank_corr:9.3f} {eta[i]:6.1%}  {errors}")
+
+
+def report_rooms(
+    q: AffordanceParams,
+    trajectories: list[Trajectory],
+    costs: list[np.ndarray],
+    instances: dict[str, Instances],
+    truth: Preference,
+) -> None:
+    """Room cost-map correlations and misclassification against the noise-free truth."""
     specs = {t.room.id: t.room.spec for t in trajectories}
-    for log in (False, True):
-        rooms = [room_correlation(spec, q, truth, log=log) for spec in specs.values()]
+    for rank in (False, True):
+        rooms = [room_correlation(spec, q, truth, rank=rank) for spec in specs.values()]
         print(
-            f"room cost maps{' (log)' if log else ''}: correlation mean {np.nanmean(rooms):.3f}, "
+            f"room cost maps{' (rank)' if rank else ''}: correlation mean {np.nanmean(rooms):.3f}, "
             f"min {np.nanmin(rooms):.3f}"
         )
-    bad_above, good_below = thresholds(costs)
-    truth_scores = noise_free_scores(costs, bad_above=bad_above, good_below=good_below)
+    truth_scores = noise_free_scores(costs)
     by_room: dict[str, list[int]] = defaultdict(list)
     for n, t in enumerate(trajectories):
         by_room[t.room.id].append(n)
@@ -206,10 +213,13 @@ def main() -> None:
     parser.add_argument("--annotators", type=int, default=30)
     parser.add_argument("--labels-per", type=int, default=3)
     parser.add_argument("--noise", type=float, default=0.1)
+    parser.add_argument("--spammers", type=float, default=0.0)
+    parser.add_argument("--preference", choices=PREFERENCE_NAMES, default="planit")
     parser.add_argument("--prior-strength", type=float, default=10.0)
     parser.add_argument("--no-background", action="store_true")
     parser.add_argument("--coverage", action="store_true", help="Weight by coverage (beyond).")
     parser.add_argument("--restarts", type=int, default=3)
+    parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--heatmaps", type=Path, help="Write the learned model's pictures here.")
     parser.add_argument("--cache", type=Path, help="Keep sampled trajectories here between runs.")
@@ -221,13 +231,14 @@ def main() -> None:
         f"{n_rooms} rooms, {len(trajectories)} trajectories in {time.perf_counter() - began:.0f}s"
     )
     instances = {t.room.id: instances_of(t.room.spec) for t in trajectories}
-    costs = [
-        waypoint_costs(t.waypoints, instances[t.room.id], REFERENCE_PARAMS) for t in trajectories
-    ]
+    truth = get_preference(args.preference)
+    costs = [truth(t.waypoints, t.room.spec) for t in trajectories]
     points, judged = label(trajectories, costs, args)
     result = learn(trajectories, points, judged, instances, args)
     q = result.params
-    report(q, trajectories, costs, instances)
+    if args.preference == "planit":
+        report_activities(q, instances)
+    report_rooms(q, trajectories, costs, instances, truth)
     if args.heatmaps:
         write_pictures(q, trajectories[0].room, instances, args.heatmaps)
 

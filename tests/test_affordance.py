@@ -205,9 +205,22 @@ def test_e_step_matches_a_per_waypoint_computation() -> None:
     naive_ll = 0.0
     for points, inst in rooms:
         for point in points:
-            c = _naive_cost(point, inst, p)
-            if c > 0:
-                naive_ll += math.log(c)
+            # log c by hand in log space: with random parameters c itself can underflow.
+            terms = []
+            for i in range(len(inst)):
+                f = pair_features(
+                    point[None],
+                    inst.human[i : i + 1],
+                    inst.target[i : i + 1],
+                    inst.facing[i : i + 1],
+                    inst.type_index[i : i + 1],
+                )
+                share = p.eta[inst.type_index[i]] / p.eta[inst.type_index].sum()
+                terms.append(math.log(share) + float(log_psi(f, p)[0]))
+            finite = [t for t in terms if t > -math.inf]
+            if finite:
+                peak = max(finite)
+                naive_ll += peak + math.log(sum(math.exp(t - peak) for t in finite))
     assert ll == pytest.approx(naive_ll, rel=1e-9)
     per_waypoint = np.bincount(data.waypoint, weights=resp)
     assert per_waypoint == pytest.approx(np.ones(data.n_waypoints))
@@ -307,7 +320,9 @@ def test_the_background_component_absorbs_uniform_noise() -> None:
     config = EMConfig(background=True, n_restarts=2, max_iter=300)
     result = fit(data, np.random.default_rng(0), config)
     assert result.params.background
-    assert 0.15 < float(result.params.eta0[0]) < 0.6  # about the 30 % of noise (some explainable)
+    # About the 30 % of noise, less what the activities explain too (0.12 with the nearest-
+    # instance start, whose optimum is higher than the random starts' 0.2).
+    assert 0.1 < float(result.params.eta0[0]) < 0.6
     assert np.all(np.diff(result.trace) >= -1e-12)
     doc = params_to_json(result.params)
     assert params_from_json(doc).eta0[0] == pytest.approx(result.params.eta0[0])

@@ -12,11 +12,12 @@ from planit.evaluation.recovery import (
     activity_correlation,
     activity_grid,
     free_cells,
-    noise_free_scores,
     room_correlation,
 )
 from planit.planning.collision import CollisionWorld
 from planit.planning.robot import INSCRIBED_RADIUS_M
+from planit.preferences import planit_cost
+from planit.proxemics import proxemic_cost
 from planit.world.spec import EnvironmentSpec
 from planit.world.vocabulary import ActivityType
 from tests.world_fixtures import base_spec
@@ -30,7 +31,8 @@ def test_the_truth_correlates_with_itself_and_a_random_model_less() -> None:
         i = TYPE_INDEX[kind]
         assert activity_correlation(REFERENCE_PARAMS, REFERENCE_PARAMS, i, 2.0) == pytest.approx(1)
         assert activity_correlation(other, REFERENCE_PARAMS, i, 2.0) < 0.99
-    assert room_correlation(ROOM, REFERENCE_PARAMS, REFERENCE_PARAMS) == pytest.approx(1.0)
+    assert room_correlation(ROOM, REFERENCE_PARAMS, planit_cost) == pytest.approx(1.0)
+    assert room_correlation(ROOM, REFERENCE_PARAMS, proxemic_cost) < 0.99
 
 
 def test_grids_hold_only_cells_the_robot_can_reach() -> None:
@@ -39,12 +41,6 @@ def test_grids_hold_only_cells_the_robot_can_reach() -> None:
     cells = free_cells(ROOM)
     assert len(cells) > 100
     assert CollisionWorld.from_spec(ROOM).clearance_at(cells).min() >= INSCRIBED_RADIUS_M - 1e-9
-
-
-def test_noise_free_scores_take_the_worst_waypoint() -> None:
-    costs = [np.array([0.1, 0.9, 0.2]), np.array([0.1, 0.5]), np.array([0.0, 0.05])]
-    scores = noise_free_scores(costs, bad_above=0.8, good_below=0.1)
-    assert scores.tolist() == [1.0, 3.0, 5.0]
 
 
 def test_coverage_weights_undo_the_samplers_density() -> None:

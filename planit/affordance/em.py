@@ -48,7 +48,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,6 +118,9 @@ class EMConfig:
     background_start: float = 0.1
     #: Beyond the paper: MAP-EM with weak conjugate priors (strength 0: maximum likelihood).
     prior: Prior = field(default_factory=Prior)
+    #: One start from the data, each waypoint given to its nearest instance (the paper
+    #: leaves starts open); the others random.
+    nearest_start: bool = True
 
 
 # ---- E-step -------------------------------------------------------------------
@@ -398,6 +401,24 @@ def random_params(rng: np.random.Generator) -> AffordanceParams:
     )
 
 
+def nearest_instance_start(
+    data: TrainingSet, rng: np.random.Generator, config: EMConfig
+) -> AffordanceParams:
+    """A start from the data: each waypoint given wholly to its nearest explainable instance
+    (the k-means-style start of mixture fitting), then one M-step; a type without any
+    waypoint keeps random values."""
+    resp = np.zeros(len(data.waypoint))
+    distance = np.where(data.valid, data.pairs.r, np.inf)
+    for b in data.blocks:
+        block = distance[b.pairs].reshape(b.n_instances, b.n_waypoints)
+        nearest = block.argmin(axis=0)
+        resp[b.first_pair + nearest * b.n_waypoints + np.arange(b.n_waypoints)] = 1.0
+    # No background here: fit() gives every start the same background share.
+    start = random_params(rng)
+    params, _ = m_step(data, resp, start, replace(config, safeguard=False))
+    return params
+
+
 @dataclass(frozen=True)
 class FitResult:
     """The best of the restarts, with its bookkeeping."""
@@ -456,9 +477,15 @@ def fit(
     config: EMConfig | None = None,
     init: AffordanceParams | None = None,
 ) -> FitResult:
-    """EM from ``config.n_restarts`` starts (the first is ``init`` when given); the best wins."""
+    """EM from ``config.n_restarts`` starts; the best wins.
+
+    The starts: ``init`` when given, then (with ``config.nearest_start``) one
+    from :func:`nearest_instance_start`, then random ones.
+    """
     config = config or EMConfig()
     starts = [init.copy()] if init is not None else []
+    if config.nearest_start and len(starts) < config.n_restarts:
+        starts.append(nearest_instance_start(data, rng, config))
     while len(starts) < max(config.n_restarts, 1):
         starts.append(random_params(rng))
     if config.background:

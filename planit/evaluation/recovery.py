@@ -11,25 +11,25 @@ parameters are not exactly identifiable from bad-labelled points
   target sits at ``distance`` (for at-a-distance types, pass the typical
   human-target distance of the rooms: at the heatmaps' 1 m the robot could
   not pass between the two at all).
-- :func:`room_correlation`: the same for c(t | E) over a room's free cells.
-- :func:`noise_free_scores`: each trajectory's score from the true cost with
-  the crowd's thresholds and no annotator noise, to rank against.
+- :func:`room_correlation`: the learned c(t | E) against a preference's true
+  cost (:mod:`planit.preferences`) over a room's free cells.
 
-Both correlations also come in log space (``log=True``, over the cells where
-both costs are positive). Preferences reveal only an ordering: annotators who
-mark the places above a cost threshold as bad mark the same places under
-Ψ^s for every s > 0 (with the threshold raised to the same power), so no label
-can tell κ from sκ, alpha - 1 from s(alpha - 1) or 1/sigma² from s/sigma². log Ψ is linear in
-those natural parameters, so its correlation is the same for every such s: it
-measures what labels can identify, and the plain correlation measures that and
-the temperature s together (docs/learning.md).
+Ranking against the noise-free truth uses :func:`planit.crowd_sim.noise_free_scores`.
+
+Both correlations also come as rank correlations (Spearman's, ``rank=True``).
+Preferences reveal only an ordering: annotators who mark the places above a
+cost threshold as bad mark the same places under any increasing function of
+the cost (Ψ^s with the threshold raised to the power s, say), so no label can
+tell κ from sκ, alpha - 1 from s(alpha - 1) or 1/sigma² from s/sigma². The rank
+correlation is the same for every such transform: it measures what labels can
+identify, and Pearson's measures that and the unidentifiable scale together
+(docs/learning.md).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
+from scipy.stats import rankdata
 
 from planit.affordance.densities import FloatArray
 from planit.affordance.features import Instances, grid_features, instances_of
@@ -37,6 +37,7 @@ from planit.affordance.model import cost_map, log_psi
 from planit.affordance.params import AffordanceParams
 from planit.planning.collision import GRID_RESOLUTION_M, CollisionWorld
 from planit.planning.robot import INSCRIBED_RADIUS_M
+from planit.preferences import Preference
 from planit.world.spec import EnvironmentSpec
 from planit.world.vocabulary import HUMAN_RADIUS_M, SEATED_HUMAN_RADIUS_M
 
@@ -47,14 +48,13 @@ GRID_CELLS = 101
 ROOM_CELL_M = 0.1
 
 
-def pearson(a: FloatArray, b: FloatArray, *, log: bool = False) -> float:
-    """Pearson's correlation of two equally long arrays of costs (of their logs where both
-    are positive, with ``log``); NaN when either is constant."""
-    if log:
-        both = (a > 0) & (b > 0)
-        a, b = np.log(a[both]), np.log(b[both])
+def correlation(a: FloatArray, b: FloatArray, *, rank: bool = False) -> float:
+    """Pearson's correlation of two equally long arrays (Spearman's with ``rank``); NaN when
+    either is constant."""
     if len(a) < 2 or np.ptp(a) == 0 or np.ptp(b) == 0:
         return float("nan")
+    if rank:
+        a, b = rankdata(a), rankdata(b)
     return float(np.corrcoef(a, b)[0, 1])
 
 
@@ -83,12 +83,12 @@ def activity_correlation(
     distance: float,
     *,
     seated: bool = False,
-    log: bool = False,
+    rank: bool = False,
 ) -> float:
     """Correlation of learned and true Ψ_a over the reachable cells of the local grid."""
     points, instance = activity_grid(type_index, distance, seated=seated)
     f = grid_features(points, instance)
-    return pearson(np.exp(log_psi(f, learned)), np.exp(log_psi(f, truth)), log=log)
+    return correlation(np.exp(log_psi(f, learned)), np.exp(log_psi(f, truth)), rank=rank)
 
 
 def free_cells(spec: EnvironmentSpec, cell_m: float = ROOM_CELL_M) -> FloatArray:
@@ -102,27 +102,10 @@ def free_cells(spec: EnvironmentSpec, cell_m: float = ROOM_CELL_M) -> FloatArray
 
 
 def room_correlation(
-    spec: EnvironmentSpec, learned: AffordanceParams, truth: AffordanceParams, *, log: bool = False
+    spec: EnvironmentSpec, learned: AffordanceParams, truth: Preference, *, rank: bool = False
 ) -> float:
-    """Correlation of learned and true c(t | E) over the room's free cells."""
+    """Correlation of the learned c(t | E) and the true cost over the room's free cells."""
     points = free_cells(spec)
-    instances = instances_of(spec)
-    return pearson(
-        cost_map(points, instances, learned), cost_map(points, instances, truth), log=log
+    return correlation(
+        cost_map(points, instances_of(spec), learned), truth(points, spec), rank=rank
     )
-
-
-def noise_free_scores(
-    costs: Sequence[FloatArray], *, bad_above: float, good_below: float
-) -> FloatArray:
-    """Scores (N,) of trajectories whose true waypoint costs are ``costs``: the worst level.
-
-    A waypoint is bad (1) above ``bad_above``, good (5) below ``good_below``,
-    neutral (3) between, as a noise-free annotator with the crowd's thresholds
-    would mark it; a trajectory scores its worst waypoint.
-    """
-    scores = []
-    for c in costs:
-        levels = np.where(c >= bad_above, 1.0, np.where(c <= good_below, 5.0, 3.0))
-        scores.append(float(levels.min()))
-    return np.asarray(scores, dtype=float)
