@@ -107,6 +107,11 @@ class Settings(BaseSettings):
         "(beyond the paper; measured better, docs/evaluation.md).",
     )
     learn_max_iter: int = Field(200, ge=1, description="Most EM iterations per start.")
+    learn_presence: bool = Field(
+        False,
+        description="Give every person a close-proximity 'presence' component too "
+        "(beyond the paper; docs/learning.md).",
+    )
     learn_prior_strength: float = Field(
         10.0,
         ge=0,

@@ -164,9 +164,10 @@ def report_activities(q: AffordanceParams, instances: dict[str, Instances]) -> N
     distances = typical_distances(instances)
     eta = q.eta / q.eta.sum()
     print(f"\n{'activity':12s} {'grid corr':>9s} {'rank corr':>9s} {'eta':>6s}  parameters")
-    for i, kind in enumerate(TYPES):
+    for i in truth.components:
+        kind = TYPES[i]
         distance = distances.get(i, 1.0) if AT_A_DISTANCE[i] else 0.5
-        seated = kind is ActivityType.sitting
+        seated = kind == ActivityType.sitting
         corr = activity_correlation(q, truth, i, distance, seated=seated)
         rank_corr = activity_correlation(q, truth, i, distance, seated=seated, rank=True)
         errors = parameter_errors(q, truth, i)
@@ -219,6 +220,7 @@ def main() -> None:
     parser.add_argument("--no-background", action="store_true")
     parser.add_argument("--coverage", action="store_true", help="Weight by coverage (beyond).")
     parser.add_argument("--restarts", type=int, default=3)
+    parser.add_argument("--presence", action="store_true", help="Fit the presence component.")
     parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--heatmaps", type=Path, help="Write the learned model's pictures here.")
@@ -230,7 +232,7 @@ def main() -> None:
     print(
         f"{n_rooms} rooms, {len(trajectories)} trajectories in {time.perf_counter() - began:.0f}s"
     )
-    instances = {t.room.id: instances_of(t.room.spec) for t in trajectories}
+    instances = {t.room.id: instances_of(t.room.spec, presence=args.presence) for t in trajectories}
     truth = get_preference(args.preference)
     costs = [truth(t.waypoints, t.room.spec) for t in trajectories]
     points, judged = label(trajectories, costs, args)
@@ -246,7 +248,8 @@ def main() -> None:
 def write_pictures(
     q: AffordanceParams, room: EnvironmentRecord, instances: dict[str, Instances], out: Path
 ) -> None:
-    for i, kind in enumerate(TYPES):
+    for i in q.components:
+        kind = TYPES[i]
         write_png(heatmaps.activity_heatmap(q, i), out / f"learned-{kind.value}.png")
         if AT_A_DISTANCE[i]:
             write_png(heatmaps.edge_curve(q, i), out / f"learned-edge-{kind.value}.png")

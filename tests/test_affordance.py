@@ -27,11 +27,13 @@ from planit.affordance.model import cost_map, log_psi
 from planit.affordance.params import (
     AT_A_DISTANCE,
     N_TYPES,
+    PRESENCE,
     REFERENCE_PARAMS,
     AffordanceParams,
     params_from_json,
     params_to_json,
 )
+from planit.world.vocabulary import ActivityType
 
 
 def _unit(theta: np.ndarray) -> np.ndarray:
@@ -163,7 +165,7 @@ def _naive_cost(point: np.ndarray, inst: Instances, p: AffordanceParams) -> floa
 
 
 def _room(rng: np.random.Generator, k: int = 4) -> Instances:
-    types = rng.integers(0, N_TYPES, k)
+    types = rng.integers(0, len(ActivityType), k)
     human = rng.uniform(-2, 2, (k, 2))
     angle = rng.uniform(-np.pi, np.pi, k)
     dist = np.where(AT_A_DISTANCE[types], rng.uniform(1.5, 3, k), rng.uniform(0.4, 1, k))
@@ -244,9 +246,10 @@ def test_eta_update_is_the_share_of_responsibility() -> None:
     data = _random_training_set(8)
     p = random_params(np.random.default_rng(9))
     resp, _ = e_step(data, p)
-    new, _ = m_step(data, resp, p, EMConfig(safeguard=False))
+    new, _ = m_step(data, resp, p, EMConfig(safeguard=False, eta_steps=0))  # the paper's form
     share = np.array([resp[data.pairs.type_index == a].sum() for a in range(N_TYPES)])
     expected = np.maximum(share / data.n_waypoints, 1e-6)
+    expected[PRESENCE] = 0.0  # off: these rooms have no presence instances
     assert new.eta == pytest.approx(expected / expected.sum())
 
 
@@ -278,7 +281,6 @@ def test_parameters_round_trip_through_json() -> None:
 def test_reference_heatmaps_show_the_papers_shapes() -> None:
     from planit.affordance.heatmaps import activity_heatmap, psi_grid
     from planit.affordance.params import TYPE_INDEX
-    from planit.world.vocabulary import ActivityType
 
     def grid(kind: ActivityType) -> np.ndarray:
         return psi_grid(REFERENCE_PARAMS, TYPE_INDEX[kind], n=101)
@@ -320,14 +322,15 @@ def test_the_background_component_absorbs_uniform_noise() -> None:
     config = EMConfig(background=True, n_restarts=2, max_iter=300)
     result = fit(data, np.random.default_rng(0), config)
     assert result.params.background
-    # About the 30 % of noise, less what the activities explain too (0.12 with the nearest-
-    # instance start, whose optimum is higher than the random starts' 0.2).
-    assert 0.1 < float(result.params.eta0[0]) < 0.6
+    # Less than the 30 % of noise: broad activity terms explain much of it too (at the
+    # optimum the exact η steps find; the paper's share update stalls at 0.12 to 0.4).
+    assert 0.0 < float(result.params.eta0[0]) < 0.6
     assert np.all(np.diff(result.trace) >= -1e-12)
     doc = params_to_json(result.params)
     assert params_from_json(doc).eta0[0] == pytest.approx(result.params.eta0[0])
     plain = fit(data, np.random.default_rng(0), EMConfig(n_restarts=2, max_iter=300))
     assert not plain.params.background
+    assert result.log_likelihood > plain.log_likelihood
     assert "background_eta" not in params_to_json(plain.params)
 
 

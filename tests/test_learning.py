@@ -29,9 +29,10 @@ from app.models import (
 from app.services import learning, simulation
 from app.settings import Settings
 from planit.affordance.features import instances_of
-from planit.affordance.params import REFERENCE_PARAMS, TYPES
+from planit.affordance.params import REFERENCE_PARAMS
 from planit.crowd_sim import SimulatedAnnotator, judge, thresholds, waypoint_costs
 from planit.world.spec import EnvironmentSpec
+from planit.world.vocabulary import ActivityType
 from tests.crowd_fixtures import seed_sampled_rooms
 from tests.helpers import REPO_ROOT, planit_command, serving, settings_env
 from worker.handlers import FOLLOW_UPS, HANDLERS
@@ -81,7 +82,7 @@ def test_simulated_crowd_then_learn_publishes_a_current_version(
     assert np.all(np.diff(version.log_likelihood_trace) >= -1e-9)
     kinds = sorted({a.kind for a in artefacts})
     assert kinds == ["activity_heatmap", "cost_map", "edge_curve"]
-    assert len(artefacts) == len(TYPES) + 3 + 4  # six activities, three edges, four rooms
+    assert len(artefacts) == len(ActivityType) + 3 + 4  # six activities, three edges, four rooms
     for a in artefacts:
         image = cv2.imread(str(learn_settings.media_root / a.path))
         assert image is not None

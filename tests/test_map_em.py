@@ -21,7 +21,7 @@ from planit.affordance.em import (
 )
 from planit.affordance.features import Instances, pair_features
 from planit.affordance.model import cost_map, log_psi
-from planit.affordance.params import AT_A_DISTANCE, N_TYPES, REFERENCE_PARAMS, TYPE_INDEX
+from planit.affordance.params import AT_A_DISTANCE, REFERENCE_PARAMS, TYPE_INDEX
 from planit.affordance.priors import Prior, log_prior
 from planit.world.vocabulary import ActivityType
 
@@ -31,7 +31,7 @@ def _rooms(seed: int, n_rooms: int = 10, per_room: int = 50) -> list[tuple[np.nd
     rooms = []
     for _ in range(n_rooms):
         k = int(rng.integers(1, 5))
-        types = rng.integers(0, N_TYPES, k)
+        types = rng.integers(0, len(ActivityType), k)
         human = rng.uniform(-2, 2, (k, 2))
         angle = rng.uniform(-np.pi, np.pi, k)
         dist = np.where(AT_A_DISTANCE[types], rng.uniform(1.5, 3, k), rng.uniform(0.4, 1, k))
@@ -49,7 +49,7 @@ def test_log_psi_is_linear_in_the_design_matrix() -> None:
         rng.uniform(-1, 1, (n, 2)),
         rng.uniform(1, 3, (n, 2)),
         rng.uniform(-np.pi, np.pi, n),
-        rng.integers(0, N_TYPES, n),
+        rng.integers(0, len(ActivityType), n),
     )
     phi, valid = design_matrix(f)
     assert phi.shape == (n, len(COLUMNS))
@@ -135,3 +135,30 @@ def test_nothing_to_learn_when_no_waypoint_can_be_explained() -> None:
     empty = Instances(np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
     with pytest.raises(NothingToLearn, match="room with an activity"):
         training_set([(behind, empty)])
+
+
+def test_presence_is_a_switchable_seventh_component() -> None:
+    from planit.affordance.features import instances_of
+    from planit.affordance.params import PRESENCE, params_from_json, params_to_json
+    from planit.world.spec import EnvironmentSpec
+    from tests.world_fixtures import base_spec
+
+    spec = EnvironmentSpec.model_validate(base_spec())
+    plain, with_presence = instances_of(spec), instances_of(spec, presence=True)
+    assert len(with_presence) == len(plain) + len(spec.humans)
+    assert (with_presence.type_index[len(plain) :] == PRESENCE).all()
+    # Bad waypoints close around the people, at no activity's edge: presence explains them.
+    rng = np.random.default_rng(0)
+    around = np.concatenate([h.pose.xy + rng.normal(0.0, 0.5, (150, 2)) for h in spec.humans])
+    fit_off = fit(training_set([(around, plain)]), rng, EMConfig(n_restarts=2))
+    fit_on = fit(training_set([(around, with_presence)]), rng, EMConfig(n_restarts=2))
+    off, on = fit_off.params, fit_on.params
+    assert not off.presence
+    assert off.eta[PRESENCE] == 0.0
+    assert on.presence
+    assert np.isfinite(fit_on.log_likelihood)
+    assert np.isfinite([on.mu_h[PRESENCE], on.kappa_h[PRESENCE], on.g[PRESENCE]]).all()
+    doc = params_to_json(on)
+    assert params_from_json(doc).eta[PRESENCE] == pytest.approx(on.eta[PRESENCE])
+    assert "presence" not in params_to_json(off)["activities"]
+    assert not params_from_json(params_to_json(off)).presence

@@ -100,8 +100,9 @@ class Snapshot:
     last_submission_id: int | None
 
 
-def snapshot(session: Session, k: int) -> Snapshot:
-    """Every bad segment not excluded, as up to ``k`` waypoints each, grouped by room."""
+def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
+    """Every bad segment not excluded, as up to ``k`` waypoints each, grouped by room
+    (with each person's presence instance too when ``presence``)."""
     stats = session.execute(
         select(
             func.count(LabelSubmission.id),
@@ -132,7 +133,10 @@ def snapshot(session: Session, k: int) -> Snapshot:
             segment_waypoints(waypoints, start_s, end_s, k)
         )
     ordered = sorted(points.items())
-    rooms = [(np.concatenate(parts), instances_of(specs[env_id])) for env_id, parts in ordered]
+    rooms = [
+        (np.concatenate(parts), instances_of(specs[env_id], presence=presence))
+        for env_id, parts in ordered
+    ]
     areas = [polygon_area(specs[env_id].room.polygon) for env_id, _ in ordered]
     return Snapshot(rooms, areas, int(stats[0]), int(stats[1]), stats[2])
 
@@ -170,15 +174,16 @@ def publish_heatmaps(
             )
         )
 
-    for i, activity in enumerate(TYPES):
-        record("activity_heatmap", activity.value, heatmaps.activity_heatmap(params, i))
+    for i in params.components:
+        record("activity_heatmap", TYPES[i].value, heatmaps.activity_heatmap(params, i))
         if AT_A_DISTANCE[i]:
-            record("edge_curve", activity.value, heatmaps.edge_curve(params, i))
+            record("edge_curve", TYPES[i].value, heatmaps.edge_curve(params, i))
     with session_factory() as session:
         rooms = session.execute(select(Environment.id, Environment.spec)).all()
     for env_id, spec_doc in rooms:
         spec = EnvironmentSpec.model_validate(spec_doc)
-        record("cost_map", env_id, heatmaps.room_cost_map(spec, instances_of(spec), params))
+        instances = instances_of(spec, presence=params.presence)
+        record("cost_map", env_id, heatmaps.room_cost_map(spec, instances, params))
     return out
 
 
@@ -198,7 +203,9 @@ def learn(
             ).one_or_none()
             if version is not None and version.is_current:
                 return {"model_version": version.id, "already_current": True}
-        data = snapshot(session, settings.learn_waypoints_per_segment)
+        data = snapshot(
+            session, settings.learn_waypoints_per_segment, presence=settings.learn_presence
+        )
         warm = current_params(session)
     if version is None:
         if not data.rooms:

@@ -52,11 +52,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import betaln, i0e, i1e
+from scipy.special import betaln, i0e, i1e, xlogy
 
 from planit.affordance.densities import LOG_2PI, FloatArray, log_i0
 from planit.affordance.design import LOG_1MD, LOG_D, ONE, U2, XH, XO, U, natural_params
-from planit.affordance.params import AT_A_DISTANCE, N_TYPES, AffordanceParams
+from planit.affordance.params import AT_A_DISTANCE, N_TYPES, PRESENCE, AffordanceParams
 from planit.affordance.priors import Prior, log_prior, pseudo_statistics
 from planit.affordance.training import NothingToLearn, TrainingSet, assemble, training_set
 
@@ -118,12 +118,19 @@ class EMConfig:
     background_start: float = 0.1
     #: Beyond the paper: MAP-EM with weak conjugate priors (strength 0: maximum likelihood).
     prior: Prior = field(default_factory=Prior)
+    #: Fixed-point steps of the η update towards its exact maximum (0: the paper's share).
+    eta_steps: int = 3
     #: One start from the data, each waypoint given to its nearest instance (the paper
     #: leaves starts open); the others random.
     nearest_start: bool = True
 
 
 # ---- E-step -------------------------------------------------------------------
+
+
+def has_presence(data: TrainingSet) -> bool:
+    """Whether the training set's rooms carry presence instances (the component is on)."""
+    return bool(data.count_rows[:, PRESENCE].any())
 
 
 def _log_norms(data: TrainingSet, eta: FloatArray, eta0: float) -> FloatArray:
@@ -134,7 +141,8 @@ def _log_norms(data: TrainingSet, eta: FloatArray, eta0: float) -> FloatArray:
 def _joint(data: TrainingSet, p: AffordanceParams) -> FloatArray:
     """log η_type + log Ψ_type of every pair (P,), before the room's normaliser; -inf if invalid."""
     theta = natural_params(p)
-    theta[:, ONE] += np.log(p.eta)
+    with np.errstate(divide="ignore"):  # η = 0 for a component that is off (no pairs)
+        theta[:, ONE] += np.log(p.eta)
     by_type = np.empty(data.design.shape[1])
     for a, rows in enumerate(data.type_rows):
         # One matrix-vector product per type on contiguous rows of the transposed design:
@@ -300,8 +308,8 @@ def _eta_objective(
     so the room normalisers enter once per waypoint, weighted: ``row_weights`` (R,)
     sums the waypoints' weights per distinct room row.
     """
-    q = float(stats[:, ONE] @ np.log(eta)) - float(row_weights @ _log_norms(data, eta, eta0))
-    q += prior.eta_count * float(np.log(eta).sum())
+    q = float(xlogy(stats[:, ONE], eta).sum()) - float(row_weights @ _log_norms(data, eta, eta0))
+    q += prior.eta_count * float(np.log(eta[eta > 0]).sum())
     if eta0 > 0:
         q += (background + prior.eta_count) * math.log(eta0)
     return q
@@ -362,18 +370,38 @@ def _update_priors(
     config: EMConfig,
     accept: Callable[[float, float], bool],
 ) -> None:
-    """η (and η₀): shares of the responsibility plus the Dirichlet counts; in place in ``new``."""
+    """η (and η₀): shares of the responsibility plus the Dirichlet counts, then
+    ``config.eta_steps`` fixed-point steps towards the exact maximum; in place in ``new``.
+
+    The share is the paper's update, but with priors normalised per room it is
+    exact only when every room holds the same instances. The exact maximiser
+    solves S_a / η_a = Σ_rooms ω_r c_ra / N_r(η) (c_ra the room's instances of
+    type a, N_r its normaliser, ω_r its waypoints' weight), which the steps
+    iterate. Without them a room of one worker and five presences would keep
+    its starting η: the share lowers Q there, and the safeguard refuses it.
+    """
     weights = data.weights
     total = float(weights.sum())
     row_weights = np.bincount(
         data.count_row, weights=weights, minlength=len(data.count_rows)
     ).astype(float)
     extra = config.prior.eta_count
+    counts = stats[:, ONE] + extra
     background = max(total - float(stats[:, ONE].sum()), 0.0) if old.background else 0.0
-    eta = np.maximum((stats[:, ONE] + extra) / total, config.eta_floor)
+    present = data.count_rows.any(axis=0)
+    eta = np.maximum(counts / total, config.eta_floor)
     eta0 = max((background + extra) / total, config.eta_floor) if old.background else 0.0
-    scale = eta.sum() + eta0
-    eta, eta0 = eta / scale, eta0 / scale
+    for step in range(config.eta_steps + 1):
+        if step:
+            per_room = row_weights / (data.count_rows @ eta + eta0)
+            eta = np.where(present, counts / np.maximum(per_room @ data.count_rows, 1e-300), eta)
+            eta = np.maximum(eta, config.eta_floor)
+            if old.background:
+                eta0 = max((background + extra) / float(per_room.sum()), config.eta_floor)
+        if not has_presence(data):
+            eta[PRESENCE] = 0.0
+        scale = eta.sum() + eta0
+        eta, eta0 = eta / scale, eta0 / scale
     prior = config.prior
     old_eta0 = float(old.eta0[0])
     if accept(
@@ -399,6 +427,22 @@ def random_params(rng: np.random.Generator) -> AffordanceParams:
         s2=np.where(far, nan, rng.uniform(0.1, 0.4, N_TYPES) ** 2),
         eta=np.full(N_TYPES, 1.0 / N_TYPES),
     )
+
+
+def _with_presence(start: AffordanceParams, on: bool, rng: np.random.Generator) -> AffordanceParams:
+    """``start`` with the presence component switched to ``on`` (random values when it had none)."""
+    if start.presence == on:
+        return start
+    eta = start.eta.copy()
+    if not on:
+        eta[PRESENCE] = 0.0
+        return start.replace(eta=eta)
+    fresh = random_params(rng)
+    arrays = {k: getattr(start, k).copy() for k in ("mu_h", "kappa_h", "g", "s2")}
+    for k, v in arrays.items():
+        v[PRESENCE] = getattr(fresh, k)[PRESENCE]
+    eta[PRESENCE] = eta.sum() / N_TYPES
+    return start.replace(eta=eta, **arrays)
 
 
 def nearest_instance_start(
@@ -488,6 +532,7 @@ def fit(
         starts.append(nearest_instance_start(data, rng, config))
     while len(starts) < max(config.n_restarts, 1):
         starts.append(random_params(rng))
+    starts = [_with_presence(s, has_presence(data), rng) for s in starts]
     if config.background:
         share = config.background_start
         starts = [

@@ -16,13 +16,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planit.affordance.densities import FloatArray
-from planit.affordance.params import TYPE_INDEX
+from planit.affordance.params import PRESENCE, TYPE_INDEX
 from planit.world.spec import EnvironmentSpec
 
 IntArray = NDArray[np.int64]
 
 #: Below this distance (metres) two points are the same point.
 COINCIDENT_M = 1e-9
+#: Where a presence instance's target sits ahead of its person, metres (only its direction
+#: matters: a close-proximity term depends on the distance to the person).
+PRESENCE_AHEAD_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -38,8 +41,13 @@ class Instances:
         return len(self.type_index)
 
 
-def instances_of(spec: EnvironmentSpec) -> Instances:
-    """The activity instances of one room, in the spec's order."""
+def instances_of(spec: EnvironmentSpec, *, presence: bool = False) -> Instances:
+    """The activity instances of one room, in the spec's order.
+
+    With ``presence`` (beyond the paper, :mod:`planit.affordance.params`), one
+    ``presence`` instance per person follows, its target :data:`PRESENCE_AHEAD_M`
+    ahead of them so that its frame is the person's own facing frame.
+    """
     humans = spec.humans_by_id
     rows = [
         (
@@ -50,6 +58,10 @@ def instances_of(spec: EnvironmentSpec) -> Instances:
         )
         for a in spec.activities
     ]
+    if presence:
+        for h in spec.humans:
+            ahead = PRESENCE_AHEAD_M * np.array([np.cos(h.pose.theta), np.sin(h.pose.theta)])
+            rows.append((PRESENCE, h.pose.xy, h.pose.xy + ahead, h.pose.theta))
     if not rows:
         empty = np.zeros((0, 2))
         return Instances(np.zeros(0, dtype=np.int64), empty, empty, np.zeros(0))

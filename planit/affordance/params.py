@@ -1,5 +1,11 @@
 """The model's parameters: per activity type 4 or 6 numbers, plus the global priors η.
 
+Beyond the paper, a seventh component, ``presence`` (switchable, off unless
+the instances include it, :func:`planit.affordance.features.instances_of`):
+every person, whatever they do, as a close-proximity term in their own facing
+frame, so the model can say that passing close to someone is bad even where no
+activity of theirs is crossed (docs/learning.md). Its η is 0 when it is off.
+
 Held as arrays indexed by :data:`TYPES` so the E- and M-steps stay vectorised;
 stored as JSON keyed by activity name, with μ as a unit vector like the paper's
 parameter files, under a ``schema_version`` so a model stored today can be read
@@ -9,6 +15,7 @@ later (:func:`params_from_json` refuses versions it does not know).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -16,10 +23,29 @@ import numpy as np
 from planit.affordance.densities import FloatArray
 from planit.world.vocabulary import ActivityType
 
+
+class Component(StrEnum):
+    """What the model has parameters for: the six activities and (beyond) a person's presence."""
+
+    walking = ActivityType.walking.value
+    watching = ActivityType.watching.value
+    interacting = ActivityType.interacting.value
+    sitting = ActivityType.sitting.value
+    working = ActivityType.working.value
+    reaching = ActivityType.reaching.value
+    presence = "presence"
+
+    @property
+    def at_a_distance(self) -> bool:
+        return self is not Component.presence and ActivityType(self.value).at_a_distance
+
+
 #: The order of the parameter arrays.
-TYPES: tuple[ActivityType, ...] = tuple(ActivityType)
+TYPES: tuple[Component, ...] = tuple(Component)
 N_TYPES = len(TYPES)
-TYPE_INDEX = {t: i for i, t in enumerate(TYPES)}
+#: Index of a component (or of an :class:`ActivityType`, by its value) in the arrays.
+TYPE_INDEX: dict[str, int] = {t.value: i for i, t in enumerate(TYPES)}
+PRESENCE = TYPE_INDEX[Component.presence]
 #: At-a-distance types have a target-side von Mises and an edge Beta; the others a Gaussian.
 AT_A_DISTANCE = np.array([t.at_a_distance for t in TYPES])
 
@@ -28,13 +54,15 @@ SCHEMA_VERSION = 1
 
 @dataclass(frozen=True)
 class AffordanceParams:
-    """Parameters of every activity type, arrays of shape (6,) in :data:`TYPES` order.
+    """Parameters of every component, arrays of shape (7,) in :data:`TYPES` order.
 
     Angles ``mu_h``, ``mu_o`` in radians in each activity's local frame. Entries
     that do not apply to a type (``mu_o``, ``kappa_o``, ``alpha``, ``beta`` of a
-    close-proximity type; ``g``, ``s2`` of an at-a-distance type) are NaN.
-    ``eta`` is positive; with ``eta0`` (shape (1,), the prior of the optional
-    uniform background component, 0 when it is off) it sums to 1.
+    close-proximity type; ``g``, ``s2`` of an at-a-distance type) are NaN, and
+    so is every entry of ``presence`` when it is off.
+    ``eta`` is positive (0 for ``presence`` when it is off); with ``eta0``
+    (shape (1,), the prior of the optional uniform background component, 0 when
+    it is off) it sums to 1.
     """
 
     mu_h: FloatArray
@@ -51,6 +79,16 @@ class AffordanceParams:
     @property
     def background(self) -> bool:
         return bool(self.eta0[0] > 0)
+
+    @property
+    def presence(self) -> bool:
+        """Whether the model has the ``presence`` component."""
+        return bool(self.eta[PRESENCE] > 0)
+
+    @property
+    def components(self) -> list[int]:
+        """Indices of the components in use: the six activities, and presence when on."""
+        return [i for i in range(N_TYPES) if i != PRESENCE or self.presence]
 
     def replace(self, **arrays: FloatArray) -> AffordanceParams:
         return replace(self, **arrays)
@@ -76,7 +114,8 @@ def _angle(vector: Any, where: str) -> float:
 def params_to_json(p: AffordanceParams) -> dict[str, Any]:
     """A JSON document of ``p`` (schema version :data:`SCHEMA_VERSION`)."""
     activities: dict[str, Any] = {}
-    for i, t in enumerate(TYPES):
+    for i in p.components:
+        t = TYPES[i]
         entry: dict[str, Any] = {
             "human": {"mu": _unit(p.mu_h[i]), "kappa": float(p.kappa_h[i])},
         }
@@ -89,7 +128,7 @@ def params_to_json(p: AffordanceParams) -> dict[str, Any]:
     doc: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "activities": activities,
-        "eta": {t.value: float(p.eta[i]) for i, t in enumerate(TYPES)},
+        "eta": {TYPES[i].value: float(p.eta[i]) for i in p.components},
     }
     if p.background:
         doc["background_eta"] = float(p.eta0[0])
@@ -106,8 +145,12 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
     arrays = {
         k: np.full(N_TYPES, np.nan) for k in AffordanceParams.__dataclass_fields__ if k != "eta0"
     }
+    presence = Component.presence.value in doc.get("activities", {})
     try:
         for i, t in enumerate(TYPES):
+            if i == PRESENCE and not presence:
+                arrays["eta"][i] = 0.0  # optional (absent: off), so older documents read the same
+                continue
             entry = doc["activities"][t.value]
             arrays["mu_h"][i] = _angle(entry["human"]["mu"], f"activities.{t.value}.human.mu")
             arrays["kappa_h"][i] = float(entry["human"]["kappa"])
@@ -124,7 +167,7 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
     except KeyError as exc:
         raise ValueError(f"parameters lack {exc.args[0]!r}") from None
     eta = arrays["eta"]
-    if not (eta > 0).all():
+    if not (eta[[i for i in range(N_TYPES) if i != PRESENCE or presence]] > 0).all():
         raise ValueError("eta: every prior must be positive")
     # Optional (absent: no background component), so older documents read the same.
     eta0 = float(doc.get("background_eta", 0.0))
@@ -145,7 +188,7 @@ def _reference() -> AffordanceParams:
     """
     nan = np.nan
     deg = np.arctan2
-    # walking, watching, interacting, sitting, working, reaching
+    # walking, watching, interacting, sitting, working, reaching; no presence (the paper's)
     mu_h = np.array(
         [
             deg(-0.368, 0.930),
@@ -154,20 +197,23 @@ def _reference() -> AffordanceParams:
             deg(0.195, 0.981),
             deg(-0.095, -0.996),
             deg(-0.738, -0.675),
+            nan,
         ]
     )
-    eta = np.array([1.17, 0.30, 0.17, 0.10, 0.23, 0.21])
+    eta = np.array([1.17, 0.30, 0.17, 0.10, 0.23, 0.21, 0.0])
     return AffordanceParams(
         mu_h=mu_h,
-        kappa_h=np.array([2.47, 0.89, 8.20, 4.11, 2.35, 2.40]),
-        mu_o=np.array([deg(0.345, 0.938), deg(-0.139, 0.990), deg(0.074, 0.997), nan, nan, nan]),
-        kappa_o=np.array([3.31, 3.95, 8.20, nan, nan, nan]),
+        kappa_h=np.array([2.47, 0.89, 8.20, 4.11, 2.35, 2.40, nan]),
+        mu_o=np.array(
+            [deg(0.345, 0.938), deg(-0.139, 0.990), deg(0.074, 0.997), nan, nan, nan, nan]
+        ),
+        kappa_o=np.array([3.31, 3.95, 8.20, nan, nan, nan, nan]),
         # The file's edge coordinate runs from the target (0) to the human (1), its
         # "(target side)"; ours runs from the human, so its alpha and beta swap here.
-        alpha=np.array([0.85, 1.04, 1.5, nan, nan, nan]),
-        beta=np.array([1.11, 1.98, 1.5, nan, nan, nan]),
-        g=np.array([nan, nan, nan, 0.55, 0.6, 0.5]),
-        s2=np.array([nan, nan, nan, 0.3**2, 0.3**2, 0.35**2]),
+        alpha=np.array([0.85, 1.04, 1.5, nan, nan, nan, nan]),
+        beta=np.array([1.11, 1.98, 1.5, nan, nan, nan, nan]),
+        g=np.array([nan, nan, nan, 0.55, 0.6, 0.5, nan]),
+        s2=np.array([nan, nan, nan, 0.3**2, 0.3**2, 0.35**2, nan]),
         eta=eta / eta.sum(),
     )
 

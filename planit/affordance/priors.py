@@ -80,8 +80,9 @@ def log_prior(p: AffordanceParams, prior: Prior) -> float:
     """log p(θ) up to a constant: the pseudo-waypoints' log Ψ plus the Dirichlet on η."""
     if prior.strength <= 0.0:
         return 0.0
-    value = float((pseudo_statistics(prior) * natural_params(p)).sum())
-    value += prior.eta_count * float(np.log(p.eta).sum())
+    on = p.eta > 0  # a component that is off has no parameters and no prior
+    value = float((pseudo_statistics(prior)[on] * natural_params(p)[on]).sum())
+    value += prior.eta_count * float(np.log(p.eta[on]).sum())
     if p.background:
         value += prior.eta_count * float(np.log(p.eta0[0]))
     return value

@@ -94,6 +94,8 @@ class Settings:
     background: bool = True
     #: Beyond the paper: weight each annotator's waypoints by their reliability.
     reliability_weights: bool = False
+    #: Beyond the paper: every person's presence as a seventh component (docs/learning.md).
+    presence: bool = False
 
 
 def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
@@ -134,7 +136,9 @@ def fit_rooms(
                         parts.append(points)
                         part_weights.append(np.full(len(points), reliability.get(annotator, 0.5)))
         if parts:
-            data.append((np.concatenate(parts), room.instances))
+            data.append(
+                (np.concatenate(parts), instances_of(room.spec, presence=settings.presence))
+            )
             areas.append(geometry.polygon_area(room.spec.room.polygon))
             weights.append(np.concatenate(part_weights))
     training = training_set(
@@ -161,7 +165,8 @@ class Scorers:
 
     def costs(self, method: str, room: Room) -> list[float]:
         """The cost by ``method`` (one of BASELINES or LEARNED) of each trajectory of ``room``."""
-        spec, instances = room.spec, room.instances
+        spec = room.spec
+        instances = instances_of(spec, presence=self.params.presence)
         by_method: dict[str, Callable[[FloatArray], float]] = {
             "chance": lambda _w: baselines.chance_cost(self.rng),
             "mcp": lambda w: baselines.mcp_cost(w, spec),

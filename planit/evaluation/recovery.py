@@ -107,5 +107,7 @@ def room_correlation(
     """Correlation of the learned c(t | E) and the true cost over the room's free cells."""
     points = free_cells(spec)
     return correlation(
-        cost_map(points, instances_of(spec), learned), truth(points, spec), rank=rank
+        cost_map(points, instances_of(spec, presence=learned.presence), learned),
+        truth(points, spec),
+        rank=rank,
     )
