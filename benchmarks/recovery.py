@@ -46,7 +46,7 @@ from planit.affordance.params import (
     params_to_json,
 )
 from planit.affordance.priors import Prior
-from planit.affordance.training import coverage_weights, segment_waypoints
+from planit.affordance.training import segment_waypoints
 from planit.crowd_sim import Crowd, make_crowd, noise_free_scores
 from planit.dataset import EnvironmentRecord, generate_rooms, sample_room
 from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
@@ -87,28 +87,25 @@ def sample(args: argparse.Namespace) -> list[Trajectory]:
 
 def label(
     trajectories: list[Trajectory], costs: list[np.ndarray], args: argparse.Namespace
-) -> tuple[dict[str, list[np.ndarray]], dict[str, list[np.ndarray]]]:
-    """Bad waypoints per room from the simulated crowd, and every waypoint it judged."""
+) -> dict[str, list[np.ndarray]]:
+    """Bad waypoints per room from the simulated crowd."""
     rng = np.random.default_rng(args.seed)
     people = make_crowd(args.annotators, noise=args.noise, spammers=args.spammers, rng=rng)
     crowd = Crowd.judging(people, costs)
     points: dict[str, list[np.ndarray]] = defaultdict(list)
-    judged: dict[str, list[np.ndarray]] = defaultdict(list)
     for t, cost in zip(trajectories, costs, strict=True):
         for _person, segments in crowd.label(
             t.waypoints, cost, k=args.labels_per, duration_s=t.duration_s, fps=10.0, rng=rng
         ):
-            judged[t.room.id].append(t.waypoints[:, :2])
             for seg in segments:
                 if seg.label == "bad":
                     points[t.room.id].append(segment_waypoints(t.waypoints, seg.start_s, seg.end_s))
-    return points, judged
+    return points
 
 
 def learn(
     trajectories: list[Trajectory],
     points: dict[str, list[np.ndarray]],
-    judged: dict[str, list[np.ndarray]],
     instances: dict[str, Instances],
     args: argparse.Namespace,
 ) -> FitResult:
@@ -118,9 +115,6 @@ def learn(
     data = training_set(
         [(bad[k], instances[k]) for k in ids],
         areas=None if args.no_background else [polygon_area(specs[k].room.polygon) for k in ids],
-        weights=[coverage_weights(bad[k], np.concatenate(judged[k])) for k in ids]
-        if args.coverage
-        else None,
     )
     config = EMConfig(
         n_restarts=args.restarts,
@@ -218,7 +212,6 @@ def main() -> None:
     parser.add_argument("--preference", choices=PREFERENCE_NAMES, default="planit")
     parser.add_argument("--prior-strength", type=float, default=10.0)
     parser.add_argument("--no-background", action="store_true")
-    parser.add_argument("--coverage", action="store_true", help="Weight by coverage (beyond).")
     parser.add_argument("--restarts", type=int, default=3)
     parser.add_argument("--presence", action="store_true", help="Fit the presence component.")
     parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
@@ -235,8 +228,8 @@ def main() -> None:
     instances = {t.room.id: instances_of(t.room.spec, presence=args.presence) for t in trajectories}
     truth = get_preference(args.preference)
     costs = [truth(t.waypoints, t.room.spec) for t in trajectories]
-    points, judged = label(trajectories, costs, args)
-    result = learn(trajectories, points, judged, instances, args)
+    points = label(trajectories, costs, args)
+    result = learn(trajectories, points, instances, args)
     q = result.params
     if args.preference == "planit":
         report_activities(q, instances)

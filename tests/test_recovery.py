@@ -7,7 +7,6 @@ import pytest
 
 from planit.affordance.em import random_params
 from planit.affordance.params import REFERENCE_PARAMS, TYPE_INDEX
-from planit.affordance.training import coverage_weights
 from planit.evaluation.recovery import (
     activity_correlation,
     activity_grid,
@@ -41,14 +40,3 @@ def test_grids_hold_only_cells_the_robot_can_reach() -> None:
     cells = free_cells(ROOM)
     assert len(cells) > 100
     assert CollisionWorld.from_spec(ROOM).clearance_at(cells).min() >= INSCRIBED_RADIUS_M - 1e-9
-
-
-def test_coverage_weights_undo_the_samplers_density() -> None:
-    rng = np.random.default_rng(1)
-    # A corridor the sampler drove through ten times and a spot it passed once.
-    busy = np.repeat(rng.uniform(0, 0.1, (20, 2)), 10, axis=0)
-    quiet = np.array([[3.0, 3.0]])
-    weights = coverage_weights(np.array([[0.05, 0.05], [3.0, 3.0]]), np.r_[busy, quiet])
-    assert weights.mean() == pytest.approx(1.0)
-    assert weights[1] / weights[0] == pytest.approx(200.0)
-    assert coverage_weights(np.zeros((0, 2)), quiet).shape == (0,)

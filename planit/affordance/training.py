@@ -232,29 +232,3 @@ def concat_pairs(parts: Sequence[PairFeatures]) -> PairFeatures:
         np.concatenate([p.dbar for p in parts]),
         np.concatenate([p.r for p in parts]),
     )
-
-
-#: Radius of the coverage count around a bad waypoint, metres: about the PR2's half-width,
-#: the scale at which two passes show the annotator the same situation.
-COVERAGE_RADIUS_M = 0.3
-
-
-def coverage_weights(
-    bad: FloatArray, judged: FloatArray, radius_m: float = COVERAGE_RADIUS_M
-) -> FloatArray:
-    """Weights (N,) of bad waypoints ``bad`` (N, 2) against how often their place was judged.
-
-    ``judged`` (M, 2) holds every waypoint an annotator saw in the room (a
-    trajectory's waypoints once per label). Bad waypoints are where annotators
-    disliked the robot *and* where the sampler sent it; dividing by the number
-    of judged waypoints within ``radius_m`` removes the second factor, so EM
-    sees the shape of P(bad | place) rather than the sampler's coverage.
-    Beyond the paper (docs/learning.md); the weights average 1 within a room.
-    """
-    from scipy.spatial import cKDTree
-
-    if len(bad) == 0:
-        return np.zeros(0)
-    counts = cKDTree(judged).query_ball_point(bad, radius_m, return_length=True)
-    weight = 1.0 / np.maximum(np.asarray(counts, dtype=float), 1.0)
-    return np.asarray(weight / weight.mean(), dtype=float)
