@@ -9,10 +9,19 @@
    around obstacles dropped on the previous path's midpoint (the original
    system's diversification) and around the room's activities (so the set has
    paths that avoid people as well as paths that cut through what they do).
-3. **Selection**: greedily keep the candidate farthest (symmetric Hausdorff
+3. **Close passes** (``close_passes``, on by default): paths planned through a
+   via point next to each person (front, sides, behind, as close as the
+   footprint allows) or on an at-a-distance activity's human-target segment
+   (:mod:`planit.planning.close_passes`). Each leg is shortcut and smoothed on
+   its own, so the via point stays on the path. Without them the paths keep off
+   people and crowd labels never speak about the close-proximity affordances.
+4. **Selection**: greedily keep the candidate farthest (symmetric Hausdorff
    distance) from those already kept, alternating between paths that cut
    through an activity and paths that avoid them, while every pair stays at
-   least ``min_distance_m`` apart.
+   least ``min_distance_m`` apart. At least ``close_pass_share`` of the set are
+   close passes, and more (up to half) while some person or activity line is
+   passed by no kept trajectory; a close pass is chosen first for the people
+   and lines it adds, then for its distance.
 
 Everything random comes from the ``numpy.random.Generator`` passed in; OMPL is
 reseeded from it before every query, so a seed gives the same trajectories.
@@ -22,12 +31,12 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from planit.planning import paths
+from planit.planning import close_passes, paths
 from planit.planning.collision import GRID_RESOLUTION_M, CollisionWorld
 from planit.planning.ompl_planner import plan_path
 from planit.planning.robot import DEFAULT_SPEED_MPS, INSCRIBED_RADIUS_M
@@ -57,6 +66,11 @@ class SamplerConfig:
     replans_per_pair: int = 2
     #: Candidates gathered before selecting, as a multiple of ``n_trajectories``.
     candidate_factor: float = 3.0
+    #: Also plan paths through via points next to each person and across each
+    #: at-a-distance activity (off: the sampler as it was before close passes).
+    close_passes: bool = True
+    #: Least share of the kept set that are close passes (when there are any).
+    close_pass_share: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -64,6 +78,11 @@ class SampledTrajectory:
     waypoints: FloatArray  # (T, 4): x, y, theta, t
     cuts_activity: bool
     length_m: float
+    #: The via point it was planned through ("<human id> left", "<activity id> across
+    #: 0.50"), ``None`` for a path planned between endpoints only.
+    close_pass: str | None = None
+    #: People it passes within 1 m and at-a-distance activities whose line it crosses.
+    passes: frozenset[str] = frozenset()
 
     @property
     def duration_s(self) -> float:
@@ -132,12 +151,23 @@ def _dedupe(points: FloatArray, min_gap: float) -> FloatArray:
 
 
 def _finish(
-    polyline: FloatArray, world: CollisionWorld, config: SamplerConfig, rng: np.random.Generator
+    legs: Sequence[FloatArray],
+    world: CollisionWorld,
+    config: SamplerConfig,
+    rng: np.random.Generator,
+    *,
+    radius: float = INSCRIBED_RADIUS_M,
 ) -> FloatArray | None:
-    """Shortcut, smooth, resample, assign headings and time a raw planner path."""
-    r = INSCRIBED_RADIUS_M
-    short = paths.shortcut(polyline, world, r, rng)
-    smooth = paths.smooth_corners(short, world, r)
+    """Shortcut, smooth, resample, assign headings and time raw planner legs, each (K, 2),
+    the end of one the start of the next -> (T, 4), or ``None`` if too long or blocked.
+
+    Each leg is shortcut and smoothed on its own: both keep a leg's ends, so the
+    points where legs meet (a close pass's via point) stay on the path. Shortcuts
+    keep ``radius`` of clearance.
+    """
+    r = radius
+    smoothed = [paths.smooth_corners(paths.shortcut(leg, world, r, rng), world, r) for leg in legs]
+    smooth = np.vstack([smoothed[0], *(leg[1:] for leg in smoothed[1:])])
     if paths.path_length(smooth) > config.max_duration_s * config.speed_mps:
         return None
     stations = paths.arc_stations(smooth, config.spacing_m)
@@ -228,45 +258,135 @@ def _pair_candidates(
             if variant == 0:
                 return
             continue
-        waypoints = _finish(raw, base, config, rng)
+        waypoints = _finish([raw], base, config, rng)
         if waypoints is None:
             continue
-        yield SampledTrajectory(
-            waypoints, paths.cuts_through_activity(waypoints, spec), paths.path_length(waypoints)
-        )
+        yield _trajectory(waypoints, spec)
         at = rng.uniform(0.25, 0.75) if drop_at_random else 0.5
         middle = waypoints[int(at * (len(waypoints) - 1))]
         drops.append((float(middle[0]), float(middle[1]), config.drop_radius_m))
 
 
+def _trajectory(
+    waypoints: FloatArray, spec: EnvironmentSpec, close_pass: str | None = None
+) -> SampledTrajectory:
+    """A finished (T, 4) path with what it does to the room's people."""
+    return SampledTrajectory(
+        waypoints,
+        paths.cuts_through_activity(waypoints, spec),
+        paths.path_length(waypoints),
+        close_pass,
+        close_passes.passed_by(waypoints, spec),
+    )
+
+
+def iter_close_passes(
+    spec: EnvironmentSpec, config: SamplerConfig, rng: np.random.Generator
+) -> Iterator[SampledTrajectory]:
+    """Trajectories planned through each of the room's via points (module docstring, 3)."""
+    world = CollisionWorld.from_spec(spec)
+    radius = INSCRIBED_RADIUS_M + close_passes.VIA_MARGIN_M
+    ends = endpoint_candidates(spec, world)
+    ends = ends[world.clearance_at(ends) >= radius]
+    labels = world.components(radius)
+    region = world.component_of(labels, ends)
+    max_length_m = config.max_duration_s * config.speed_mps
+    for via in close_passes.via_points(spec, world):
+        here = world.component_of(labels, via.xy[None])[0]
+        joinable = np.flatnonzero(region == here)
+        if here == 0 or len(joinable) < 2:
+            continue
+        pairs = np.array(list(itertools.combinations(joinable, 2)), dtype=np.int64)
+        through = close_passes.endpoint_pairs_through(via, ends, pairs, max_length_m)
+        # The best pair usually works; a second try covers a planner miss or a long path.
+        for i, j in through[:2]:
+            waypoints = _plan_through(world, ends[i], via.xy, ends[j], config, rng, radius)
+            if waypoints is not None:
+                yield _trajectory(waypoints, spec, via.label)
+                break
+
+
+def _plan_through(
+    world: CollisionWorld,
+    start: FloatArray,
+    via: FloatArray,
+    goal: FloatArray,
+    config: SamplerConfig,
+    rng: np.random.Generator,
+    radius: float,
+) -> FloatArray | None:
+    """A finished path start -> via -> goal, each (2,), keeping ``radius`` of clearance
+    -> (T, 4), or ``None``."""
+    legs = []
+    for a, b in ((start, via), (via, goal)):
+        seed = int(rng.integers(1, 2**31 - 1))
+        leg = plan_path(world, a, b, radius=radius, seed=seed)
+        if leg is None:
+            return None
+        legs.append(leg)
+    return _finish(legs, world, config, rng, radius=radius)
+
+
 def select_diverse(
-    candidates: list[SampledTrajectory], n: int, min_distance_m: float, rng: np.random.Generator
+    candidates: list[SampledTrajectory],
+    n: int,
+    min_distance_m: float,
+    rng: np.random.Generator,
+    *,
+    close_pass_share: float = 0.0,
 ) -> list[SampledTrajectory]:
-    """Up to ``n`` candidates pairwise at least ``min_distance_m`` apart, both kinds mixed."""
+    """Up to ``n`` candidates pairwise at least ``min_distance_m`` apart, both kinds mixed,
+    with close passes taking their share (module docstring, 4)."""
     if not candidates:
         return []
     k = len(candidates)
-    distance = np.zeros((k, k))
-    for a in range(k):
-        for b in range(a + 1, k):
-            distance[a, b] = distance[b, a] = paths.hausdorff(
-                candidates[a].waypoints, candidates[b].waypoints
-            )
     cuts = np.array([c.cuts_activity for c in candidates])
+    is_close = np.array([c.close_pass is not None for c in candidates])
+    covers = _coverage(candidates)
+    reserve = math.ceil(close_pass_share * n) if is_close.any() else 0
     chosen = [int(rng.integers(k))]
-    nearest = distance[chosen[0]].copy()
+    # Only the rows of kept candidates are ever needed: n rows, not k.
+    nearest = _hausdorff_row(candidates, chosen[0])
+    covered = covers[chosen[0]].copy()
     while len(chosen) < n:
         open_ = nearest >= min_distance_m
         open_[chosen] = False
         if not open_.any():
             break
-        want_cut = cuts[chosen].mean() < 0.5
-        preferred = open_ & (cuts == want_cut)
-        pool = preferred if preferred.any() else open_
+        close_open = open_ & is_close
+        gain = covers[:, ~covered].sum(axis=1)
+        n_close = int(is_close[chosen].sum())
+        wants_close = close_open.any() and (
+            (n_close < n // 2 and gain[close_open].max() > 0)
+            or n_close * n < reserve * (len(chosen) + 1)  # spread the reserve over the set
+        )
+        if wants_close:
+            pool = close_open & (gain == gain[close_open].max())
+        else:
+            want_cut = cuts[chosen].mean() < 0.5
+            preferred = open_ & (cuts == want_cut)
+            pool = preferred if preferred.any() else open_
         pick = int(np.argmax(np.where(pool, nearest, -np.inf)))
         chosen.append(pick)
-        nearest = np.minimum(nearest, distance[pick])
+        nearest = np.minimum(nearest, _hausdorff_row(candidates, pick))
+        covered |= covers[pick]
     return [candidates[i] for i in chosen]
+
+
+def _hausdorff_row(candidates: list[SampledTrajectory], a: int) -> FloatArray:
+    """Hausdorff distance from candidate ``a`` to every candidate -> (K,), 0 at ``a``."""
+    row = np.zeros(len(candidates))
+    for b, other in enumerate(candidates):
+        if b != a:
+            row[b] = paths.hausdorff(candidates[a].waypoints, other.waypoints)
+    return row
+
+
+def _coverage(candidates: list[SampledTrajectory]) -> np.ndarray:
+    """Which of the room's people and activity lines each candidate passes -> (K, S) bool."""
+    subjects = sorted(set().union(*(c.passes for c in candidates)))
+    covers = np.array([[s in c.passes for s in subjects] for c in candidates], dtype=bool)
+    return covers.reshape(len(candidates), len(subjects))
 
 
 def sample_trajectories(
@@ -279,15 +399,24 @@ def sample_trajectories(
     """
     config = config or SamplerConfig()
     n = config.n_trajectories
+    budget = int(n * config.candidate_factor)
     source = iter_candidates(spec, config, rng)
-    candidates = list(itertools.islice(source, int(n * config.candidate_factor)))
-    selected = select_diverse(candidates, n, config.min_distance_m, rng)
+    candidates = list(itertools.islice(source, budget))
+    if config.close_passes:
+        candidates.extend(itertools.islice(iter_close_passes(spec, config, rng), budget))
+
+    def select() -> list[SampledTrajectory]:
+        return select_diverse(
+            candidates, n, config.min_distance_m, rng, close_pass_share=config.close_pass_share
+        )
+
+    selected = select()
     while len(selected) < n:
         more = list(itertools.islice(source, n))
         if not more:
             break
         candidates.extend(more)
-        selected = select_diverse(candidates, n, config.min_distance_m, rng)
+        selected = select()
     return selected
 
 
