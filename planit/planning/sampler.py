@@ -18,10 +18,10 @@
 4. **Selection**: greedily keep the candidate farthest (symmetric Hausdorff
    distance) from those already kept, alternating between paths that cut
    through an activity and paths that avoid them, while every pair stays at
-   least ``min_distance_m`` apart. At least ``close_pass_share`` of the set are
-   close passes, and more (up to half) while some person or activity line is
-   passed by no kept trajectory; a close pass is chosen first for the people
-   and lines it adds, then for its distance.
+   least ``min_distance_m`` apart. ``close_pass_share`` of the set are close
+   passes, more (up to half) while some person or activity line is passed by
+   no kept trajectory, and more still only if nothing else is left; a close
+   pass is chosen first for the people and lines it adds, then for its distance.
 
 Everything random comes from the ``numpy.random.Generator`` passed in; OMPL is
 reseeded from it before every query, so a seed gives the same trajectories.
@@ -363,9 +363,11 @@ def select_diverse(
         if wants_close:
             pool = close_open & (gain == gain[close_open].max())
         else:
+            # Close passes beyond their share only when nothing else is left.
+            plain = open_ & ~is_close if (open_ & ~is_close).any() else open_
             want_cut = cuts[chosen].mean() < 0.5
-            preferred = open_ & (cuts == want_cut)
-            pool = preferred if preferred.any() else open_
+            preferred = plain & (cuts == want_cut)
+            pool = preferred if preferred.any() else plain
         pick = int(np.argmax(np.where(pool, nearest, -np.inf)))
         chosen.append(pick)
         nearest = np.minimum(nearest, _hausdorff_row(candidates, pick))
