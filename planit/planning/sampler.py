@@ -18,7 +18,8 @@
 4. **Selection**: greedily keep the candidate farthest (symmetric Hausdorff
    distance) from those already kept, alternating between paths that cut
    through an activity and paths that avoid them, while every pair stays at
-   least ``min_distance_m`` apart. ``close_pass_share`` of the set are close
+   least ``min_distance_m`` apart (the alternation counts only paths that are
+   not close passes, which all cut). ``close_pass_share`` of the set are close
    passes, more (up to half) while some person or activity line is passed by
    no kept trajectory, and more still only if nothing else is left; a close
    pass is chosen first for the people and lines it adds, then for its distance.
@@ -365,7 +366,10 @@ def select_diverse(
         else:
             # Close passes beyond their share only when nothing else is left.
             plain = open_ & ~is_close if (open_ & ~is_close).any() else open_
-            want_cut = cuts[chosen].mean() < 0.5
+            # The rest of the set mixes cutting and avoiding paths as without close
+            # passes: counting the (cutting) close passes here would fill it with avoiders.
+            kept_plain = [i for i in chosen if not is_close[i]] or chosen
+            want_cut = cuts[kept_plain].mean() < 0.5
             preferred = plain & (cuts == want_cut)
             pool = preferred if preferred.any() else plain
         pick = int(np.argmax(np.where(pool, nearest, -np.inf)))
