@@ -12,12 +12,8 @@ from planit.planning import close_passes, paths
 from planit.planning.close_passes import CLOSE_PASS_M, ViaPoint
 from planit.planning.collision import CollisionWorld
 from planit.planning.robot import FOOTPRINT_SIDE_M, INSCRIBED_RADIUS_M
-from planit.planning.sampler import (
-    SampledTrajectory,
-    SamplerConfig,
-    sample_trajectories,
-    select_diverse,
-)
+from planit.planning.sampler import SampledTrajectory, SamplerConfig, sample_trajectories
+from planit.planning.selection import select_diverse
 from planit.world.spec import EnvironmentSpec
 from tests.world_fixtures import base_spec
 

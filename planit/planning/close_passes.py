@@ -194,3 +194,20 @@ def passed_by(waypoints: FloatArray, spec: EnvironmentSpec) -> frozenset[str]:
         crossed = np.asarray(geometry.segments_cross(pts[:-1], pts[1:], h, o).any(axis=0))
         passed |= {a.id for a, c in zip(lines, crossed.tolist(), strict=True) if c}
     return frozenset(passed)
+
+
+def sides_passed(waypoints: FloatArray, spec: EnvironmentSpec) -> frozenset[str]:
+    """ "<human id> <side>" for each side of each person (a quadrant of their own frame,
+    named as in ``SIDES``) where some waypoint comes within ``CLOSE_PASS_M``.
+
+    waypoints : (T, >=2)
+    """
+    names = list(SIDES)
+    passed: set[str] = set()
+    for human in spec.humans:
+        rel = waypoints[:, :2] - human.pose.xy
+        near = rel[np.linalg.norm(rel, axis=1) < CLOSE_PASS_M]
+        bearing = np.arctan2(near[:, 1], near[:, 0]) - human.pose.theta
+        quadrants = np.unique(np.round(bearing / (np.pi / 2)).astype(int) % 4)
+        passed |= {f"{human.id} {names[q]}" for q in quadrants.tolist()}
+    return frozenset(passed)

@@ -15,14 +15,11 @@
    (:mod:`planit.planning.close_passes`). Each leg is shortcut and smoothed on
    its own, so the via point stays on the path. Without them the paths keep off
    people and crowd labels never speak about the close-proximity affordances.
-4. **Selection**: greedily keep the candidate farthest (symmetric Hausdorff
-   distance) from those already kept, alternating between paths that cut
-   through an activity and paths that avoid them, while every pair stays at
-   least ``min_distance_m`` apart (the alternation counts only paths that are
-   not close passes, which all cut). ``close_pass_share`` of the set are close
-   passes, more (up to half) while some person or activity line is passed by
-   no kept trajectory, and more still only if nothing else is left; a close
-   pass is chosen first for the people and lines it adds, then for its distance.
+4. **Selection** (:mod:`planit.planning.selection`): greedy farthest-first by
+   symmetric Hausdorff distance, every pair at least ``min_distance_m`` apart,
+   mixing paths that cut through an activity with paths that avoid them, and
+   keeping ``close_pass_share`` of the set (more while someone is not passed)
+   for close passes.
 
 Everything random comes from the ``numpy.random.Generator`` passed in; OMPL is
 reseeded from it before every query, so a seed gives the same trajectories.
@@ -41,6 +38,7 @@ from planit.planning import close_passes, paths
 from planit.planning.collision import GRID_RESOLUTION_M, CollisionWorld
 from planit.planning.ompl_planner import plan_path
 from planit.planning.robot import DEFAULT_SPEED_MPS, INSCRIBED_RADIUS_M
+from planit.planning.selection import select_diverse
 from planit.world.geometry import FloatArray
 from planit.world.spec import EnvironmentSpec
 from planit.world.vocabulary import ObjectType
@@ -84,6 +82,8 @@ class SampledTrajectory:
     close_pass: str | None = None
     #: People it passes within 1 m and at-a-distance activities whose line it crosses.
     passes: frozenset[str] = frozenset()
+    #: The sides of people it passes within 1 m ("<human id> front", "... left", ...).
+    sides: frozenset[str] = frozenset()
 
     @property
     def duration_s(self) -> float:
@@ -278,6 +278,7 @@ def _trajectory(
         paths.path_length(waypoints),
         close_pass,
         close_passes.passed_by(waypoints, spec),
+        close_passes.sides_passed(waypoints, spec),
     )
 
 
@@ -326,73 +327,6 @@ def _plan_through(
             return None
         legs.append(leg)
     return _finish(legs, world, config, rng, radius=radius)
-
-
-def select_diverse(
-    candidates: list[SampledTrajectory],
-    n: int,
-    min_distance_m: float,
-    rng: np.random.Generator,
-    *,
-    close_pass_share: float = 0.0,
-) -> list[SampledTrajectory]:
-    """Up to ``n`` candidates pairwise at least ``min_distance_m`` apart, both kinds mixed,
-    with close passes taking their share (module docstring, 4)."""
-    if not candidates:
-        return []
-    k = len(candidates)
-    cuts = np.array([c.cuts_activity for c in candidates])
-    is_close = np.array([c.close_pass is not None for c in candidates])
-    covers = _coverage(candidates)
-    reserve = math.ceil(close_pass_share * n) if is_close.any() else 0
-    chosen = [int(rng.integers(k))]
-    # Only the rows of kept candidates are ever needed: n rows, not k.
-    nearest = _hausdorff_row(candidates, chosen[0])
-    covered = covers[chosen[0]].copy()
-    while len(chosen) < n:
-        open_ = nearest >= min_distance_m
-        open_[chosen] = False
-        if not open_.any():
-            break
-        close_open = open_ & is_close
-        gain = covers[:, ~covered].sum(axis=1)
-        n_close = int(is_close[chosen].sum())
-        wants_close = close_open.any() and (
-            (n_close < n // 2 and gain[close_open].max() > 0)
-            or n_close * n < reserve * (len(chosen) + 1)  # spread the reserve over the set
-        )
-        if wants_close:
-            pool = close_open & (gain == gain[close_open].max())
-        else:
-            # Close passes beyond their share only when nothing else is left.
-            plain = open_ & ~is_close if (open_ & ~is_close).any() else open_
-            # The rest of the set mixes cutting and avoiding paths as without close
-            # passes: counting the (cutting) close passes here would fill it with avoiders.
-            kept_plain = [i for i in chosen if not is_close[i]] or chosen
-            want_cut = cuts[kept_plain].mean() < 0.5
-            preferred = plain & (cuts == want_cut)
-            pool = preferred if preferred.any() else plain
-        pick = int(np.argmax(np.where(pool, nearest, -np.inf)))
-        chosen.append(pick)
-        nearest = np.minimum(nearest, _hausdorff_row(candidates, pick))
-        covered |= covers[pick]
-    return [candidates[i] for i in chosen]
-
-
-def _hausdorff_row(candidates: list[SampledTrajectory], a: int) -> FloatArray:
-    """Hausdorff distance from candidate ``a`` to every candidate -> (K,), 0 at ``a``."""
-    row = np.zeros(len(candidates))
-    for b, other in enumerate(candidates):
-        if b != a:
-            row[b] = paths.hausdorff(candidates[a].waypoints, other.waypoints)
-    return row
-
-
-def _coverage(candidates: list[SampledTrajectory]) -> np.ndarray:
-    """Which of the room's people and activity lines each candidate passes -> (K, S) bool."""
-    subjects = sorted(set().union(*(c.passes for c in candidates)))
-    covers = np.array([[s in c.passes for s in subjects] for c in candidates], dtype=bool)
-    return covers.reshape(len(candidates), len(subjects))
 
 
 def sample_trajectories(
