@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -127,6 +128,37 @@ def test_selection_reserves_a_share_for_close_passes() -> None:
         # Beyond that, close passes only when nothing else is left (6 plain lines).
         kept = select_diverse(same, 11, 0.35, np.random.default_rng(seed), close_pass_share=0.3)
         assert sum(t.close_pass is not None for t in kept) == 5
+
+
+def test_close_passes_are_chosen_for_the_sides_they_add() -> None:
+    """Three close passes of one person, two on their left (lines 0 and 6), one behind
+    (line 1, near line 0): the two kept pass both sides, not the two farthest apart."""
+    lines = _parallel_lines(dict.fromkeys((0, 1, 6), "person-0"))
+    sides = {0: "left", 1: "behind", 6: "left"}
+    lines = [
+        dataclasses.replace(t, sides=frozenset({f"person-0 {sides[k]}"})) if k in sides else t
+        for k, t in enumerate(lines)
+    ]
+    for seed in range(6):
+        kept = select_diverse(lines, 6, 0.35, np.random.default_rng(seed), close_pass_share=0.3)
+        assert set().union(*(t.sides for t in kept)) == {"person-0 left", "person-0 behind"}
+
+
+def test_passed_by_and_sides_against_hand_values() -> None:
+    room = EnvironmentSpec.model_validate(base_spec())
+    # Talker-a at (2, 1.5) faces +x towards talker-b at (3.5, 1.5).
+    across = np.array([[2.8, 0.62], [2.8, 2.42]])  # crosses their line 0.8 m in front of a
+    behind = np.array([[1.2, 0.5], [1.2, 2.5]])  # 0.8 m behind a, 2.3 m from b
+    waypoints = np.vstack([paths.resample(across, 0.05), paths.resample(behind, 0.05)[::-1]])
+    assert close_passes.passed_by(paths.resample(across, 0.05), room) == {
+        "talker-a",
+        "talker-b",
+        "interacting-1",
+    }
+    assert close_passes.passed_by(paths.resample(behind, 0.05), room) == {"talker-a"}
+    sides = close_passes.sides_passed(paths.resample(behind, 0.05), room)
+    assert sides == {"talker-a behind"}  # within 1 m it stays within 37° of straight behind
+    assert "talker-b front" in close_passes.sides_passed(waypoints, room)
 
 
 def _parallel_lines(close: dict[int, str]) -> list[SampledTrajectory]:
