@@ -1,10 +1,11 @@
 """Via points that make the sampler pass people closely and cross what they attend to.
 
-Paths planned only between endpoints keep off people: the endpoints sit where
-the footprint fits, and shortcutting pulls a path away from anyone it need not
-pass. Crowd labels then never see the robot close to a seated, working or
-reaching person, and EM cannot learn those affordances. So the sampler also
-plans start -> via point -> goal through two kinds of via point:
+Paths planned only between endpoints pass people only where the shortest way
+between two endpoints happens to go: a seated person from whichever side faces
+the open floor, some people not at all. Crowd labels then say little about the
+sides of people the robot never passes, and EM cannot learn the direction of
+their affordances. So the sampler also plans start -> via point -> goal through
+two kinds of via point:
 
 * **close passes**: for every person, in the four directions of their own frame
   (front = the way they face, left, behind, right), the spot nearest to them
@@ -16,7 +17,10 @@ plans start -> via point -> goal through two kinds of via point:
   nudged along the segment (up to ``NUDGE`` of its length) to where the
   footprint fits.
 
-Each via point is reached from the endpoint pair whose straight line makes the
+The via point and both legs keep ``VIA_MARGIN_M`` more clearance than the
+planner's test, so that the exact square still fits at some heading along them
+(without it a third of close passes failed their heading check). Each via
+point is reached from the endpoint pair whose straight line makes the
 smallest detour through it; for a crossing, the two endpoints lie on opposite
 sides of the activity's line, so the path crosses it rather than touching it.
 """

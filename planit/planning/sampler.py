@@ -13,8 +13,9 @@
    via point next to each person (front, sides, behind, as close as the
    footprint allows) or on an at-a-distance activity's human-target segment
    (:mod:`planit.planning.close_passes`). Each leg is shortcut and smoothed on
-   its own, so the via point stays on the path. Without them the paths keep off
-   people and crowd labels never speak about the close-proximity affordances.
+   its own, so the via point stays on the path. Without them a person is passed
+   only where the shortest way between two endpoints happens to go: from one
+   side, or not at all (measured in ``docs/environments.md``, "Close passes").
 4. **Selection** (:mod:`planit.planning.selection`): greedy farthest-first by
    symmetric Hausdorff distance, every pair at least ``min_distance_m`` apart,
    mixing paths that cut through an activity with paths that avoid them, and
@@ -68,7 +69,8 @@ class SamplerConfig:
     #: Also plan paths through via points next to each person and across each
     #: at-a-distance activity (off: the sampler as it was before close passes).
     close_passes: bool = True
-    #: Least share of the kept set that are close passes (when there are any).
+    #: Share of the kept set reserved for close passes (when there are enough);
+    #: more, up to half, while someone is passed by no kept trajectory.
     close_pass_share: float = 0.3
 
 
