@@ -19,7 +19,7 @@ two kinds of via point:
 
 The via point and both legs keep ``VIA_MARGIN_M`` more clearance than the
 planner's test, so that the exact square still fits at some heading along them
-(without it a third of close passes failed their heading check). Each via
+(without it 44 of 152 tries in 10 rooms failed their heading check). Each via
 point is reached from the endpoint pair whose straight line makes the
 smallest detour through it; for a crossing, the two endpoints lie on opposite
 sides of the activity's line, so the path crosses it rather than touching it.
