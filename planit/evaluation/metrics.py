@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -69,11 +69,16 @@ def ndcg(costs: ArrayLike, scores: ArrayLike, k: int | None = None) -> float | N
 
 @dataclass(frozen=True)
 class Summary:
-    """A metric averaged over environments, with its standard error."""
+    """A metric averaged over environments, with its standard error.
+
+    ``values`` keeps each environment's value in the order given (None where it
+    is undefined), so two methods scored on the same environments can be paired.
+    """
 
     mean: float
     se: float
     n: int
+    values: tuple[float | None, ...] = field(default=(), repr=False, compare=False)
 
     def __str__(self) -> str:
         return f"{self.mean:.3f} ({self.se:.3f})"
@@ -81,11 +86,29 @@ class Summary:
 
 def summarise(values: Sequence[float | None]) -> Summary:
     """Mean and standard error (sample sd / sqrt(n)) of the defined values."""
-    v = np.asarray([x for x in values if x is not None], dtype=float)
+    kept = tuple(None if x is None else float(x) for x in values)
+    v = np.asarray([x for x in kept if x is not None], dtype=float)
     if len(v) == 0:
-        return Summary(math.nan, math.nan, 0)
+        return Summary(math.nan, math.nan, 0, kept)
     se = float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else math.nan
-    return Summary(float(v.mean()), se, len(v))
+    return Summary(float(v.mean()), se, len(v), kept)
+
+
+def paired_difference(a: Summary, b: Summary) -> Summary:
+    """``a`` minus ``b``, environment by environment, skipping those where either is undefined.
+
+    Its se is the paired standard error: the sample sd of the per-environment
+    differences over sqrt(n). Both must hold the values of the same environments
+    in the same order.
+    """
+    if len(a.values) != len(b.values):
+        raise ValueError(
+            f"cannot pair {len(a.values)} environments with {len(b.values)}: "
+            "the two summaries are not of the same environments"
+        )
+    return summarise(
+        [None if x is None or y is None else x - y for x, y in zip(a.values, b.values, strict=True)]
+    )
 
 
 def evaluate(groups: Sequence[tuple[ArrayLike, ArrayLike]]) -> dict[str, Summary]:
