@@ -190,6 +190,9 @@ def train_gbm(rooms: Sequence[RoomLabels], *, k: int, seed: int) -> GBMModel:
     share = float(y.mean()) if len(y) else 0.0
     if len(np.unique(y)) < 2:
         return GBMModel(None, share)
+    # A feature no training room has (a second person, a line of sight) is all missing, which
+    # scikit-learn's binning rejects; constant, it is simply never split on.
+    x = np.where(np.isnan(x).all(axis=0), 0.0, x)
     classifier = HistGradientBoostingClassifier(random_state=seed, **GBM_PARAMS)
     with threadpool_limits(GBM_THREADS, user_api="openmp"):
         classifier.fit(x, y)

@@ -31,6 +31,7 @@ def relabel(
     rooms: Sequence[Room],
     *,
     spammers: float,
+    preference: str = "planit",
     truth: AffordanceParams = REFERENCE_PARAMS,
     n_annotators: int = 30,
     labels_per_trajectory: int = 3,
@@ -38,7 +39,12 @@ def relabel(
     fps: float = 10.0,
     seed: int = 0,
 ) -> list[Room]:
-    """The same rooms and trajectories, labelled by a new simulated crowd."""
+    """The same rooms and trajectories, labelled by a new simulated crowd.
+
+    ``preference`` is what the crowd dislikes: "planit" (the cost map of ``truth``).
+    """
+    if preference != "planit":
+        raise ValueError(f"unknown crowd preference {preference!r}: the only one is 'planit'")
     rng = np.random.default_rng(seed)
     costs = [
         [waypoint_costs(t.waypoints, room.instances, truth) for t in room.trajectories]

@@ -4,8 +4,14 @@
   scored by a model trained on the other folds' rooms (bedrooms -> new
   bedrooms, living rooms -> new living rooms).
 - *Cross category*: trained on every room of one category, scored on the other.
-- *Learning curve*: within category, training on only the first m annotators'
-  labels of each trajectory, for m = 1, 2, …, over several seeds.
+- *Learning curve*: within category, in the same folds, each fold trained on
+  only n of its training rooms' labels (n in :data:`LABEL_COUNTS`, drawn at
+  random per seed, then all of them), for PlanIt (max) and GBM.
+
+A within-category run refuses a category with fewer rooms than folds
+(:class:`TooFewRooms`). Each method's per-room values are kept in its
+:class:`Summary`, so two methods scored on the same rooms can be compared
+paired (:func:`planit.evaluation.metrics.paired_difference`).
 
 Metrics are computed per test room and averaged over rooms (with standard
 errors). Ground truth is each trajectory's aggregated score from *all* its
@@ -14,7 +20,7 @@ labels, whatever the training used.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
 
@@ -27,6 +33,7 @@ from planit.affordance.params import AffordanceParams
 from planit.affordance.training import WAYPOINTS_PER_SEGMENT, segment_waypoints
 from planit.dataset import Dataset
 from planit.evaluation import baselines
+from planit.evaluation.gbm import GBMModel, train_gbm
 from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
 from planit.evaluation.metrics import Summary, evaluate
 from planit.evaluation.scores import Aggregate, aggregate_scores, annotator_score
@@ -34,7 +41,12 @@ from planit.segments import Segment
 from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
 
+#: The paper's baselines (Table I), in its order.
 BASELINES: tuple[str, ...] = ("chance", "mcp", "mcc", "hic", "hicmcc", "tpp")
+#: The paper's baselines that learn nothing from labels, apart from chance.
+HAND_MADE: tuple[str, ...] = ("mcp", "mcc", "hic", "hicmcc")
+#: Learned baselines beyond the paper (:mod:`planit.evaluation.gbm`).
+BEYOND_PAPER: tuple[str, ...] = ("gbm",)
 LEARNED: tuple[str, ...] = tuple(f"planit-{how}" for how in AGGREGATIONS)
 CATEGORIES: tuple[str, ...] = ("bedroom", "living_room")
 
@@ -153,14 +165,22 @@ class Scorers:
     params: AffordanceParams
     tpp: baselines.TPPModel | None
     rng: np.random.Generator
+    gbm: GBMModel | None = None
 
     def _tpp(self) -> baselines.TPPModel:
         if self.tpp is None:
             raise ValueError("TPP was not trained: pass with_tpp=True to train()")
         return self.tpp
 
+    def _gbm(self) -> GBMModel:
+        if self.gbm is None:
+            raise ValueError("GBM was not trained: pass with_gbm=True to train()")
+        return self.gbm
+
     def costs(self, method: str, room: Room) -> list[float]:
-        """The cost by ``method`` (one of BASELINES or LEARNED) of each trajectory of ``room``."""
+        """The cost by ``method`` (any of BASELINES, BEYOND_PAPER, LEARNED) of each trajectory."""
+        if method == "gbm":  # one prediction call for the whole room
+            return self._gbm().trajectory_costs([t.waypoints for t in room.trajectories], room.spec)
         spec, instances = room.spec, room.instances
         by_method: dict[str, Callable[[FloatArray], float]] = {
             "chance": lambda _w: baselines.chance_cost(self.rng),
@@ -195,21 +215,38 @@ def train_tpp_on(
     return baselines.train_tpp(features, pairs, rng=rng)
 
 
+def train_gbm_on(rooms: Sequence[Room], settings: Settings, seed: int) -> GBMModel:
+    """GBM on every labelled segment of ``rooms`` (k waypoints each, as EM)."""
+    labelled = [
+        (room.spec, [(t.waypoints, segs) for t in room.trajectories for _, segs in t.labels])
+        for room in rooms
+    ]
+    return train_gbm(labelled, k=settings.k, seed=seed)
+
+
 def train(
     rooms: Sequence[Room],
     settings: Settings,
     *,
-    annotators: int | None = None,
     seed: int = 0,
     with_tpp: bool = True,
+    with_gbm: bool = False,
 ) -> Scorers:
-    """The learned model and (when asked for) TPP, trained on ``rooms``."""
+    """The learned model and (when asked for) TPP and GBM, trained on ``rooms``."""
     rng = np.random.default_rng(seed)
     return Scorers(
-        fit_rooms(rooms, settings, annotators=annotators, seed=seed),
+        fit_rooms(rooms, settings, seed=seed),
         train_tpp_on(rooms, settings, rng) if with_tpp else None,
         rng,
+        train_gbm_on(rooms, settings, seed) if with_gbm else None,
     )
+
+
+def _train_for(
+    rooms: Sequence[Room], settings: Settings, methods: Sequence[str], seed: int
+) -> Scorers:
+    """:func:`train`, with TPP and GBM only when ``methods`` scores them."""
+    return train(rooms, settings, seed=seed, with_tpp="tpp" in methods, with_gbm="gbm" in methods)
 
 
 Groups = dict[str, list[tuple[list[float], list[float]]]]
@@ -228,9 +265,57 @@ def _score(
             groups.setdefault(m, []).append((scorers.costs(m, room), scores))
 
 
+class TooFewRooms(ValueError):
+    """A within-category protocol asked for more folds than the category has rooms."""
+
+
 def folds_of(rooms: Sequence[Room], n: int, rng: np.random.Generator) -> list[list[Room]]:
     order = rng.permutation(len(rooms))
     return [[rooms[i] for i in order[f::n]] for f in range(min(n, len(rooms)))]
+
+
+def category_folds(
+    rooms: Sequence[Room], category: str, settings: Settings, seed: int
+) -> list[list[Room]]:
+    """The rooms of ``category`` in ``settings.folds`` seeded folds (TooFewRooms if short)."""
+    mine = [r for r in rooms if r.category == category]
+    if len(mine) < settings.folds:
+        raise TooFewRooms(
+            f"{category.replace('_', ' ')}: {len(mine)} room(s) with labelled trajectories, "
+            f"fewer than the {settings.folds} folds; use at most {len(mine)} folds "
+            "(and at least 2) or label more rooms"
+        )
+    return folds_of(mine, settings.folds, np.random.default_rng(seed))
+
+
+def label_count(rooms: Sequence[Room]) -> int:
+    return sum(len(t.labels) for r in rooms for t in r.trajectories)
+
+
+def subsample_labels(rooms: Sequence[Room], n: int, rng: np.random.Generator) -> list[Room]:
+    """The rooms with ``n`` of their labels drawn uniformly (all if fewer); emptied ones dropped."""
+    where = [
+        (r, t, i)
+        for r, room in enumerate(rooms)
+        for t, traj in enumerate(room.trajectories)
+        for i in range(len(traj.labels))
+    ]
+    if n >= len(where):
+        return list(rooms)
+    keep: dict[tuple[int, int], list[int]] = {}
+    for j in np.sort(rng.choice(len(where), size=n, replace=False)):
+        r, t, i = where[int(j)]
+        keep.setdefault((r, t), []).append(i)
+    out = []
+    for r, room in enumerate(rooms):
+        kept = [
+            replace(traj, labels=[traj.labels[i] for i in keep[(r, t)]])
+            for t, traj in enumerate(room.trajectories)
+            if (r, t) in keep
+        ]
+        if kept:
+            out.append(Room(room.spec, kept))
+    return out
 
 
 def within_category(
@@ -238,26 +323,24 @@ def within_category(
     category: str,
     settings: Settings,
     *,
-    methods: Sequence[str] = BASELINES + LEARNED,
-    annotators: int | None = None,
+    methods: Sequence[str] = BASELINES + BEYOND_PAPER + LEARNED,
+    labels: int | None = None,
+    sample_seed: int = 0,
     seed: int = 0,
     tick: Callable[[], None] | None = None,
 ) -> dict[str, dict[str, Summary]]:
-    """Cross-validated metrics per method on the rooms of ``category``."""
-    mine = [r for r in rooms if r.category == category]
+    """Cross-validated metrics per method on the rooms of ``category``.
+
+    ``seed`` picks the folds (and seeds training); with ``labels``, each fold
+    trains on that many of its training rooms' labels, drawn with ``sample_seed``.
+    """
     groups: Groups = {}
-    folds = folds_of(mine, settings.folds, np.random.default_rng(seed))
+    folds = category_folds(rooms, category, settings, seed)
     for f, test in enumerate(folds):
         training = [r for g, fold in enumerate(folds) if g != f for r in fold]
-        _score(
-            train(
-                training, settings, annotators=annotators, seed=seed + f, with_tpp="tpp" in methods
-            ),
-            test,
-            methods,
-            settings,
-            groups,
-        )
+        if labels is not None:
+            training = subsample_labels(training, labels, np.random.default_rng([sample_seed, f]))
+        _score(_train_for(training, settings, methods, seed + f), test, methods, settings, groups)
         if tick:
             tick()
     return {m: evaluate(g) for m, g in groups.items()}
@@ -276,9 +359,26 @@ def cross_category(
     training = [r for r in rooms if r.category == train_category]
     test = [r for r in rooms if r.category == test_category]
     groups: Groups = {}
-    scorers = train(training, settings, seed=seed, with_tpp="tpp" in methods)
-    _score(scorers, test, methods, settings, groups)
+    _score(_train_for(training, settings, methods, seed), test, methods, settings, groups)
     return {m: evaluate(g) for m, g in groups.items()}
+
+
+#: The learning curve's training sizes, in labels per fold (then all of them).
+LABEL_COUNTS: tuple[int, ...] = (50, 100, 200, 400, 800, 1600)
+#: The methods on the learning curve.
+CURVE_METHODS: tuple[str, ...] = ("planit-max", "gbm")
+#: A curve point: (labels used per fold, mean misclassification over seeds, sd over seeds).
+CurvePoint = tuple[int, float, float]
+
+
+def curve_sizes(rooms: Sequence[Room], category: str, settings: Settings) -> list[int | None]:
+    """The sizes of LABEL_COUNTS below every fold's training labels, then None (all labels)."""
+    folds = category_folds(rooms, category, settings, settings.seed)
+    available = min(
+        label_count([r for g, fold in enumerate(folds) if g != f for r in fold])
+        for f in range(len(folds))
+    )
+    return [n for n in LABEL_COUNTS if n < available] + [None]
 
 
 def learning_curve(
@@ -286,27 +386,43 @@ def learning_curve(
     category: str,
     settings: Settings,
     *,
-    method: str = "planit-max",
+    methods: Sequence[str] = CURVE_METHODS,
     seeds: Sequence[int] = (0, 1),
+    full: Mapping[str, Mapping[str, Summary]] | None = None,
     tick: Callable[[], None] | None = None,
-) -> list[tuple[int, float, float]]:
-    """(annotators used per trajectory, mean misclassification over seeds, sd over seeds)."""
-    most = max((len(t.labels) for r in rooms for t in r.trajectories), default=0)
-    curve = []
-    for m in range(1, most + 1):
-        rates = [
-            within_category(rooms, category, settings, methods=[method], annotators=m, seed=s)[
-                method
-            ]["misclassification"].mean
-            for s in seeds
-        ]
-        defined = [r for r in rates if np.isfinite(r)]  # a seed whose rooms all tie is n/a
-        mean = float(np.mean(defined)) if defined else float("nan")
-        sd = float(np.std(defined)) if defined else float("nan")
-        curve.append((m, mean, sd))
+) -> dict[str, list[CurvePoint]]:
+    """Misclassification against the labels each fold trains on, per method.
+
+    The folds are those of :func:`within_category` with ``settings.seed``; each
+    seed draws its own labels. The last point uses every label (the same for
+    every seed, so run once, or taken from ``full``, a within-category result
+    with ``settings.seed`` that already scores ``methods``); its x is the mean
+    over folds of the training labels.
+    """
+    mine = [r for r in rooms if r.category == category]
+    folds = category_folds(mine, category, settings, settings.seed)
+    every = int(np.mean([label_count(mine) - label_count(fold) for fold in folds]))
+    curves: dict[str, list[CurvePoint]] = {m: [] for m in methods}
+    for n in curve_sizes(rooms, category, settings):
+        if n is None and full is not None:
+            runs: list[Mapping[str, Mapping[str, Summary]]] = [full]
+        else:
+            runs = [
+                within_category(
+                    rooms, category, settings, methods=methods, labels=n,
+                    sample_seed=s, seed=settings.seed,
+                )
+                for s in (seeds if n is not None else seeds[:1])
+            ]  # fmt: skip
+        for m in methods:
+            rates = [r[m]["misclassification"].mean for r in runs]
+            defined = [r for r in rates if np.isfinite(r)]  # a seed whose rooms all tie is n/a
+            mean = float(np.mean(defined)) if defined else float("nan")
+            sd = float(np.std(defined)) if defined else float("nan")
+            curves[m].append((every if n is None else n, mean, sd))
         if tick:
             tick()
-    return curve
+    return curves
 
 
 def rooms_from_dataset(dataset: Dataset) -> list[Room]:

@@ -1,7 +1,9 @@
 """The evaluation report: a Markdown table laid out like the paper's Table I, and charts.
 
-Charts are drawn with opencv (bars with standard-error whiskers, a line with
-a band), so the report needs nothing beyond what rendering already uses.
+Methods keep their ids in code (``hicmcc``, ``planit-max``); the report shows
+the paper's names (:data:`DISPLAY_NAMES`). Charts are drawn with opencv (bars
+with standard-error whiskers, lines with sd whiskers), so the report needs
+nothing beyond what rendering already uses.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from planit.evaluation.metrics import NDCG_CUTOFFS, Summary
+from planit.evaluation.learned import AGGREGATIONS
+from planit.evaluation.metrics import NDCG_CUTOFFS, Summary, paired_difference
+from planit.evaluation.protocol import BASELINES, BEYOND_PAPER, LEARNED, CurvePoint
 from planit.world.draw import write_png
 
 FONT = cv2.FONT_HERSHEY_SIMPLEX
@@ -24,6 +28,27 @@ PALETTE = [
 ]  # fmt: skip
 
 Results = Mapping[str, Mapping[str, Summary]]  # method -> metric -> summary
+ByCategory = Mapping[str, Results]  # category -> method -> metric -> summary
+
+#: What the report calls each method: the paper's names, then ours.
+DISPLAY_NAMES: dict[str, str] = {
+    "chance": "Chance",
+    "mcp": "MCP",
+    "mcc": "MCC",
+    "hic": "HIC",
+    "hicmcc": "HICMCC",
+    "tpp": "TPP",
+    "gbm": "GBM",
+    **{f"planit-{how}": f"PlanIt ({how})" for how in AGGREGATIONS},
+}
+
+
+def display(method: str) -> str:
+    return DISPLAY_NAMES.get(method, method)
+
+
+def plural(category: str) -> str:
+    return category.replace("_", " ") + "s"
 
 
 def cell(summary: Summary | None) -> str:
@@ -43,6 +68,122 @@ def table_one(
         f"| {name} | " + " | ".join(cell(r.get(c)) for c in categories) + " |" for name, r in rows
     ]
     return "\n".join([head, rule, *body])
+
+
+def _rate(results: ByCategory, category: str, method: str) -> Summary | None:
+    return results.get(category, {}).get(method, {}).get("misclassification")
+
+
+def table_rows(
+    within: ByCategory, cross: ByCategory, categories: Sequence[str]
+) -> list[tuple[str, dict[str, Summary | None]]]:
+    """Table I's rows: the paper's baselines, GBM, then PlanIt within and cross category."""
+    rows = [
+        (display(m), {c: _rate(within, c, m) for c in categories})
+        for m in (*BASELINES, *BEYOND_PAPER)
+    ]
+    for kind, results in (("within", within), ("cross", cross)):
+        rows += [
+            (f"{display(m)}, {kind} category", {c: _rate(results, c, m) for c in categories})
+            for m in LEARNED
+        ]
+    return rows
+
+
+def _defined_rates(within: ByCategory, category: str) -> dict[str, Summary]:
+    """The misclassification of each method with a defined one in ``category``."""
+    rates = {}
+    for m in within.get(category, {}):
+        s = _rate(within, category, m)
+        if s is not None and s.n > 0 and math.isfinite(s.mean):
+            rates[m] = s
+    return rates
+
+
+#: Below this a paired se is rounding: the two methods differ by the same amount in every room.
+_SE_FLOOR = 1e-12
+
+
+def _paired(ours: str, other: str, rates: Mapping[str, Summary]) -> str:
+    """ "margin (paired se), margin/se" of ``ours`` below ``other``; positive: ours is better."""
+    d = paired_difference(rates[other], rates[ours])
+    if d.n == 0:
+        return "n/a (no room where both are defined)"
+    if not math.isfinite(d.se) or d.se < _SE_FLOOR:
+        return f"{d.mean:+.3f} (paired se n/a), margin/se n/a, {d.n} rooms"
+    return f"{d.mean:+.3f} (paired se {d.se:.3f}), margin/se {d.mean / d.se:.1f}, {d.n} rooms"
+
+
+def margin_lines(within: ByCategory, categories: Sequence[str]) -> list[str]:
+    """Per category: PlanIt's best aggregation against the best of the paper's baselines and
+    against GBM, each as a per-room paired difference of misclassification rates."""
+    lines = []
+    for c in categories:
+        rates = _defined_rates(within, c)
+        learned = [m for m in LEARNED if m in rates]
+        paper = [m for m in BASELINES if m in rates]
+        if not learned or not paper:
+            lines.append(f"- {plural(c)}: n/a (PlanIt or every baseline undefined).")
+            continue
+        ours = min(learned, key=lambda m: rates[m].mean)
+        best = min(paper, key=lambda m: rates[m].mean)
+        line = (
+            f"- {plural(c)}: {display(ours)} {rates[ours]} against the best baseline, "
+            f"{display(best)} {rates[best]}: {_paired(ours, best, rates)}"
+        )
+        if "gbm" in rates:
+            line += f"; against GBM {rates['gbm']}: {_paired(ours, 'gbm', rates)}"
+        lines.append(line + ".")
+    return lines
+
+
+def curve_table(curves: Mapping[str, Mapping[str, Sequence[CurvePoint]]]) -> list[str]:
+    """Markdown, a table per category: a row per method, a column per training size."""
+    lines: list[str] = []
+    for c, by_method in curves.items():
+        sizes = next(iter(by_method.values()), [])
+        head = [*(str(n) for n, _, _ in sizes[:-1]), f"all ({sizes[-1][0]})" if sizes else ""]
+        lines += [
+            f"{plural(c).capitalize()}, labels used per fold:",
+            "",
+            "| method | " + " | ".join(head) + " |",
+            "|---|" + "---|" * len(head),
+        ]
+        for m, curve in by_method.items():
+            cells = [f"{v:.3f} (sd {sd:.3f})" if math.isfinite(v) else "n/a" for _, v, sd in curve]
+            lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
+def options_table(
+    compared: Mapping[float, Mapping[str, Mapping[str, Summary]]], categories: Sequence[str]
+) -> list[str]:
+    """The beyond-the-paper options against the plain model, per spammer share."""
+    head = "| spammers | variant | " + " | ".join(c.replace("_", " ") for c in categories) + " |"
+    rows = [head, "|---|---|" + "---|" * len(categories)]
+    mean_by_variant: dict[str, list[float]] = {}
+    for share, variants in compared.items():
+        for variant, by_category in variants.items():
+            cells = " | ".join(cell(by_category.get(c)) for c in categories)
+            rows.append(f"| {share:.0%} | {variant} | {cells} |")
+            mean_by_variant.setdefault(variant, []).extend(
+                by_category[c].mean for c in categories if c in by_category
+            )
+    best = min(mean_by_variant, key=lambda v: float(np.mean(mean_by_variant[v])))
+    summary = ", ".join(f"{v} {np.mean(m):.3f}" for v, m in mean_by_variant.items())
+    return [
+        "## Beyond the paper: background component and reliability weights",
+        "",
+        "Misclassification rate (standard error) of PlanIt (max), within category, on the "
+        "same trajectories labelled again by simulated crowds with 0 %, 10 % and 30 % "
+        "spammers (30 annotators, 3 labels per trajectory, 10 % label noise).",
+        "",
+        *rows,
+        "",
+        f"Mean over spammer shares and categories: {summary}; best: **{best}**.",
+        "",
+    ]
 
 
 def bar_chart(title: str, results: Results, *, width: int = 900, height: int = 360) -> np.ndarray:
@@ -85,22 +226,29 @@ def bar_chart(title: str, results: Results, *, width: int = 900, height: int = 3
             PALETTE[m % len(PALETTE)],
             -1,
         )
-        cv2.putText(image, method, (width - right + 34, y), FONT, 0.42, INK, 1, cv2.LINE_AA)
+        cv2.putText(
+            image, display(method), (width - right + 34, y), FONT, 0.42, INK, 1, cv2.LINE_AA
+        )
     return image
 
 
-def curve_chart(title: str, curves: Mapping[str, Sequence[tuple[int, float, float]]]) -> np.ndarray:
-    """Misclassification against annotators used per trajectory, a line per category."""
-    width, height, left, right, top, bottom = 700, 360, 60, 150, 50, 50
+def curve_chart(
+    title: str,
+    curves: Mapping[str, Sequence[CurvePoint]],
+    *,
+    x_label: str = "labels used for training (log scale)",
+) -> np.ndarray:
+    """Misclassification (y) against training size (x, log scale), a line per curve."""
+    width, height, left, right, top, bottom = 760, 360, 60, 210, 50, 50
     image = np.full((height, width, 3), 255, dtype=np.uint8)
     plot_w, plot_h = width - left - right, height - top - bottom
     cv2.putText(image, title, (left, 30), FONT, 0.55, INK, 1, cv2.LINE_AA)
-    xs = sorted({m for c in curves.values() for m, _, _ in c}) or [1]
+    xs = sorted({m for c in curves.values() for m, _, _ in c if m > 0}) or [1]
     lo, hi = 0.0, 0.6
+    span = max(math.log(xs[-1] / xs[0]), 1e-9)
 
     def px(m: float, v: float) -> tuple[int, int]:
-        span = max(xs[-1] - xs[0], 1)
-        x = left + (m - xs[0]) / span * plot_w
+        x = left + math.log(max(m, xs[0]) / xs[0]) / span * plot_w if len(xs) > 1 else left
         return int(x), int(top + plot_h * (1 - (v - lo) / (hi - lo)))
 
     for v in np.linspace(lo, hi, 7):
@@ -109,10 +257,8 @@ def curve_chart(title: str, curves: Mapping[str, Sequence[tuple[int, float, floa
         cv2.putText(image, f"{v:.1f}", (18, y + 4), FONT, 0.4, INK, 1, cv2.LINE_AA)
     for m in xs:
         x, _ = px(m, lo)
-        cv2.putText(image, str(m), (x - 4, height - 28), FONT, 0.45, INK, 1, cv2.LINE_AA)
-    cv2.putText(
-        image, "annotators per trajectory used for training", (left, height - 8), FONT, 0.42, INK, 1
-    )
+        cv2.putText(image, str(m), (x - 8, height - 28), FONT, 0.4, INK, 1, cv2.LINE_AA)
+    cv2.putText(image, x_label, (left, height - 8), FONT, 0.42, INK, 1)
     for i, (name, full) in enumerate(curves.items()):
         colour = PALETTE[i % len(PALETTE)]
         curve = [(m, v, sd) for m, v, sd in full if math.isfinite(v)]  # n/a points are not drawn
@@ -125,7 +271,7 @@ def curve_chart(title: str, curves: Mapping[str, Sequence[tuple[int, float, floa
             cv2.polylines(image, [np.array(points, dtype=np.int32)], False, colour, 2, cv2.LINE_AA)
         y = top + 14 + 18 * i
         cv2.rectangle(image, (width - right + 16, y - 10), (width - right + 28, y), colour, -1)
-        cv2.putText(image, name.replace("_", " "), (width - right + 34, y), FONT, 0.42, INK, 1)
+        cv2.putText(image, name, (width - right + 34, y), FONT, 0.42, INK, 1)
     return image
 
 
