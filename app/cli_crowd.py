@@ -184,6 +184,16 @@ def learn_command(seed: int) -> None:
     show_default=True,
     help="Also compare the background component and reliability weights (simulated crowds).",
 )
+@click.option(
+    "--crowd",
+    "crowd_names",
+    multiple=True,
+    default=("labels",),
+    show_default=True,
+    help="Report Table I for this crowd (repeatable): 'labels' for the labels as loaded, "
+    "a preference (e.g. 'planit') for the same rooms relabelled in memory by a simulated "
+    "crowd with that preference and 10% spammers.",
+)
 def evaluate_command(
     report_dir: Path,
     dataset_dir: Path | None,
@@ -191,6 +201,7 @@ def evaluate_command(
     seed: int,
     aggregate: Aggregate,
     compare_options: bool,
+    crowd_names: tuple[str, ...],
 ) -> None:
     """The paper's protocols on the labels (of the database, or of --dataset): baselines,
     ours within and across categories, nDCG, a learning curve; written as a report."""
@@ -198,7 +209,7 @@ def evaluate_command(
     from app.services import evaluation
     from planit.dataset import DatasetError, read_dataset
     from planit.evaluation.protocol import Settings as Protocol
-    from planit.evaluation.protocol import rooms_from_dataset
+    from planit.evaluation.protocol import TooFewRooms, rooms_from_dataset
 
     if dataset_dir is not None:
         try:
@@ -212,15 +223,20 @@ def evaluate_command(
         raise click.ClickException(
             "no labelled trajectories: label some (or `planit crowd simulate`)"
         )
-    categories = {r.category for r in rooms}
-    steps = (
-        folds * len(categories) + len(categories) * (len(categories) - 1) + 3 * len(categories) + 1
-    )
+    protocol = Protocol(folds=folds, seed=seed, aggregate=aggregate)
+    try:
+        steps = evaluation.progress_steps(
+            rooms, protocol, crowds=len(set(crowd_names)), compare_options=compare_options
+        )
+        crowds = evaluation.crowds_of(rooms, crowd_names, seed)
+    except (TooFewRooms, ValueError) as exc:  # too few rooms per fold; an unknown crowd
+        raise click.ClickException(str(exc)) from None
     with click.progressbar(length=steps, label="evaluating", show_pos=True) as bar:
         path = evaluation.write_report(
             rooms,
             report_dir,
-            Protocol(folds=folds, seed=seed, aggregate=aggregate),
+            protocol,
+            crowds=crowds,
             compare_options=compare_options,
             progress=lambda _s: bar.update(1),
         )

@@ -24,18 +24,45 @@ def test_evaluate_writes_a_table_one_report(
         session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=1)
     )
     out = tmp_path / "report"
-    result = run_planit(settings, "evaluate", "--report", str(out), "--folds", "3")
+    result = run_planit(
+        settings,
+        "evaluate", "--report", str(out), "--folds", "3", "--crowd", "labels", "--crowd", "planit",
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     text = (out / "report.md").read_text()
-    assert "| method | bedroom | living room |" in text
-    for row in (
-        "| chance |",
-        "| tpp |",
-        "ours (max), within category",
-        "ours (max), cross category",
-    ):
-        assert row in text
-    for figure in ("ndcg-bedroom.png", "ndcg-living_room.png", "learning-curve.png"):
+    crowds = text.split("## Misclassification rate (standard error over rooms): ")[1:]
+    assert [c.splitlines()[0] for c in crowds] == [
+        "the labels",
+        "a simulated crowd with the 'planit' preference (10% spammers)",
+    ]
+    for section in crowds:  # Table I, in the paper's names, and the paired margins
+        assert "| method | bedroom | living room |" in section
+        for row in (
+            "| Chance |",
+            "| HICMCC |",
+            "| TPP |",
+            "| GBM |",
+            "| PlanIt (max), within category |",
+            "| PlanIt (product), cross category |",
+        ):
+            assert row in section
+        margins = [line for line in section.splitlines() if line.startswith("- ")]
+        assert [m.split(":")[0] for m in margins] == ["- bedrooms", "- living rooms"]
+        for m in margins:
+            assert "against the best baseline" in m
+            assert "against GBM" in m
+            assert "margin/se" in m
+    curve = text[text.index("## Learning curve") :]
+    assert "| PlanIt (max) |" in curve
+    assert "| GBM |" in curve
+    assert "| method | all (" in curve  # 3 rooms of 5 trajectories: fewer than 50 labels a fold
+    figures = [
+        "ndcg-bedroom.png",
+        "ndcg-living_room.png",
+        "ndcg-planit-bedroom.png",
+        "learning-curve.png",
+    ]
+    for figure in figures:
         assert f"]({figure})" in text
         assert cv2.imread(str(out / figure)) is not None
     assert (out / "heatmap-watching.png").exists()
@@ -84,3 +111,25 @@ def test_evaluate_without_labels_says_so(
     result = run_planit(settings, "evaluate", "--report", str(tmp_path / "r"))
     assert result.returncode == 1
     assert "no labelled trajectories" in result.stderr
+
+
+def test_evaluate_refuses_fewer_rooms_than_folds_and_unknown_crowds(
+    settings: Settings, session_factory: SessionFactory, tmp_path: Path
+) -> None:
+    seed_sampled_rooms(session_factory, per_category=3)
+    simulation.simulate_crowd(
+        session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=3)
+    )
+    too_many = run_planit(settings, "evaluate", "--report", str(tmp_path / "r"), "--folds", "4")
+    assert too_many.returncode == 1
+    assert "bedroom: 3 room(s) with labelled trajectories, fewer than the 4 folds" in (
+        too_many.stderr
+    )
+    unknown = run_planit(
+        settings, "evaluate", "--report", str(tmp_path / "r"), "--folds", "3", "--crowd", "nobody"
+    )
+    assert unknown.returncode == 1
+    assert "unknown crowd preference 'nobody'" in unknown.stderr
+    for result in (too_many, unknown):
+        assert "Traceback" not in result.stderr
+    assert not (tmp_path / "r" / "report.md").exists()

@@ -1,4 +1,5 @@
-"""Metrics on hand-worked examples and against scikit-learn; baselines in a hand-made room."""
+"""Metrics on hand-worked examples and against scikit-learn; baselines (GBM too) in a
+hand-made room; the protocols' folds, label draws and learning curve; the report's rows."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from sklearn.metrics import ndcg_score
 
 from planit.affordance.features import instances_of
 from planit.affordance.model import cost_map
-from planit.affordance.params import REFERENCE_PARAMS
+from planit.affordance.params import REFERENCE_PARAMS, TYPES
 from planit.evaluation.baselines import (
     hic_cost,
     hicmcc_cost,
@@ -21,14 +22,36 @@ from planit.evaluation.baselines import (
     tpp_features,
     train_tpp,
 )
+from planit.evaluation.gbm import FEATURES, train_gbm, training_data, waypoint_features
 from planit.evaluation.learned import AGGREGATIONS, PRODUCT_EPS, trajectory_cost
-from planit.evaluation.metrics import evaluate, misclassification_rate, ndcg, summarise
+from planit.evaluation.metrics import (
+    Summary,
+    evaluate,
+    misclassification_rate,
+    ndcg,
+    paired_difference,
+    summarise,
+)
 from planit.evaluation.options import relabel
-from planit.evaluation.protocol import Labelled, Room, annotator_reliability
+from planit.evaluation.protocol import (
+    BASELINES,
+    LABEL_COUNTS,
+    Labelled,
+    Room,
+    Settings,
+    TooFewRooms,
+    annotator_reliability,
+    curve_sizes,
+    label_count,
+    learning_curve,
+    subsample_labels,
+    within_category,
+)
+from planit.evaluation.report import DISPLAY_NAMES, margin_lines, table_rows
 from planit.evaluation.scores import aggregate_scores, annotator_score
 from planit.segments import Segment
 from planit.world.spec import EnvironmentSpec
-from tests.world_fixtures import base_spec
+from tests.world_fixtures import base_spec, human_index
 
 # ---- metrics ----------------------------------------------------------------------
 
@@ -79,6 +102,21 @@ def test_summaries_over_environments() -> None:
     metrics = evaluate([([1, 2, 3], [5, 3, 1]), ([3, 2, 1], [5, 3, 1])])
     assert metrics["misclassification"].mean == pytest.approx(0.5)
     assert set(metrics) == {"misclassification", "ndcg@1", "ndcg@3", "ndcg@5", "ndcg@all"}
+
+
+def test_paired_difference_skips_rooms_where_either_is_undefined() -> None:
+    a = summarise([0.2, 0.4, None, 0.5])
+    b = summarise([0.1, 0.1, 0.3, None])
+    assert a.values == (0.2, 0.4, None, 0.5)  # kept in order, to pair
+    d = paired_difference(a, b)
+    assert d.n == 2
+    assert d.mean == pytest.approx(0.2)  # (0.1 + 0.3) / 2
+    assert d.se == pytest.approx(0.1)  # sd 0.1414 / sqrt(2)
+    with pytest.raises(ValueError, match="not of the same environments"):
+        paired_difference(a, summarise([0.1]))
+    # The paired se removes what the rooms share: a constant offset has se 0.
+    shifted = summarise([v + 0.05 for v in (0.1, 0.6, 0.3, 0.9)])
+    assert paired_difference(shifted, summarise([0.1, 0.6, 0.3, 0.9])).se == pytest.approx(0.0)
 
 
 def test_ground_truth_scores() -> None:
@@ -194,3 +232,152 @@ def test_relabel_keeps_the_trajectories_and_adds_spammers() -> None:
     assert {a for t in relabelled[0].trajectories for a, _ in t.labels} <= {
         f"sim-{i:04d}" for i in range(4)
     }
+
+
+# ---- GBM -------------------------------------------------------------------------------
+
+
+def test_gbm_features_in_the_hand_made_room() -> None:
+    # Half a metre behind the worker, who sits at (5.05, 2.5) facing +x, working.
+    behind, between = waypoint_features(np.array([[4.55, 2.5], [2.75, 1.5]]), ROOM)
+    assert behind.shape == (len(FEATURES),) == (21,)
+    assert behind[:3] == pytest.approx([-0.5, 0.0, 0.5])
+    kinds = dict(zip(FEATURES[3:9], behind[3:9], strict=True))
+    assert kinds == {f"person 1: {t.value}": float(t.value == "working") for t in TYPES}
+    # Midway between the talkers: on their line, halfway along it; 0.25 m from their bodies.
+    assert between[-3:] == pytest.approx([0.0, 0.5, 0.5])
+    assert between[2] == pytest.approx(0.75)  # talker-a or talker-b, 0.75 m away
+
+
+def _alone() -> EnvironmentSpec:
+    """The hand-made room with only the reacher: one person, no at-a-distance activity."""
+    spec = base_spec()
+    spec["humans"] = [spec["humans"][human_index(spec, "reacher")]]
+    spec["activities"] = [a for a in spec["activities"] if a["human"] == "reacher"]
+    return EnvironmentSpec.model_validate(spec)
+
+
+def test_gbm_features_of_a_room_without_a_second_person_or_a_line() -> None:
+    f = waypoint_features(_line(1.0, 1.0, 2.0, 1.0, n=5), _alone())
+    assert f.shape == (5, 21)
+    assert np.isfinite(f[:, :9]).all()
+    assert np.isnan(f[:, 9:20]).all()  # no second person, no at-a-distance activity
+    assert np.isfinite(f[:, 20]).all()
+
+
+def test_gbm_learns_which_waypoints_are_bad() -> None:
+    near = _line(2.0, 1.9, 3.5, 1.9)  # beside the talkers: marked bad
+    far = _line(2.0, 3.0, 3.5, 3.0)  # in the open: marked good
+    labelled = [(near, [Segment(0.0, 4.0, "bad")]), (far, [Segment(0.0, 4.0, "good")])]
+    x, y = training_data([(ROOM, labelled * 5)], k=10)
+    assert x.shape == (100, 21)
+    assert y.sum() == 50
+    model = train_gbm([(ROOM, labelled * 5)], k=10, seed=0)
+    cost_near, cost_far = model.trajectory_costs([near, far], ROOM)
+    assert cost_near > 0.9 > 0.1 > cost_far
+    # Trained where nobody has a second person nor a line of sight: those features are unseen.
+    lonely = train_gbm([(_alone(), labelled * 5)], k=10, seed=0)
+    assert 0.0 <= min(lonely.trajectory_costs([near, far], ROOM)) <= 1.0
+    # One class only: a constant, the share of bad waypoints.
+    only_good = train_gbm([(ROOM, [labelled[1]])], k=10, seed=0)
+    assert only_good.classifier is None
+    assert only_good.trajectory_costs([near, far], ROOM) == [0.0, 0.0]
+
+
+# ---- protocols ---------------------------------------------------------------------------
+
+
+def _crowd_rooms(n_rooms: int, per_room: int = 6, seed: int = 0) -> list[Room]:
+    """``n_rooms`` copies of the hand-made room, with random straight paths, crowd-labelled."""
+    rng = np.random.default_rng(seed)
+    rooms = []
+    for r in range(n_rooms):
+        paths = [
+            _line(*rng.uniform([1.0, 0.8, 1.0, 0.8], [5.0, 4.0, 5.0, 4.0])) for _ in range(per_room)
+        ]
+        rooms.append(
+            Room(ROOM, [Labelled(f"r{r}-t{i}", ROOM.id, p, []) for i, p in enumerate(paths)])
+        )
+    return relabel(rooms, spammers=0.0, n_annotators=6, labels_per_trajectory=3, seed=seed)
+
+
+def test_within_category_refuses_fewer_rooms_than_folds() -> None:
+    rooms = _crowd_rooms(2)
+    with pytest.raises(TooFewRooms, match=r"living room: 2 room\(s\) .* fewer than the 3 folds"):
+        within_category(rooms, "living_room", Settings(folds=3), methods=["chance"])
+
+
+def test_labels_are_subsampled_without_replacement() -> None:
+    rooms = _crowd_rooms(3)
+    assert label_count(rooms) == 3 * 6 * 3
+    some = subsample_labels(rooms, 10, np.random.default_rng(0))
+    assert label_count(some) == 10
+    assert all(t.labels for r in some for t in r.trajectories)  # emptied ones are dropped
+    picked = [(t.id, a) for r in some for t in r.trajectories for a, _ in t.labels]
+    assert len(set(picked)) <= 10
+    again = subsample_labels(rooms, 10, np.random.default_rng(0))
+    assert [t.labels for r in again for t in r.trajectories] == [
+        t.labels for r in some for t in r.trajectories
+    ]
+    assert subsample_labels(rooms, 1000, np.random.default_rng(0)) == rooms
+
+
+def test_learning_curve_by_labels() -> None:
+    rooms = _crowd_rooms(4)  # 72 labels; 2 folds train on 36 each
+    settings = Settings(folds=2)
+    assert LABEL_COUNTS[0] == 50
+    assert curve_sizes(rooms, "living_room", settings) == [None]
+    curve = learning_curve(rooms, "living_room", settings, seeds=(0, 1))
+    assert set(curve) == {"planit-max", "gbm"}
+    assert [n for n, _, _ in curve["gbm"]] == [36]  # only "all": 36 labels per fold
+    more = _crowd_rooms(6, per_room=8)  # 144 labels; 2 folds train on 72 each
+    assert curve_sizes(more, "living_room", settings) == [50, None]
+    full = within_category(more, "living_room", settings, methods=["planit-max", "gbm"])
+    curve = learning_curve(more, "living_room", settings, seeds=(0, 1), full=full)
+    for m in ("planit-max", "gbm"):
+        (n50, v50, sd50), (n_all, v_all, sd_all) = curve[m]
+        assert (n50, n_all, sd_all) == (50, 72, 0.0)
+        assert v_all == full[m]["misclassification"].mean
+        assert 0.0 <= v50 <= 1.0
+        assert sd50 >= 0.0
+
+
+# ---- report --------------------------------------------------------------------------------
+
+
+def _rates(*values: float | None) -> dict[str, Summary]:
+    return {"misclassification": summarise(list(values))}
+
+
+def test_table_one_uses_the_papers_names_in_the_papers_order() -> None:
+    within = {"bedroom": {m: _rates(0.3, 0.4) for m in (*BASELINES, "gbm", "planit-max")}}
+    names = [name for name, _ in table_rows(within, {}, ["bedroom"])]
+    assert names[:7] == ["Chance", "MCP", "MCC", "HIC", "HICMCC", "TPP", "GBM"]
+    assert names[7:] == [
+        f"PlanIt ({how}), {kind} category" for kind in ("within", "cross") for how in AGGREGATIONS
+    ]
+    assert DISPLAY_NAMES["planit-product"] == "PlanIt (product)"
+
+
+def test_margins_are_paired_over_rooms() -> None:
+    within = {
+        "bedroom": {
+            "chance": _rates(0.5, 0.5, 0.5, 0.5),
+            "tpp": _rates(0.30, 0.40, 0.20, None),
+            "gbm": _rates(0.25, 0.35, 0.20, 0.30),
+            "planit-max": _rates(0.20, 0.30, 0.10, 0.30),
+            "planit-mean": _rates(0.25, 0.35, 0.15, 0.35),
+        }
+    }
+    (line,) = margin_lines(within, ["bedroom"])
+    # Best PlanIt: max; best baseline: TPP, on the 3 rooms both have: 0.1 each, se 0.
+    assert line.startswith("- bedrooms: PlanIt (max) 0.225 (0.048) against the best baseline, TPP")
+    assert "+0.100 (paired se n/a), margin/se n/a, 3 rooms" in line
+    # Against GBM: 0.05, 0.05, 0.1, 0 -> mean 0.05, sd 0.0408, se 0.0204.
+    assert "against GBM 0.275 (0.032): +0.050 (paired se 0.020), margin/se 2.4, 4 rooms" in line
+
+
+def test_relabel_knows_one_preference() -> None:
+    room = Room(ROOM, [_labelled("t0", [("x", "neutral")])])
+    with pytest.raises(ValueError, match="unknown crowd preference 'proxemic'"):
+        relabel([room], spammers=0.0, preference="proxemic")

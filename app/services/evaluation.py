@@ -1,16 +1,18 @@
 """``planit evaluate``: the paper's protocols on the labels in the database, and the report.
 
 Reads every room, trajectory and label (submissions not excluded), runs the
-protocols of :mod:`planit.evaluation.protocol`, fits one model on every room
-for its heatmaps, and writes ``report.md`` with its figures into a directory.
+protocols of :mod:`planit.evaluation.protocol` (on those labels and, when
+asked, on the same rooms relabelled by simulated crowds), fits one model on
+every room for its heatmaps, and writes ``report.md`` with its figures into a
+directory.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import time
-from collections.abc import Callable
-from dataclasses import asdict
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,17 +23,18 @@ from app.models import Environment, LabelSubmission, Trajectory
 from planit.affordance import heatmaps
 from planit.affordance.params import AT_A_DISTANCE, TYPES
 from planit.evaluation import options, report
-from planit.evaluation.metrics import Summary
 from planit.evaluation.protocol import (
-    BASELINES,
     CATEGORIES,
-    LEARNED,
+    CurvePoint,
     Labelled,
     Room,
     Settings,
+    category_folds,
     cross_category,
+    curve_sizes,
     fit_rooms,
     group_rooms,
+    label_count,
     learning_curve,
     within_category,
 )
@@ -59,55 +62,115 @@ def load_rooms(session: Session) -> list[Room]:
     return group_rooms(specs, trajectories)
 
 
-def write_report(
-    rooms: list[Room],
-    directory: Path,
-    settings: Settings,
-    *,
-    curve_seeds: tuple[int, ...] = (0, 1),
-    compare_options: bool = True,
-    progress: Callable[[str], None] = lambda _step: None,
-) -> Path:
-    """Run every protocol on ``rooms`` and write ``directory/report.md``; returns its path."""
-    began = time.perf_counter()
-    directory.mkdir(parents=True, exist_ok=True)
+#: The ``--crowd`` name of the labels as loaded (the database's, or an exported dataset's).
+LABELS = "labels"
+#: The share of spammers in a simulated crowd named by ``--crowd``.
+CROWD_SPAMMERS = 0.1
+#: Label draws per learning-curve size: 2 keeps the 122-room report near 10 minutes here.
+CURVE_SEEDS: tuple[int, ...] = (0, 1)
+
+
+@dataclass(frozen=True)
+class TableOne:
+    """One crowd's Table I: misclassification and nDCG per category, method and metric."""
+
+    within: report.ByCategory
+    cross: report.ByCategory
+
+
+def categories_of(rooms: Sequence[Room], settings: Settings) -> list[str]:
+    """The categories ``rooms`` have, each checked to have a room per fold (TooFewRooms)."""
     categories = [c for c in CATEGORIES if any(r.category == c for r in rooms)]
-    within: ByCategory = {}
     for c in categories:
-        within[c] = within_category(
-            rooms, c, settings, seed=settings.seed, tick=lambda: progress("fold")
-        )
-    cross: ByCategory = {}
+        category_folds(rooms, c, settings, settings.seed)
+    return categories
+
+
+def crowds_of(rooms: list[Room], names: Sequence[str], seed: int) -> dict[str, list[Room]]:
+    """Crowd name -> the rooms labelled by it: ``LABELS`` the rooms as they are, any other
+    name a simulated crowd with that preference (:func:`options.relabel`, ValueError if
+    unknown) and ``CROWD_SPAMMERS`` spammers."""
+    return {
+        name: rooms
+        if name == LABELS
+        else options.relabel(rooms, spammers=CROWD_SPAMMERS, preference=name, seed=seed)
+        for name in dict.fromkeys(names)
+    }
+
+
+def progress_steps(
+    rooms: Sequence[Room], settings: Settings, *, crowds: int = 1, compare_options: bool = True
+) -> int:
+    """How many times :func:`write_report` calls ``progress``."""
+    categories = categories_of(rooms, settings)
+    per_crowd = settings.folds * len(categories) + len(categories) * (len(categories) - 1)
+    curve = sum(len(curve_sizes(rooms, c, settings)) for c in categories)
+    compared = len(options.SPAMMER_SHARES) * len(options.VARIANTS) * len(categories)
+    return crowds * per_crowd + curve + (compared if compare_options else 0) + 1
+
+
+def table_one(
+    rooms: Sequence[Room],
+    categories: Sequence[str],
+    settings: Settings,
+    progress: Callable[[str], None],
+) -> TableOne:
+    """Every method within category, and PlanIt across categories, on ``rooms``."""
+    within = {
+        c: within_category(rooms, c, settings, seed=settings.seed, tick=lambda: progress("fold"))
+        for c in categories
+    }
+    cross = {}
     for train_c in categories:
         for test_c in categories:
             if train_c != test_c:
                 cross[test_c] = cross_category(rooms, train_c, test_c, settings, seed=settings.seed)
                 progress(f"{train_c} -> {test_c}")
-    curves = {
-        c: learning_curve(
-            rooms, c, settings, seeds=curve_seeds, tick=lambda: progress("learning curve")
-        )
-        for c in categories
-    }
-    option_lines: list[str] = []
-    if compare_options:
-        compared = options.compare(rooms, categories, settings, tick=lambda: progress("option"))
-        option_lines = _options_table(compared, categories)
-    model = fit_rooms(rooms, settings, seed=settings.seed)
-    progress("heatmaps")
-    figures = [
-        report.save(
-            report.bar_chart(f"nDCG, {c.replace('_', ' ')}s (within category)", within[c]),
-            directory,
-            f"ndcg-{c}.png",
-        )
-        for c in categories
+    return TableOne(within, cross)
+
+
+def _crowd_title(name: str) -> str:
+    if name == LABELS:
+        return "the labels"
+    return f"a simulated crowd with the {name!r} preference ({CROWD_SPAMMERS:.0%} spammers)"
+
+
+def _table_one_lines(
+    name: str, table: TableOne, categories: Sequence[str], settings: Settings
+) -> list[str]:
+    return [
+        f"## Misclassification rate (standard error over rooms): {_crowd_title(name)}",
+        "",
+        "Lower is better; chance is 0.5. Within category: "
+        f"{settings.folds}-fold cross-validation over rooms. Cross category: trained on "
+        "the other category's rooms. GBM is beyond the paper (docs/evaluation.md).",
+        "",
+        report.table_one(report.table_rows(table.within, table.cross, categories), categories),
+        "",
+        "Margins (misclassification of the other method minus PlanIt's best aggregation, "
+        "positive when PlanIt is better), paired over the same test rooms:",
+        "",
+        *report.margin_lines(table.within, categories),
+        "",
     ]
-    curve_png = report.save(
-        report.curve_chart("Learning curve: planit (max), within category", curves),
-        directory,
-        "learning-curve.png",
-    )
+
+
+def _ndcg_figures(
+    tables: dict[str, TableOne], categories: Sequence[str], directory: Path
+) -> list[str]:
+    figures = []
+    for name, table in tables.items():
+        prefix = "ndcg" if name == LABELS else f"ndcg-{name}"
+        for c in categories:
+            title = f"nDCG, {report.plural(c)} (within category), {_crowd_title(name)}"
+            chart = report.bar_chart(title, table.within[c])
+            figures.append(report.save(chart, directory, f"{prefix}-{c}.png"))
+    return figures
+
+
+def _model_figures(rooms: Sequence[Room], settings: Settings, directory: Path) -> list[str]:
+    """Heatmaps (and edge curves) of a model fit on every room."""
+    model = fit_rooms(rooms, settings, seed=settings.seed)
     pictures = []
     for i, kind in enumerate(TYPES):
         image = heatmaps.activity_heatmap(model, i)
@@ -115,38 +178,90 @@ def write_report(
         if AT_A_DISTANCE[i]:
             edge = heatmaps.edge_curve(model, i)
             pictures.append(report.save(edge, directory, f"edge-{kind.value}.png"))
+    return pictures
+
+
+def _curve_lines(
+    curves: dict[str, dict[str, list[CurvePoint]]], directory: Path, seeds: Sequence[int]
+) -> list[str]:
+    lines = {
+        f"{c.replace('_', ' ')}, {report.display(m)}": curve
+        for c, by_method in curves.items()
+        for m, curve in by_method.items()
+    }
+    chart = report.curve_chart("Learning curve: within category, held-out rooms", lines)
+    png = report.save(chart, directory, "learning-curve.png")
+    return [
+        "## Learning curve",
+        "",
+        "Misclassification on the held-out rooms of the same folds, each fold trained on n "
+        f"labels drawn at random from its training rooms (mean and sd over {len(seeds)} "
+        "draws), then on all of them.",
+        "",
+        f"![{png}]({png})",
+        "",
+        *report.curve_table(curves),
+    ]
+
+
+def write_report(
+    rooms: list[Room],
+    directory: Path,
+    settings: Settings,
+    *,
+    crowds: dict[str, list[Room]] | None = None,
+    curve_seeds: Sequence[int] = CURVE_SEEDS,
+    compare_options: bool = True,
+    progress: Callable[[str], None] = lambda _step: None,
+) -> Path:
+    """Run every protocol on ``rooms`` and write ``directory/report.md``; returns its path.
+
+    ``crowds`` (default ``{LABELS: rooms}``, see :func:`crowds_of`) are the label
+    sets Table I, its margins and nDCG are reported for; the learning curve, the
+    options comparison and the heatmaps use ``rooms``.
+    """
+    began = time.perf_counter()
+    directory.mkdir(parents=True, exist_ok=True)
+    categories = categories_of(rooms, settings)
+    crowds = crowds or {LABELS: rooms}
+    tables = {name: table_one(r, categories, settings, progress) for name, r in crowds.items()}
+    full = tables[LABELS].within if LABELS in tables and crowds[LABELS] is rooms else {}
+    curves = {
+        c: learning_curve(
+            rooms, c, settings, seeds=curve_seeds, full=full.get(c),
+            tick=lambda: progress("learning curve"),
+        )
+        for c in categories
+    }  # fmt: skip
+    option_lines: list[str] = []
+    if compare_options:
+        compared = options.compare(rooms, categories, settings, tick=lambda: progress("option"))
+        option_lines = report.options_table(compared, categories)
+    pictures = _model_figures(rooms, settings, directory)
+    progress("heatmaps")
+    figures = _ndcg_figures(tables, categories, directory)
     counts = ", ".join(
-        f"{sum(r.category == c for r in rooms)} {c.replace('_', ' ')}s" for c in categories
+        f"{sum(r.category == c for r in rooms)} {report.plural(c)}" for c in categories
     )
     n_traj = sum(len(r.trajectories) for r in rooms)
-    n_labels = sum(len(t.labels) for r in rooms for t in r.trajectories)
     took = time.perf_counter() - began
     lines = [
         "# PlanIt evaluation",
         "",
-        f"{len(rooms)} rooms ({counts}), {n_traj} labelled trajectories, {n_labels} labels. "
+        f"{len(rooms)} rooms ({counts}), {n_traj} labelled trajectories, "
+        f"{label_count(rooms)} labels. "
         f"Written {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC in {took:.0f} s.",
         "",
-        "## Misclassification rate (standard error over rooms)",
-        "",
-        "Lower is better; chance is 0.5. Within category: "
-        f"{settings.folds}-fold cross-validation over rooms. Cross category: trained on "
-        "the other category's rooms.",
-        "",
-        report.table_one(_table_rows(within, cross, categories), categories),
-        "",
-        *_margins(within, categories),
-        "",
+        *[
+            line
+            for name, t in tables.items()
+            for line in _table_one_lines(name, t, categories, settings)
+        ],
         "## nDCG",
         "",
         *[f"![{f}]({f})" for f in figures],
         "",
-        "## Learning curve",
-        "",
-        f"![{curve_png}]({curve_png})",
-        "",
-        *_curve_table(curves),
-        "",
+        *_curve_lines(curves, directory, curve_seeds),
         *option_lines,
         "## The evaluated model (fit on every room)",
         "",
@@ -156,6 +271,7 @@ def write_report(
         "",
         "```",
         *[f"{k}: {v}" for k, v in asdict(settings).items()],
+        f"crowds: {list(crowds)}",
         f"learning-curve seeds: {list(curve_seeds)}",
         "```",
         "",
@@ -163,82 +279,3 @@ def write_report(
     path = directory / "report.md"
     path.write_text("\n".join(lines))
     return path
-
-
-ByCategory = dict[str, dict[str, dict[str, Summary]]]  # category -> method -> metric
-
-
-def _table_rows(
-    within: ByCategory, cross: ByCategory, categories: list[str]
-) -> list[tuple[str, dict[str, Summary | None]]]:
-    def rate(results: ByCategory, category: str, method: str) -> Summary | None:
-        return results.get(category, {}).get(method, {}).get("misclassification")
-
-    rows = [(m, {c: rate(within, c, m) for c in categories}) for m in BASELINES]
-    for kind, results in (("within", within), ("cross", cross)):
-        rows += [
-            (
-                f"ours ({m.removeprefix('planit-')}), {kind} category",
-                {c: rate(results, c, m) for c in categories},
-            )
-            for m in LEARNED
-        ]
-    return rows
-
-
-def _margins(within: ByCategory, categories: list[str], ours: str = "planit-max") -> list[str]:
-    """How far ours (max) is below the best baseline, per category, with a combined se."""
-    lines = []
-    for c in categories:
-        rate = {m: within[c][m]["misclassification"] for m in (*BASELINES, ours)}
-        best = min(BASELINES, key=lambda m: rate[m].mean)
-        margin = rate[best].mean - rate[ours].mean
-        se = float(np.hypot(rate[best].se, rate[ours].se))
-        verdict = "below" if margin > 0 else "above"
-        lines.append(
-            f"- {c.replace('_', ' ')}s: ours (max) {rate[ours]} is {abs(margin):.3f} "
-            f"(se {se:.3f}, unpaired) {verdict} the best baseline, {best} {rate[best]}."
-        )
-    return lines
-
-
-def _options_table(
-    compared: dict[float, dict[str, dict[str, Summary]]], categories: list[str]
-) -> list[str]:
-    """The beyond-the-paper options against the plain model, per spammer share."""
-    head = "| spammers | variant | " + " | ".join(c.replace("_", " ") for c in categories) + " |"
-    rows = [head, "|---|---|" + "---|" * len(categories)]
-    mean_by_variant: dict[str, list[float]] = {}
-    for share, variants in compared.items():
-        for variant, by_category in variants.items():
-            cells = " | ".join(report.cell(by_category.get(c)) for c in categories)
-            rows.append(f"| {share:.0%} | {variant} | {cells} |")
-            mean_by_variant.setdefault(variant, []).extend(
-                by_category[c].mean for c in categories if c in by_category
-            )
-    best = min(mean_by_variant, key=lambda v: float(np.mean(mean_by_variant[v])))
-    summary = ", ".join(f"{v} {np.mean(m):.3f}" for v, m in mean_by_variant.items())
-    return [
-        "## Beyond the paper: background component and reliability weights",
-        "",
-        "Misclassification rate (standard error) of ours (max), within category, on the "
-        "same trajectories labelled again by simulated crowds with 0 %, 10 % and 30 % "
-        "spammers (30 annotators, 3 labels per trajectory, 10 % label noise).",
-        "",
-        *rows,
-        "",
-        f"Mean over spammer shares and categories: {summary}; best: **{best}**.",
-        "",
-    ]
-
-
-def _curve_table(curves: dict[str, list[tuple[int, float, float]]]) -> list[str]:
-    sizes = sorted({m for curve in curves.values() for m, _, _ in curve})
-    head = "| category | " + " | ".join(f"{m} annotator(s)" for m in sizes) + " |"
-    rows = [
-        f"| {c.replace('_', ' ')} | "
-        + " | ".join(f"{v:.3f} (sd {sd:.3f})" if np.isfinite(v) else "n/a" for _, v, sd in curve)
-        + " |"
-        for c, curve in curves.items()
-    ]
-    return [head, "|---|" + "---|" * len(sizes), *rows]
