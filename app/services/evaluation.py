@@ -204,6 +204,34 @@ def _curve_lines(
     ]
 
 
+def _header(rooms: Sequence[Room], categories: Sequence[str], took_s: float) -> list[str]:
+    counts = ", ".join(
+        f"{sum(r.category == c for r in rooms)} {report.plural(c)}" for c in categories
+    )
+    n_traj = sum(len(r.trajectories) for r in rooms)
+    return [
+        "# PlanIt evaluation",
+        "",
+        f"{len(rooms)} rooms ({counts}), {n_traj} labelled trajectories, "
+        f"{label_count(rooms)} labels. "
+        f"Written {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC in {took_s:.0f} s.",
+        "",
+    ]
+
+
+def _settings_lines(settings: Settings, crowds: list[str], curve_seeds: Sequence[int]) -> list[str]:
+    return [
+        "## Settings",
+        "",
+        "```",
+        *[f"{k}: {v}" for k, v in asdict(settings).items()],
+        f"crowds: {crowds}",
+        f"learning-curve seeds: {list(curve_seeds)}",
+        "```",
+        "",
+    ]
+
+
 def write_report(
     rooms: list[Room],
     directory: Path,
@@ -240,23 +268,9 @@ def write_report(
     pictures = _model_figures(rooms, settings, directory)
     progress("heatmaps")
     figures = _ndcg_figures(tables, categories, directory)
-    counts = ", ".join(
-        f"{sum(r.category == c for r in rooms)} {report.plural(c)}" for c in categories
-    )
-    n_traj = sum(len(r.trajectories) for r in rooms)
-    took = time.perf_counter() - began
     lines = [
-        "# PlanIt evaluation",
-        "",
-        f"{len(rooms)} rooms ({counts}), {n_traj} labelled trajectories, "
-        f"{label_count(rooms)} labels. "
-        f"Written {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC in {took:.0f} s.",
-        "",
-        *[
-            line
-            for name, t in tables.items()
-            for line in _table_one_lines(name, t, categories, settings)
-        ],
+        *_header(rooms, categories, time.perf_counter() - began),
+        *[line for n, t in tables.items() for line in _table_one_lines(n, t, categories, settings)],
         "## nDCG",
         "",
         *[f"![{f}]({f})" for f in figures],
@@ -267,14 +281,7 @@ def write_report(
         "",
         *[f"![{p}]({p})" for p in pictures],
         "",
-        "## Settings",
-        "",
-        "```",
-        *[f"{k}: {v}" for k, v in asdict(settings).items()],
-        f"crowds: {list(crowds)}",
-        f"learning-curve seeds: {list(curve_seeds)}",
-        "```",
-        "",
+        *_settings_lines(settings, list(crowds), curve_seeds),
     ]
     path = directory / "report.md"
     path.write_text("\n".join(lines))
