@@ -373,6 +373,9 @@ def test_margins_are_paired_over_rooms() -> None:
     # Best PlanIt: max; best baseline: TPP, on the 3 rooms both have: 0.1 each, se 0.
     assert line.startswith("- bedrooms: PlanIt (max) 0.225 (0.048) against the best baseline, TPP")
     assert "+0.100 (paired se n/a), margin/se n/a, 3 rooms" in line
+    (one,) = margin_lines({"bedroom": {m: _rates(0.2) for m in ("tpp", "planit-max")}}, ["bedroom"])
+    assert "PlanIt (max) 0.200 against the best baseline, TPP 0.200: +0.000" in one  # no se
+    assert one.endswith("1 room.")
     # Against GBM: 0.05, 0.05, 0.1, 0 -> mean 0.05, sd 0.0408, se 0.0204.
     assert "against GBM 0.275 (0.032): +0.050 (paired se 0.020), margin/se 2.4, 4 rooms" in line
 

@@ -109,9 +109,10 @@ def _paired(ours: str, other: str, rates: Mapping[str, Summary]) -> str:
     d = paired_difference(rates[other], rates[ours])
     if d.n == 0:
         return "n/a (no room where both are defined)"
+    rooms = f"{d.n} room" + ("s" if d.n != 1 else "")
     if not math.isfinite(d.se) or d.se < _SE_FLOOR:
-        return f"{d.mean:+.3f} (paired se n/a), margin/se n/a, {d.n} rooms"
-    return f"{d.mean:+.3f} (paired se {d.se:.3f}), margin/se {d.mean / d.se:.1f}, {d.n} rooms"
+        return f"{d.mean:+.3f} (paired se n/a), margin/se n/a, {rooms}"
+    return f"{d.mean:+.3f} (paired se {d.se:.3f}), margin/se {d.mean / d.se:.1f}, {rooms}"
 
 
 def margin_lines(within: ByCategory, categories: Sequence[str]) -> list[str]:
@@ -128,11 +129,11 @@ def margin_lines(within: ByCategory, categories: Sequence[str]) -> list[str]:
         ours = min(learned, key=lambda m: rates[m].mean)
         best = min(paper, key=lambda m: rates[m].mean)
         line = (
-            f"- {plural(c)}: {display(ours)} {rates[ours]} against the best baseline, "
-            f"{display(best)} {rates[best]}: {_paired(ours, best, rates)}"
+            f"- {plural(c)}: {display(ours)} {cell(rates[ours])} against the best baseline, "
+            f"{display(best)} {cell(rates[best])}: {_paired(ours, best, rates)}"
         )
         if "gbm" in rates:
-            line += f"; against GBM {rates['gbm']}: {_paired(ours, 'gbm', rates)}"
+            line += f"; against GBM {cell(rates['gbm'])}: {_paired(ours, 'gbm', rates)}"
         lines.append(line + ".")
     return lines
 
