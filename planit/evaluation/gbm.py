@@ -128,7 +128,7 @@ def _edge_features(points: FloatArray, spec: EnvironmentSpec) -> FloatArray:
 
 def waypoint_features(points: FloatArray, spec: EnvironmentSpec) -> FloatArray:
     """Features (N, len(FEATURES)) of positions ``[x, y, …]`` (N, >=2) in the room ``spec``."""
-    xy = np.asarray(points, dtype=float).reshape(-1, np.shape(points)[-1])[:, :2]
+    xy = np.asarray(points, dtype=float)[:, :2]
     clearance = np.minimum(nearest_object_distance(xy, spec), FAR_M)
     return np.concatenate(
         [_human_features(xy, spec), _edge_features(xy, spec), clearance[:, None]], axis=1

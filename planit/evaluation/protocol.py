@@ -282,8 +282,8 @@ def category_folds(
     if len(mine) < settings.folds:
         raise TooFewRooms(
             f"{category.replace('_', ' ')}: {len(mine)} room(s) with labelled trajectories, "
-            f"fewer than the {settings.folds} folds; use at most {len(mine)} folds "
-            "(and at least 2) or label more rooms"
+            f"fewer than the {settings.folds} folds; label more rooms or use fewer folds "
+            "(at least 2)"
         )
     return folds_of(mine, settings.folds, np.random.default_rng(seed))
 
