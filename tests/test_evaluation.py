@@ -47,7 +47,7 @@ from planit.evaluation.protocol import (
     subsample_labels,
     within_category,
 )
-from planit.evaluation.report import DISPLAY_NAMES, margin_lines, table_rows
+from planit.evaluation.report import DISPLAY_NAMES, margin_lines, options_table, table_rows
 from planit.evaluation.scores import aggregate_scores, annotator_score
 from planit.segments import Segment
 from planit.world.spec import EnvironmentSpec
@@ -378,6 +378,21 @@ def test_margins_are_paired_over_rooms() -> None:
     assert one.endswith("1 room.")
     # Against GBM: 0.05, 0.05, 0.1, 0 -> mean 0.05, sd 0.0408, se 0.0204.
     assert "against GBM 0.275 (0.032): +0.050 (paired se 0.020), margin/se 2.4, 4 rooms" in line
+
+
+def test_options_summary_leaves_out_undefined_rates() -> None:
+    compared = {
+        0.0: {
+            "plain": {"bedroom": summarise([None]), "living_room": summarise([0.3])},
+            "background": {"bedroom": summarise([0.1]), "living_room": summarise([0.2])},
+        }
+    }
+    lines = options_table(compared, ["bedroom", "living_room"])
+    assert "| 0% | plain | n/a | 0.300 |" in lines
+    assert lines[-2] == (
+        "Mean over spammer shares and categories: plain 0.300, background 0.150; "
+        "best: **background**."
+    )
 
 
 def test_relabel_knows_one_preference() -> None:

@@ -169,10 +169,13 @@ def options_table(
             cells = " | ".join(cell(by_category.get(c)) for c in categories)
             rows.append(f"| {share:.0%} | {variant} | {cells} |")
             mean_by_variant.setdefault(variant, []).extend(
-                by_category[c].mean for c in categories if c in by_category
+                by_category[c].mean
+                for c in categories
+                if c in by_category and math.isfinite(by_category[c].mean)  # n/a is left out
             )
-    best = min(mean_by_variant, key=lambda v: float(np.mean(mean_by_variant[v])))
-    summary = ", ".join(f"{v} {np.mean(m):.3f}" for v, m in mean_by_variant.items())
+    means = {v: float(np.mean(m)) if m else math.nan for v, m in mean_by_variant.items()}
+    best = min((v for v in means if math.isfinite(means[v])), key=means.__getitem__, default="n/a")
+    summary = ", ".join(f"{v} {m:.3f}" for v, m in means.items())
     return [
         "## Beyond the paper: background component and reliability weights",
         "",
