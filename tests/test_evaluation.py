@@ -1,14 +1,17 @@
 """Metrics on hand-worked examples and against scikit-learn; baselines (GBM too) in a
-hand-made room; the protocols' folds, label draws and learning curve; the report's rows."""
+hand-made room; the protocols' folds, label draws and learning curve; the report's rows
+and progress count (``app.services.evaluation``, on in-memory rooms)."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from sklearn.metrics import ndcg_score
 
+from app.services.evaluation import crowds_of, progress_steps, write_report
 from planit.affordance.features import instances_of
 from planit.affordance.model import cost_map
 from planit.affordance.params import REFERENCE_PARAMS, TYPES
@@ -399,3 +402,20 @@ def test_relabel_knows_one_preference() -> None:
     room = Room(ROOM, [_labelled("t0", [("x", "neutral")])])
     with pytest.raises(ValueError, match="unknown crowd preference 'proxemic'"):
         relabel([room], spammers=0.0, preference="proxemic")
+
+
+def test_write_report_calls_progress_as_often_as_it_says(tmp_path: Path) -> None:
+    rooms = _crowd_rooms(4)
+    settings = Settings(folds=2)
+    crowds = crowds_of(rooms, ["labels", "planit", "labels"], seed=0)
+    assert list(crowds) == ["labels", "planit"]
+    assert crowds["labels"] is rooms
+    calls: list[str] = []
+    write_report(
+        rooms, tmp_path, settings, crowds=crowds, compare_options=False, progress=calls.append
+    )
+    assert len(calls) == progress_steps(rooms, settings, crowds=2, compare_options=False)
+    text = (tmp_path / "report.md").read_text()
+    assert text.count("| PlanIt (max), within category |") == 2
+    with pytest.raises(ValueError, match="unknown crowd preference 'nobody'"):
+        crowds_of(rooms, ["nobody"], seed=0)
