@@ -226,7 +226,6 @@ def evaluate_command(
     from app.cli_support import one_transaction
     from app.services import evaluation
     from planit.dataset import DatasetError, read_dataset
-    from planit.evaluation.protocol import Settings as Protocol
     from planit.evaluation.protocol import TooFewRooms, rooms_from_dataset
 
     if dataset_dir is not None:
@@ -241,7 +240,9 @@ def evaluate_command(
         raise click.ClickException(
             "no labelled trajectories: label some (or `planit crowd simulate`)"
         )
-    protocol = Protocol(folds=folds, seed=seed, aggregate=aggregate)
+    protocol = evaluation.protocol_settings(
+        get_settings(), folds=folds, seed=seed, aggregate=aggregate
+    )
     try:
         steps = evaluation.progress_steps(
             rooms, protocol, crowds=len(set(crowd_names)), compare_options=compare_options

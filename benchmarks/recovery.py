@@ -51,12 +51,12 @@ from planit.crowd_sim import Crowd, make_crowd, noise_free_scores
 from planit.dataset import EnvironmentRecord, generate_rooms, sample_room
 from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
 from planit.evaluation.metrics import misclassification_rate
-from planit.evaluation.recovery import activity_correlation, room_correlation
+from planit.evaluation.recovery import activity_correlation, reachable_cells, room_correlation
 from planit.planning.sampler import SamplerConfig
 from planit.preferences import PREFERENCE_NAMES, Preference, get_preference
 from planit.world.draw import write_png
 from planit.world.geometry import polygon_area
-from planit.world.vocabulary import ActivityType
+from planit.world.spec import EnvironmentSpec
 
 
 @dataclass
@@ -152,20 +152,28 @@ def parameter_errors(q: AffordanceParams, truth: AffordanceParams, i: int) -> st
     return line + f"; g {q.g[i]:.2f}/{truth.g[i]:.2f} m"
 
 
-def report_activities(q: AffordanceParams, instances: dict[str, Instances]) -> None:
+def report_activities(
+    q: AffordanceParams, instances: dict[str, Instances], specs: list[EnvironmentSpec]
+) -> None:
     """Per activity type: grid correlations against the reference parameters."""
     truth = REFERENCE_PARAMS
     distances = typical_distances(instances)
     eta = q.eta / q.eta.sum()
-    print(f"\n{'activity':12s} {'grid corr':>9s} {'rank corr':>9s} {'eta':>6s}  parameters")
+    print(
+        f"\n{'activity':12s} {'grid corr':>9s} {'rank corr':>9s} {'cells':>6s} {'eta':>6s}"
+        "  parameters"
+    )
     for i in truth.components:
         kind = TYPES[i]
         distance = distances.get(i, 1.0) if AT_A_DISTANCE[i] else 0.5
-        seated = kind == ActivityType.sitting
-        corr = activity_correlation(q, truth, i, distance, seated=seated)
-        rank_corr = activity_correlation(q, truth, i, distance, seated=seated, rank=True)
+        cells = reachable_cells(i, specs)
+        corr = activity_correlation(q, truth, i, distance, cells)
+        rank_corr = activity_correlation(q, truth, i, distance, cells, rank=True)
         errors = parameter_errors(q, truth, i)
-        print(f"{kind.value:12s} {corr:9.3f} {rank_corr:9.3f} {eta[i]:6.1%}  {errors}")
+        print(
+            f"{kind.value:12s} {corr:9.3f} {rank_corr:9.3f} {int(cells.sum()):6d} "
+            f"{eta[i]:6.1%}  {errors}"
+        )
 
 
 def report_rooms(
@@ -232,7 +240,9 @@ def main() -> None:
     result = learn(trajectories, points, instances, args)
     q = result.params
     if args.preference == "planit":
-        report_activities(q, instances)
+        report_activities(
+            q, instances, list({t.room.id: t.room.spec for t in trajectories}.values())
+        )
     report_rooms(q, trajectories, costs, instances, truth)
     if args.heatmaps:
         write_pictures(q, trajectories[0].room, instances, args.heatmaps)

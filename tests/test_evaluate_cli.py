@@ -129,7 +129,7 @@ def test_evaluate_refuses_fewer_rooms_than_folds_and_unknown_crowds(
         settings, "evaluate", "--report", str(tmp_path / "r"), "--folds", "3", "--crowd", "nobody"
     )
     assert unknown.returncode == 1
-    assert "unknown crowd preference 'nobody'" in unknown.stderr
+    assert "unknown preference 'nobody'; known: planit, proxemic" in unknown.stderr
     for result in (too_many, unknown):
         assert "Traceback" not in result.stderr
     assert not (tmp_path / "r" / "report.md").exists()

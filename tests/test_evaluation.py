@@ -14,7 +14,7 @@ from sklearn.metrics import ndcg_score
 from app.services.evaluation import crowds_of, progress_steps, write_report
 from planit.affordance.features import instances_of
 from planit.affordance.model import cost_map
-from planit.affordance.params import REFERENCE_PARAMS, TYPES
+from planit.affordance.params import REFERENCE_PARAMS
 from planit.evaluation.baselines import (
     hic_cost,
     hicmcc_cost,
@@ -61,6 +61,7 @@ from planit.evaluation.scores import aggregate_scores, annotator_score
 from planit.segments import Segment
 from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
+from planit.world.vocabulary import ActivityType
 from tests.world_fixtures import base_spec, human_index
 
 # ---- metrics ----------------------------------------------------------------------
@@ -284,7 +285,7 @@ def test_gbm_features_in_the_hand_made_room() -> None:
     assert behind.shape == (len(FEATURES),) == (21,)
     assert behind[:3] == pytest.approx([-0.5, 0.0, 0.5])
     kinds = dict(zip(FEATURES[3:9], behind[3:9], strict=True))
-    assert kinds == {f"person 1: {t.value}": float(t.value == "working") for t in TYPES}
+    assert kinds == {f"person 1: {t.value}": float(t.value == "working") for t in ActivityType}
     # Midway between the talkers: on their line, halfway along it; 0.25 m from their bodies.
     assert between[-3:] == pytest.approx([0.0, 0.5, 0.5])
     assert between[2] == pytest.approx(0.75)  # talker-a or talker-b, 0.75 m away
@@ -436,10 +437,10 @@ def test_options_summary_leaves_out_undefined_rates() -> None:
     )
 
 
-def test_relabel_knows_one_preference() -> None:
+def test_relabel_names_the_known_preferences() -> None:
     room = Room(ROOM, [_labelled("t0", [("x", "neutral")])])
-    with pytest.raises(ValueError, match="unknown crowd preference 'proxemic'"):
-        relabel([room], spammers=0.0, preference="proxemic")
+    with pytest.raises(ValueError, match="unknown preference 'nobody'; known: planit, proxemic"):
+        relabel([room], spammers=0.0, preference="nobody")
 
 
 def test_write_report_calls_progress_as_often_as_it_says(tmp_path: Path) -> None:
@@ -455,5 +456,5 @@ def test_write_report_calls_progress_as_often_as_it_says(tmp_path: Path) -> None
     assert len(calls) == progress_steps(rooms, settings, crowds=2, compare_options=False)
     text = (tmp_path / "report.md").read_text()
     assert text.count("| PlanIt (max), within category |") == 2
-    with pytest.raises(ValueError, match="unknown crowd preference 'nobody'"):
+    with pytest.raises(ValueError, match="unknown preference 'nobody'"):
         crowds_of(rooms, ["nobody"], seed=0)

@@ -20,8 +20,11 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
 from app.models import Environment, LabelSubmission, Trajectory
+from app.settings import Settings as AppSettings
 from planit.affordance import heatmaps
+from planit.affordance.em import EMConfig
 from planit.affordance.params import AT_A_DISTANCE, TYPES
+from planit.affordance.priors import Prior
 from planit.evaluation import options, report
 from planit.evaluation.protocol import (
     CATEGORIES,
@@ -38,8 +41,24 @@ from planit.evaluation.protocol import (
     learning_curve,
     within_category,
 )
+from planit.evaluation.scores import Aggregate
 from planit.segments import Segment
 from planit.world.spec import EnvironmentSpec
+
+
+def protocol_settings(
+    settings: AppSettings, *, folds: int, seed: int, aggregate: Aggregate
+) -> Settings:
+    """The protocols' settings, learning as the service does (its ``PLANIT_LEARN_*`` options)."""
+    return Settings(
+        folds=folds,
+        seed=seed,
+        aggregate=aggregate,
+        k=settings.learn_waypoints_per_segment,
+        em=EMConfig(n_restarts=2, prior=Prior(settings.learn_prior_strength)),
+        background=settings.learn_background,
+        presence=settings.learn_presence,
+    )
 
 
 def load_rooms(session: Session) -> list[Room]:

@@ -30,6 +30,7 @@ from planit.affordance.densities import FloatArray
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.features import Instances, instances_of
 from planit.affordance.params import AffordanceParams
+from planit.affordance.priors import Prior
 from planit.affordance.training import WAYPOINTS_PER_SEGMENT, segment_waypoints
 from planit.dataset import Dataset
 from planit.evaluation import baselines
@@ -99,7 +100,8 @@ class Settings:
     folds: int = 5
     k: int = WAYPOINTS_PER_SEGMENT
     aggregate: Aggregate = "median"
-    em: EMConfig = field(default_factory=lambda: EMConfig(n_restarts=2))
+    #: EM as the service runs it (PLANIT_LEARN_PRIOR_STRENGTH), with two starts.
+    em: EMConfig = field(default_factory=lambda: EMConfig(n_restarts=2, prior=Prior(10.0)))
     seed: int = 0
     #: Beyond the paper: the uniform background component (EMConfig.background). On by
     #: default because it measured better at 0, 10 and 30 % spammers (docs/evaluation.md).

@@ -6,11 +6,12 @@ parameters are not exactly identifiable from bad-labelled points
 
 - :func:`activity_correlation`: Pearson's correlation of learned and true Ψ_a
   over the cells of the activity's local 2 m x 2 m grid (human at the centre,
-  facing the target on +x) that the robot's centre can reach, i.e. farther
-  from the human than the human's radius plus the PR2's inscribed radius. The
-  target sits at ``distance`` (for at-a-distance types, pass the typical
-  human-target distance of the rooms: at the heatmaps' 1 m the robot could
-  not pass between the two at all).
+  the target on +x) that the robot's centre can reach (:func:`reachable_cells`:
+  where the PR2 fits around most of the type's instances in the rooms; the
+  seat under a sitting person or the desk before a worker are never reached,
+  and no label can say anything about them). The target sits at ``distance``
+  (for at-a-distance types, pass the typical human-target distance of the
+  rooms: at the heatmaps' 1 m the robot could not pass between the two).
 - :func:`room_correlation`: the learned c(t | E) against a preference's true
   cost (:mod:`planit.preferences`) over a room's free cells.
 
@@ -28,7 +29,10 @@ identify, and Pearson's measures that and the unidentifiable scale together
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import NDArray
 from scipy.stats import rankdata
 
 from planit.affordance.densities import FloatArray
@@ -39,13 +43,15 @@ from planit.planning.collision import GRID_RESOLUTION_M, CollisionWorld
 from planit.planning.robot import INSCRIBED_RADIUS_M
 from planit.preferences import Preference
 from planit.world.spec import EnvironmentSpec
-from planit.world.vocabulary import HUMAN_RADIUS_M, SEATED_HUMAN_RADIUS_M
+from planit.world.vocabulary import HUMAN_RADIUS_M
 
 #: Half the side of the activity grid, metres, and its cells per side.
 GRID_HALF_M = 1.0
 GRID_CELLS = 101
 #: Cell size of the room grids, metres.
 ROOM_CELL_M = 0.1
+#: A local-grid cell is reachable when the robot fits there around this share of the instances.
+MIN_REACHABLE_SHARE = 0.5
 
 
 def correlation(a: FloatArray, b: FloatArray, *, rank: bool = False) -> float:
@@ -58,22 +64,48 @@ def correlation(a: FloatArray, b: FloatArray, *, rank: bool = False) -> float:
     return float(np.corrcoef(a, b)[0, 1])
 
 
-def activity_grid(
-    type_index: int, distance: float, *, seated: bool
-) -> tuple[FloatArray, Instances]:
-    """The reachable cells (N, 2) of one activity's local grid, and that activity alone."""
+def local_grid() -> FloatArray:
+    """The cells (N, 2) of an activity's local 2 m x 2 m grid, human at the origin, target on +x."""
     ticks = np.linspace(-GRID_HALF_M, GRID_HALF_M, GRID_CELLS)
     xs, ys = np.meshgrid(ticks, ticks)
-    points = np.stack([xs.ravel(), ys.ravel()], axis=1)
-    body = SEATED_HUMAN_RADIUS_M if seated else HUMAN_RADIUS_M
-    reachable = np.hypot(points[:, 0], points[:, 1]) >= body + INSCRIBED_RADIUS_M
-    instance = Instances(
-        np.array([type_index], dtype=np.int64),
-        np.zeros((1, 2)),
-        np.array([[distance, 0.0]]),
-        np.zeros(1),
-    )
-    return points[reachable], instance
+    return np.stack([xs.ravel(), ys.ravel()], axis=1)
+
+
+def reachable_cells(
+    type_index: int, specs: Sequence[EnvironmentSpec], *, min_share: float = MIN_REACHABLE_SHARE
+) -> NDArray[np.bool_]:
+    """Which cells of the local grid (N,) the robot's centre can reach around this activity.
+
+    Each instance of the type in ``specs`` lays the grid into its room in its
+    own frame; a cell counts when the PR2 fits there (clearance of furniture,
+    walls and people at least its inscribed radius) around at least
+    ``min_share`` of the instances. With no instance, every cell farther from
+    the human than a person's radius plus the robot's counts.
+    """
+    points = local_grid()
+    free: list[NDArray[np.bool_]] = []
+    for spec in specs:
+        instances = instances_of(spec)
+        mine = np.flatnonzero(instances.type_index == type_index)
+        if not len(mine):
+            continue
+        world = CollisionWorld.from_spec(spec)
+        for i in mine:
+            h, o = instances.human[i], instances.target[i]
+            axis = o - h
+            length = float(np.hypot(*axis))
+            if length > 1e-9:
+                ex = axis / length
+            else:
+                ex = np.array([np.cos(instances.facing[i]), np.sin(instances.facing[i])])
+            ey = np.array([-ex[1], ex[0]])
+            placed = h + points[:, :1] * ex + points[:, 1:] * ey
+            free.append(world.clearance_at(placed) >= INSCRIBED_RADIUS_M)
+    if not free:
+        return np.asarray(
+            np.hypot(points[:, 0], points[:, 1]) >= HUMAN_RADIUS_M + INSCRIBED_RADIUS_M
+        )
+    return np.asarray(np.mean(free, axis=0) >= min_share)
 
 
 def activity_correlation(
@@ -81,13 +113,19 @@ def activity_correlation(
     truth: AffordanceParams,
     type_index: int,
     distance: float,
+    cells: NDArray[np.bool_],
     *,
-    seated: bool = False,
     rank: bool = False,
 ) -> float:
-    """Correlation of learned and true Ψ_a over the reachable cells of the local grid."""
-    points, instance = activity_grid(type_index, distance, seated=seated)
-    f = grid_features(points, instance)
+    """Correlation of learned and true Ψ_a over the ``cells`` (N,) of the local grid, the
+    target at ``distance`` metres."""
+    instance = Instances(
+        np.array([type_index], dtype=np.int64),
+        np.zeros((1, 2)),
+        np.array([[distance, 0.0]]),
+        np.zeros(1),
+    )
+    f = grid_features(local_grid()[cells], instance)
     return correlation(np.exp(log_psi(f, learned)), np.exp(log_psi(f, truth)), rank=rank)
 
 
