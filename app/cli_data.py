@@ -136,8 +136,10 @@ def trajectories_sample(per_env: int, seed: int, speed: float) -> None:
 
 #: What ``planit demo`` puts in an empty database.
 DEMO_ROOMS = {"bedrooms": 6, "living_rooms": 6, "per_env": 5, "seed": 0}
-#: The simulated crowd that labels them on first start.
-DEMO_CROWD = simulation.CrowdSpec(n_annotators=10, labels_per_trajectory=3, noise=0.1, seed=0)
+#: The simulated crowd that labels them on first start: each of the 10 annotators labels
+#: every video (600 labels), so that 60 trajectories give a model worth looking at
+#: (docs/learning.md measures 3 against 10 labels per video).
+DEMO_CROWD = simulation.CrowdSpec(n_annotators=10, labels_per_trajectory=10, noise=0.1, seed=0)
 
 
 def seed_demo_rooms() -> None:
