@@ -108,9 +108,9 @@ class Settings(BaseSettings):
     )
     learn_max_iter: int = Field(200, ge=1, description="Most EM iterations per start.")
     learn_presence: bool = Field(
-        False,
+        True,
         description="Give every person a close-proximity 'presence' component too "
-        "(beyond the paper; docs/learning.md).",
+        "(beyond the paper; measured better on the out-of-family crowd, docs/learning.md).",
     )
     learn_prior_strength: float = Field(
         10.0,

@@ -89,7 +89,7 @@ def label(
     trajectories: list[Trajectory], costs: list[np.ndarray], args: argparse.Namespace
 ) -> dict[str, list[np.ndarray]]:
     """Bad waypoints per room from the simulated crowd."""
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(args.seed if args.crowd_seed is None else args.crowd_seed)
     people = make_crowd(args.annotators, noise=args.noise, spammers=args.spammers, rng=rng)
     crowd = Crowd.judging(people, costs)
     points: dict[str, list[np.ndarray]] = defaultdict(list)
@@ -123,7 +123,8 @@ def learn(
         prior=Prior(args.prior_strength),
         nearest_start=not args.random_starts,
     )
-    result = fit(data, np.random.default_rng(args.seed + 1), config)
+    seed = args.seed if args.crowd_seed is None else args.crowd_seed
+    result = fit(data, np.random.default_rng(seed + 1), config)
     print(
         f"{data.n_waypoints} bad waypoints ({data.n_dropped} unexplainable dropped), "
         f"{result.n_iter} iterations, converged {result.converged}, {result.seconds:.1f}s"
@@ -223,7 +224,8 @@ def main() -> None:
     parser.add_argument("--restarts", type=int, default=3)
     parser.add_argument("--presence", action="store_true", help="Fit the presence component.")
     parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="Rooms, trajectories, crowd, EM.")
+    parser.add_argument("--crowd-seed", type=int, help="Another crowd and EM on the same rooms.")
     parser.add_argument("--heatmaps", type=Path, help="Write the learned model's pictures here.")
     parser.add_argument("--cache", type=Path, help="Keep sampled trajectories here between runs.")
     args = parser.parse_args()
@@ -248,14 +250,30 @@ def main() -> None:
         write_pictures(q, trajectories[0].room, instances, args.heatmaps)
 
 
+def montage(images: list[np.ndarray], columns: int = 3) -> np.ndarray:
+    """Equal-sized BGR images side by side, ``columns`` to a row, on white."""
+    blank = np.full_like(images[0], 255)
+    rows = [
+        np.hstack((images[i : i + columns] + [blank] * columns)[:columns])
+        for i in range(0, len(images), columns)
+    ]
+    return np.vstack(rows)
+
+
 def write_pictures(
     q: AffordanceParams, room: EnvironmentRecord, instances: dict[str, Instances], out: Path
 ) -> None:
+    """The learned model's pictures: every heatmap (one by one and together), the edge
+    curves together, a room's cost map and the parameters."""
+    tops, edges = [], []
     for i in q.components:
         kind = TYPES[i]
-        write_png(heatmaps.activity_heatmap(q, i), out / f"learned-{kind.value}.png")
+        tops.append(heatmaps.activity_heatmap(q, i))
+        write_png(tops[-1], out / f"learned-{kind.value}.png")
         if AT_A_DISTANCE[i]:
-            write_png(heatmaps.edge_curve(q, i), out / f"learned-edge-{kind.value}.png")
+            edges.append(heatmaps.edge_curve(q, i))
+    write_png(montage(tops), out / "learned-affordances.png")
+    write_png(montage(edges), out / "learned-edge-curves.png")
     write_png(
         heatmaps.room_cost_map(room.spec, instances[room.id], q),
         out / f"learned-cost-map-{room.id}.png",

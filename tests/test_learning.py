@@ -82,7 +82,8 @@ def test_simulated_crowd_then_learn_publishes_a_current_version(
     assert np.all(np.diff(version.log_likelihood_trace) >= -1e-9)
     kinds = sorted({a.kind for a in artefacts})
     assert kinds == ["activity_heatmap", "cost_map", "edge_curve"]
-    assert len(artefacts) == len(ActivityType) + 3 + 4  # six activities, three edges, four rooms
+    # Six activities and each person's presence, three edges, four rooms.
+    assert len(artefacts) == len(ActivityType) + 1 + 3 + 4
     for a in artefacts:
         image = cv2.imread(str(learn_settings.media_root / a.path))
         assert image is not None

@@ -108,8 +108,9 @@ class Settings:
     background: bool = True
     #: Beyond the paper: weight each annotator's waypoints by their reliability.
     reliability_weights: bool = False
-    #: Beyond the paper: every person's presence as a seventh component (docs/learning.md).
-    presence: bool = False
+    #: Beyond the paper: every person's presence as a seventh component. On by default, as
+    #: in the service, because it measured better on the proxemic crowd (docs/learning.md).
+    presence: bool = True
 
 
 def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
