@@ -112,6 +112,11 @@ class Settings(BaseSettings):
         description="Give every person a close-proximity 'presence' component too "
         "(beyond the paper; measured better on the out-of-family crowd, docs/learning.md).",
     )
+    learn_corridor: bool = Field(
+        False,
+        description="Give the at-a-distance activities a corridor term, a Gaussian on the "
+        "offset from the human-target line (beyond the paper; docs/learning.md).",
+    )
     learn_prior_strength: float = Field(
         10.0,
         ge=0,

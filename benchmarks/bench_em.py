@@ -18,6 +18,7 @@ tenfold, which says nothing about the algorithms.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 import tracemalloc
 import warnings
@@ -39,9 +40,7 @@ def synthetic(n: int, rng: np.random.Generator) -> TrainingSet:
     types = rng.integers(0, N_TYPES, n * m)
     pairs = pair_features(points, human, target, angle, types)
     # Keep every pair explainable so each waypoint keeps its three instances.
-    pairs = pairs.__class__(
-        pairs.type_index, pairs.xh, pairs.xo, np.clip(np.abs(pairs.dbar) % 1.0, 0.01, 0.99), pairs.r
-    )
+    pairs = dataclasses.replace(pairs, dbar=np.clip(np.abs(pairs.dbar) % 1.0, 0.01, 0.99))
     counts = np.zeros((n, N_TYPES))
     np.add.at(counts, (np.repeat(np.arange(n), m), types), 1.0)
     return assemble(pairs, np.repeat(np.arange(n, dtype=np.int64), m), counts)

@@ -162,3 +162,76 @@ def test_presence_is_a_switchable_seventh_component() -> None:
     assert params_from_json(doc).eta[PRESENCE] == pytest.approx(on.eta[PRESENCE])
     assert "presence" not in params_to_json(off)["activities"]
     assert not params_from_json(params_to_json(off)).presence
+
+
+def test_the_eta_update_is_the_map_optimum_with_unequal_rooms() -> None:
+    """With per-room priors and a Dirichlet prior, η lands on the simplex's maximum."""
+    from planit.affordance.em import _eta_objective, sufficient_statistics
+    from planit.affordance.params import PRESENCE
+
+    rooms = _rooms(7, n_rooms=8, per_room=40)
+    data = training_set(rooms)
+    config = EMConfig(prior=Prior(strength=30.0), safeguard=False, eta_steps=50)
+    p = random_params(np.random.default_rng(8))
+    p = p.replace(eta=np.where(np.arange(len(p.eta)) == PRESENCE, 0.0, p.eta))
+    p = p.replace(eta=p.eta / p.eta.sum())
+    resp, _ = e_step(data, p)
+    new, _ = m_step(data, resp, p, config)
+    stats = sufficient_statistics(data, resp)
+    rows = np.bincount(data.count_row, minlength=len(data.count_rows)).astype(float)
+
+    def objective(eta: np.ndarray) -> float:
+        return _eta_objective(data, rows, stats, 0.0, eta, 0.0, config.prior)
+
+    best = objective(new.eta)
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        step = rng.normal(0.0, 0.01, len(new.eta))
+        step[PRESENCE] = 0.0
+        trial = np.clip(new.eta * np.exp(step), 1e-9, None)
+        trial[PRESENCE] = 0.0
+        assert objective(trial / trial.sum()) <= best + 1e-9
+
+
+def test_a_dropped_last_waypoint_leaves_a_consistent_training_set() -> None:
+    walking = TYPE_INDEX[ActivityType.walking]
+    inst = Instances(np.array([walking]), np.zeros((1, 2)), np.array([[2.0, 0.0]]), np.zeros(1))
+    data = training_set([(np.array([[1.0, 0.2], [3.0, 0.0]]), inst)])  # d̄ = 0.5, then 1.5
+    assert data.n_waypoints == 1
+    assert data.n_dropped == 1
+    assert len(data.pairs) == len(data.waypoint) == len(data.valid) == 1
+    resp, ll = e_step(data, REFERENCE_PARAMS)
+    assert resp.tolist() == [1.0]
+    assert np.isfinite(ll)
+
+
+def test_the_corridor_term_is_linear_too_and_switchable() -> None:
+    from planit.affordance.params import params_from_json, params_to_json
+
+    rng = np.random.default_rng(10)
+    n = 300
+    f = pair_features(
+        rng.uniform(-3, 3, (n, 2)),
+        rng.uniform(-1, 1, (n, 2)),
+        rng.uniform(1, 3, (n, 2)),
+        rng.uniform(-np.pi, np.pi, n),
+        rng.integers(0, len(ActivityType), n),
+    )
+    s2_lat = np.where(AT_A_DISTANCE, 0.3, np.nan)
+    p = REFERENCE_PARAMS.replace(s2_lat=s2_lat)
+    assert p.corridor
+    assert not REFERENCE_PARAMS.corridor
+    phi, valid = design_matrix(f)
+    linear = (phi * natural_params(p)[f.type_index]).sum(axis=1)
+    assert linear[valid] == pytest.approx(log_psi(f, p)[valid], rel=1e-10, abs=1e-10)
+    assert params_from_json(params_to_json(p)).s2_lat[AT_A_DISTANCE] == pytest.approx(0.3)
+    assert not params_from_json(params_to_json(REFERENCE_PARAMS)).corridor
+    # Bad waypoints in a strip 0.2 m wide along a walker's line: the fitted corridor is narrow.
+    inst = Instances(np.array([TYPE_INDEX[ActivityType.walking]]), np.zeros((1, 2)),
+                     np.array([[3.0, 0.0]]), np.zeros(1))  # fmt: skip
+    strip = np.column_stack([rng.uniform(0.3, 2.7, 400), rng.normal(0.0, 0.2, 400)])
+    data = training_set([(strip, inst)])
+    fitted = fit(data, rng, EMConfig(corridor=True, n_restarts=1)).params
+    assert fitted.corridor
+    assert 0.02 < fitted.s2_lat[TYPE_INDEX[ActivityType.walking]] < 0.08  # about 0.2²
+    assert not fit(data, rng, EMConfig(n_restarts=1)).params.corridor

@@ -58,6 +58,7 @@ def protocol_settings(
         em=EMConfig(n_restarts=2, prior=Prior(settings.learn_prior_strength)),
         background=settings.learn_background,
         presence=settings.learn_presence,
+        corridor=settings.learn_corridor,
     )
 
 

@@ -214,6 +214,7 @@ def learn(
             n_restarts=settings.learn_restarts,
             max_iter=settings.learn_max_iter,
             background=settings.learn_background,
+            corridor=settings.learn_corridor,
             prior=Prior(settings.learn_prior_strength),
         )
         training = training_set(data.rooms, areas=data.areas)

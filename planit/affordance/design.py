@@ -21,12 +21,14 @@ log_d        log d̄                 0
 log_1md      log(1 - d̄)            0
 u            d̄                     r
 u2           d̄²                    r²
+lat2         y² (y off the line)   0
 one          1                     1
 ===========  ====================  ==========================
 
 The matching natural parameters: κ cos μ and κ sin μ for each von Mises;
 alpha - 1 and β - 1 for the Beta (u and u² get 0: they feed only the moment
-updates); g/sigma² and -1/(2sigma²) for the Gaussian; and the log normaliser in the
+updates); g/sigma² and -1/(2sigma²) for the Gaussian; -1/(2 s2_lat) for the
+optional corridor term (0 when it is off); and the log normaliser in the
 ``one`` column, where the E-step also adds log η_a.
 """
 
@@ -40,13 +42,13 @@ from planit.affordance.densities import LOG_2PI, FloatArray, log_i0
 from planit.affordance.features import PairFeatures
 from planit.affordance.params import AT_A_DISTANCE, N_TYPES, AffordanceParams
 
-COLUMNS = ("xh0", "xh1", "xo0", "xo1", "log_d", "log_1md", "u", "u2", "one")
+COLUMNS = ("xh0", "xh1", "xo0", "xo1", "log_d", "log_1md", "u", "u2", "lat2", "one")
 N_COLUMNS = len(COLUMNS)
-XH, XO, LOG_D, LOG_1MD, U, U2, ONE = slice(0, 2), slice(2, 4), 4, 5, 6, 7, 8
+XH, XO, LOG_D, LOG_1MD, U, U2, LAT2, ONE = slice(0, 2), slice(2, 4), 4, 5, 6, 7, 8, 9
 
 
 def design_matrix(f: PairFeatures) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Features φ of every pair (P, 9), and which pairs any parameters can explain (P,).
+    """Features φ of every pair (P, 10), and which pairs any parameters can explain (P,).
 
     An at-a-distance pair whose d̄ lies outside (0, 1) has Ψ = 0 whatever the
     parameters (the Beta's support); its row is zero and it is marked invalid.
@@ -62,13 +64,14 @@ def design_matrix(f: PairFeatures) -> tuple[FloatArray, NDArray[np.bool_]]:
     u = np.where(far, d, f.r)
     phi[:, U] = u
     phi[:, U2] = u * u
+    phi[:, LAT2] = np.where(far, f.lateral**2, 0.0)
     phi[:, ONE] = 1.0
     phi[~valid] = 0.0
     return phi, valid
 
 
 def natural_params(p: AffordanceParams) -> FloatArray:
-    """θ of every type (6, 9): ``log Ψ_a = φ · θ_a`` (without the prior η)."""
+    """θ of every type (7, 10): ``log Ψ_a = φ · θ_a`` (without the prior η)."""
     theta = np.zeros((N_TYPES, N_COLUMNS))
     theta[:, 0] = p.kappa_h * np.cos(p.mu_h)
     theta[:, 1] = p.kappa_h * np.sin(p.mu_h)
@@ -79,6 +82,9 @@ def natural_params(p: AffordanceParams) -> FloatArray:
     theta[far, LOG_D] = p.alpha[far] - 1.0
     theta[far, LOG_1MD] = p.beta[far] - 1.0
     log_norm[far] += -LOG_2PI - log_i0(p.kappa_o[far]) - betaln(p.alpha[far], p.beta[far])
+    if p.corridor:
+        theta[far, LAT2] = -0.5 / p.s2_lat[far]
+        log_norm[far] += -0.5 * (LOG_2PI + np.log(p.s2_lat[far]))
     near = ~far
     theta[near, U] = p.g[near] / p.s2[near]
     theta[near, U2] = -0.5 / p.s2[near]

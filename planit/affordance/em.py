@@ -13,7 +13,8 @@ weighted sufficient statistics of its instances' pairs:
   fallback alpha = β = ``beta_fallback`` when the variance is too large for a Beta;
 - Gaussian: weighted mean and variance of r, the variance floored;
 - η_a = Σw over type a / number of waypoints (floored at ``eta_floor`` so a
-  type absent from the data still has a cost map).
+  type absent from the data still has a cost map), then fixed-point steps to
+  the exact maximum under per-room normalised priors (``EMConfig.eta_steps``).
 
 Speed: log Ψ is linear in fixed pair features (:mod:`planit.affordance.design`),
 so an E-step is one product of the (P, 9) design matrix with the (9, 6)
@@ -55,7 +56,7 @@ from numpy.typing import NDArray
 from scipy.special import betaln, i0e, i1e, xlogy
 
 from planit.affordance.densities import LOG_2PI, FloatArray, log_i0
-from planit.affordance.design import LOG_1MD, LOG_D, ONE, U2, XH, XO, U, natural_params
+from planit.affordance.design import LAT2, LOG_1MD, LOG_D, ONE, U2, XH, XO, U, natural_params
 from planit.affordance.params import AT_A_DISTANCE, N_TYPES, PRESENCE, AffordanceParams
 from planit.affordance.priors import Prior, log_prior, pseudo_statistics
 from planit.affordance.training import NothingToLearn, TrainingSet, assemble, training_set
@@ -118,6 +119,9 @@ class EMConfig:
     background_start: float = 0.1
     #: Beyond the paper: MAP-EM with weak conjugate priors (strength 0: maximum likelihood).
     prior: Prior = field(default_factory=Prior)
+    #: Beyond the paper: a corridor term for the at-a-distance types, a Gaussian on the
+    #: offset from the human-target line (docs/learning.md).
+    corridor: bool = False
     #: Fixed-point steps of the η update towards its exact maximum (0: the paper's share).
     eta_steps: int = 3
     #: One start from the data, each waypoint given to its nearest instance (the paper
@@ -261,7 +265,7 @@ def fit_gaussian(r: FloatArray, w: FloatArray, *, variance_floor: float) -> tupl
 
 
 def sufficient_statistics(data: TrainingSet, resp: FloatArray) -> FloatArray:
-    """Σ over each type's pairs of (weighted) responsibility times features, shape (6, 9).
+    """Σ over each type's pairs of (weighted) responsibility times features, shape (7, 10).
 
     Column ``one`` is the type's total responsibility.
     """
@@ -286,6 +290,12 @@ def _beta_objective(s: FloatArray, alpha: float, beta: float) -> float:
     return float(
         (alpha - 1.0) * s[LOG_D] + (beta - 1.0) * s[LOG_1MD] - s[ONE] * betaln(alpha, beta)
     )
+
+
+def _gaussian_objective(s: FloatArray, g: float, s2: float) -> float:
+    """Σ w log N(r; g, s2) from a type's statistics row."""
+    squares = s[U2] - 2.0 * g * s[U] + s[ONE] * g * g
+    return float(-0.5 * (s[ONE] * (LOG_2PI + math.log(s2)) + squares / s2))
 
 
 def _gaussian_from_sums(s: FloatArray, floor: float) -> tuple[float, float]:
@@ -356,8 +366,12 @@ def m_step(
                 _beta_objective(s, alpha, beta), _beta_objective(s, old.alpha[a], old.beta[a])
             ):
                 new.alpha[a], new.beta[a] = alpha, beta
+            if old.corridor:  # the exact maximum: a zero-mean Gaussian's variance
+                new.s2_lat[a] = max(float(s[LAT2] / s[ONE]), config.variance_floor)
         else:
-            new.g[a], new.s2[a] = _gaussian_from_sums(s, config.variance_floor)
+            g, s2 = _gaussian_from_sums(s, config.variance_floor)
+            if accept(_gaussian_objective(s, g, s2), _gaussian_objective(s, old.g[a], old.s2[a])):
+                new.g[a], new.s2[a] = g, s2
     _update_priors(data, data_stats, old, new, config, accept)
     return new, refused
 
@@ -374,11 +388,13 @@ def _update_priors(
     ``config.eta_steps`` fixed-point steps towards the exact maximum; in place in ``new``.
 
     The share is the paper's update, but with priors normalised per room it is
-    exact only when every room holds the same instances. The exact maximiser
-    solves S_a / η_a = Σ_rooms ω_r c_ra / N_r(η) (c_ra the room's instances of
-    type a, N_r its normaliser, ω_r its waypoints' weight), which the steps
-    iterate. Without them a room of one worker and five presences would keep
-    its starting η: the share lowers Q there, and the safeguard refuses it.
+    exact only when every room holds the same instances. On the simplex the
+    maximiser solves C_a / η_a = Σ_rooms ω_r c_ra / N_r(η) + λ (C_a = S_a plus
+    the Dirichlet count, c_ra the room's instances of type a, N_r its
+    normaliser, ω_r its waypoints' weight, λ = Σ C - Σ ω, 0 without a prior),
+    which the steps iterate. Without them a room of one worker and five
+    presences would keep its starting η: the share lowers Q there, and the
+    safeguard refuses it.
     """
     weights = data.weights
     total = float(weights.sum())
@@ -388,18 +404,22 @@ def _update_priors(
     extra = config.prior.eta_count
     counts = stats[:, ONE] + extra
     background = max(total - float(stats[:, ONE].sum()), 0.0) if old.background else 0.0
+    background_count = background + extra if old.background else 0.0
     present = data.count_rows.any(axis=0)
+    used = np.ones(N_TYPES, dtype=bool)
+    used[PRESENCE] = has_presence(data)
+    lam = max(float(counts[used].sum()) + background_count - total, 0.0)
     eta = np.maximum(counts / total, config.eta_floor)
-    eta0 = max((background + extra) / total, config.eta_floor) if old.background else 0.0
+    eta0 = max(background_count / total, config.eta_floor) if old.background else 0.0
     for step in range(config.eta_steps + 1):
         if step:
             per_room = row_weights / (data.count_rows @ eta + eta0)
-            eta = np.where(present, counts / np.maximum(per_room @ data.count_rows, 1e-300), eta)
+            denominator = per_room @ data.count_rows + lam
+            eta = np.where(present | (lam > 0), counts / np.maximum(denominator, 1e-300), eta)
             eta = np.maximum(eta, config.eta_floor)
             if old.background:
-                eta0 = max((background + extra) / float(per_room.sum()), config.eta_floor)
-        if not has_presence(data):
-            eta[PRESENCE] = 0.0
+                eta0 = max(background_count / (float(per_room.sum()) + lam), config.eta_floor)
+        eta[~used] = 0.0
         scale = eta.sum() + eta0
         eta, eta0 = eta / scale, eta0 / scale
     prior = config.prior
@@ -427,6 +447,26 @@ def random_params(rng: np.random.Generator) -> AffordanceParams:
         s2=np.where(far, nan, rng.uniform(0.1, 0.4, N_TYPES) ** 2),
         eta=np.full(N_TYPES, 1.0 / N_TYPES),
     )
+
+
+#: The corridor term's variance at a start, m².
+CORRIDOR_START_M2 = 0.5**2
+
+
+def _normalised_priors(start: AffordanceParams) -> AffordanceParams:
+    """``start`` with η and η₀ scaled to sum to 1 (switching presence on adds to η)."""
+    scale = float(start.eta.sum() + start.eta0[0])
+    return start.replace(eta=start.eta / scale, eta0=start.eta0 / scale)
+
+
+def _with_corridor(start: AffordanceParams, on: bool) -> AffordanceParams:
+    """``start`` with the corridor term switched to ``on``."""
+    if start.corridor == on:
+        return start
+    s2_lat = np.full(N_TYPES, np.nan)
+    if on:
+        s2_lat[AT_A_DISTANCE] = CORRIDOR_START_M2
+    return start.replace(s2_lat=s2_lat)
 
 
 def _with_presence(start: AffordanceParams, on: bool, rng: np.random.Generator) -> AffordanceParams:
@@ -532,7 +572,9 @@ def fit(
         starts.append(nearest_instance_start(data, rng, config))
     while len(starts) < max(config.n_restarts, 1):
         starts.append(random_params(rng))
-    starts = [_with_presence(s, has_presence(data), rng) for s in starts]
+    starts = [
+        _with_corridor(_with_presence(s, has_presence(data), rng), config.corridor) for s in starts
+    ]
     if config.background:
         share = config.background_start
         starts = [
@@ -541,6 +583,7 @@ def fit(
         ]
     else:
         starts = [s.replace(eta=s.eta / s.eta.sum(), eta0=np.zeros(1)) for s in starts]
+    starts = [_normalised_priors(s) for s in starts]
     runs = [_run(data, start, config) for start in starts]
     best = max(runs, key=lambda r: r.log_likelihood)
     if not best.converged:
@@ -560,5 +603,5 @@ def fit(
 
 
 def responsibilities_by_type(data: TrainingSet, resp: FloatArray) -> NDArray[np.float64]:
-    """Total responsibility of each type, shape (6,)."""
+    """Total responsibility of each type, shape (7,)."""
     return np.bincount(data.pairs.type_index, weights=resp, minlength=N_TYPES).astype(float)

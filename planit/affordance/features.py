@@ -83,13 +83,19 @@ class PairFeatures:
     xo: FloatArray  # (P, 2) unit vectors
     dbar: FloatArray  # (P,)
     r: FloatArray  # (P,) metres
+    lateral: FloatArray  # (P,) metres off the human-target line, (t - p_h) · e_y
 
     def __len__(self) -> int:
         return len(self.type_index)
 
     def take(self, index: NDArray[np.intp] | NDArray[np.bool_]) -> PairFeatures:
         return PairFeatures(
-            self.type_index[index], self.xh[index], self.xo[index], self.dbar[index], self.r[index]
+            self.type_index[index],
+            self.xh[index],
+            self.xo[index],
+            self.dbar[index],
+            self.r[index],
+            self.lateral[index],
         )
 
 
@@ -133,6 +139,7 @@ def pair_features(
         xo=_normalised(local_o),
         dbar=local_h[:, 0] / np.where(apart, d_ho, 1.0),
         r=np.hypot(from_h[:, 0], from_h[:, 1]),
+        lateral=local_h[:, 1],
     )
 
 

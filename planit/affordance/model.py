@@ -1,6 +1,7 @@
 """Ψ_a of each activity type, the mixture over a room's instances, and the cost map.
 
 Ψ_a(t) = VM(x_h; μ_h, κ_h) · VM(x_o; μ_o, κ_o) · B(d̄; alpha, β)   (at a distance)
+          [· N(y; 0, s2_lat), y the offset from the human-target line, with the corridor term]
 Ψ_a(t) = VM(x_h; μ_h, κ_h) · N(r; g, σ²)                     (close proximity)
 c(t | E) = Σ_i p(z_i | E) Ψ_type(i)(t),  p(z_i | E) = η_type(i) / Σ_j η_type(j).
 """
@@ -25,6 +26,8 @@ def log_psi(f: PairFeatures, p: AffordanceParams) -> FloatArray:
         out[far] += log_vonmises(f.xo[far], p.mu_o[tf], p.kappa_o[tf]) + log_beta(
             f.dbar[far], p.alpha[tf], p.beta[tf]
         )
+        if p.corridor:
+            out[far] += log_gaussian(f.lateral[far], 0.0, p.s2_lat[tf])
     near = ~far
     if near.any():
         tn = t[near]
@@ -43,6 +46,11 @@ def cost_map(points: FloatArray, instances: Instances, p: AffordanceParams) -> F
     n, m = len(points), len(instances)
     if m == 0:
         return np.zeros(n)
+    if not (p.eta[instances.type_index] > 0).all():
+        raise ValueError(
+            "the instances include a component the model does not have "
+            "(presence instances for a model without presence?)"
+        )
     log_terms = log_psi(grid_features(points, instances), p).reshape(n, m)
     log_terms += log_instance_priors(instances.type_index, p.eta)[None, :]
     return np.asarray(np.exp(log_terms).sum(axis=1), dtype=float)

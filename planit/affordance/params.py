@@ -75,6 +75,9 @@ class AffordanceParams:
     s2: FloatArray
     eta: FloatArray
     eta0: FloatArray = field(default_factory=lambda: np.zeros(1))
+    #: Beyond the paper: the variance (m²) of the corridor term of an at-a-distance type,
+    #: N(lateral offset from the human-target line; 0, s2_lat); NaN where it is off.
+    s2_lat: FloatArray = field(default_factory=lambda: np.full(N_TYPES, np.nan))
 
     @property
     def background(self) -> bool:
@@ -84,6 +87,11 @@ class AffordanceParams:
     def presence(self) -> bool:
         """Whether the model has the ``presence`` component."""
         return bool(self.eta[PRESENCE] > 0)
+
+    @property
+    def corridor(self) -> bool:
+        """Whether the at-a-distance types have the corridor term."""
+        return bool(np.isfinite(self.s2_lat[AT_A_DISTANCE]).all())
 
     @property
     def components(self) -> list[int]:
@@ -122,6 +130,8 @@ def params_to_json(p: AffordanceParams) -> dict[str, Any]:
         if AT_A_DISTANCE[i]:
             entry["target"] = {"mu": _unit(p.mu_o[i]), "kappa": float(p.kappa_o[i])}
             entry["edge"] = {"alpha": float(p.alpha[i]), "beta": float(p.beta[i])}
+            if p.corridor:
+                entry["corridor"] = {"variance_m2": float(p.s2_lat[i])}
         else:
             entry["distance"] = {"mean_m": float(p.g[i]), "variance_m2": float(p.s2[i])}
         activities[t.value] = entry
@@ -160,6 +170,8 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
                 arrays["kappa_o"][i] = float(entry["target"]["kappa"])
                 arrays["alpha"][i] = float(entry["edge"]["alpha"])
                 arrays["beta"][i] = float(entry["edge"]["beta"])
+                if "corridor" in entry:  # optional (absent: off), older documents read the same
+                    arrays["s2_lat"][i] = float(entry["corridor"]["variance_m2"])
             else:
                 arrays["g"][i] = float(entry["distance"]["mean_m"])
                 arrays["s2"][i] = float(entry["distance"]["variance_m2"])

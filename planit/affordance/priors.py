@@ -16,11 +16,13 @@ plus the pseudo-waypoints'. What the pseudo-waypoints look like:
   0), which shrinks R̄ = |Σwx| / (Σw + strength) and so κ; μ is untouched.
 - **Beta**: the moments and mean logs of a Beta(2, 2) (mean 1/2, variance
   1/20): a gentle hump in the middle of the edge.
+- **Corridor term** (when fitted): offsets from the human-target line with
+  standard deviation 0.5 m.
 - **Gaussian on distance**: mean 0.75 m, standard deviation 0.5 m (personal
   space, Hall's 0.45-1.2 m); a Normal-inverse-gamma prior on (g, sigma²), proper
   from 3 pseudo-waypoints on.
-- **η**: a Dirichlet with ``strength / 6`` extra counts per type (and for the
-  background component when it is fitted).
+- **η**: a Dirichlet with ``strength / 7`` extra counts per component (the six
+  activities and presence; also for the background component when it is fitted).
 
 ``strength = 0`` is the paper's maximum-likelihood EM. With thousands of
 waypoints per type a strength of 10 moves nothing measurably
@@ -35,13 +37,15 @@ import numpy as np
 from scipy.special import digamma
 
 from planit.affordance.densities import FloatArray
-from planit.affordance.design import LOG_1MD, LOG_D, N_COLUMNS, ONE, U2, U, natural_params
+from planit.affordance.design import LAT2, LOG_1MD, LOG_D, N_COLUMNS, ONE, U2, U, natural_params
 from planit.affordance.params import AT_A_DISTANCE, N_TYPES, AffordanceParams
 
 #: The reference Beta of the edge prior.
 PRIOR_BETA = (2.0, 2.0)
 #: Mean and standard deviation of the distance prior, metres.
 PRIOR_DISTANCE_M = (0.75, 0.5)
+#: Standard deviation of the corridor term's prior (the offset from the human-target line).
+PRIOR_LATERAL_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -57,7 +61,7 @@ class Prior:
 
 
 def pseudo_statistics(prior: Prior) -> FloatArray:
-    """The pseudo-waypoints' weighted feature sums, per type (6, 9)."""
+    """The pseudo-waypoints' weighted feature sums, per type (7, 10)."""
     stats = np.zeros((N_TYPES, N_COLUMNS))
     if prior.strength <= 0.0:
         return stats
@@ -69,6 +73,7 @@ def pseudo_statistics(prior: Prior) -> FloatArray:
     stats[far, LOG_1MD] = digamma(b) - digamma(a + b)
     stats[far, U] = mean
     stats[far, U2] = variance + mean**2
+    stats[far, LAT2] = PRIOR_LATERAL_M**2
     g0, sd0 = PRIOR_DISTANCE_M
     stats[~far, U] = g0
     stats[~far, U2] = sd0**2 + g0**2

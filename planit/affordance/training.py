@@ -66,12 +66,12 @@ class Block:
 class TrainingSet:
     """Labelled waypoints W, each paired with every activity instance of its room (P pairs).
 
-    Pairs are stored waypoint by waypoint, and waypoints with the same number of
-    instances side by side (``blocks``), so per-waypoint sums are reshapes, not
-    scatters; ``pairs``, ``waypoint`` and ``valid`` (P,) are in that order (an
+    Waypoints with the same number of instances are stored side by side
+    (``blocks``), their pairs instance by instance, so per-waypoint sums are
+    reshapes, not scatters; ``pairs``, ``waypoint`` and ``valid`` (P,) are in that order (an
     invalid pair can never be explained and gets no responsibility). Their
     design matrix (:mod:`planit.affordance.design`) is stored transposed and by
-    type instead, so each type's products with its parameters are contiguous. ``type_counts`` (W, 6)
+    type instead, so each type's products with its parameters are contiguous. ``type_counts`` (W, 7)
     counts the instances of each type in the waypoint's room, for the priors,
     stored once per distinct room (``count_rows``).
     """
@@ -88,7 +88,7 @@ class TrainingSet:
     type_rows: tuple[slice, ...]
     by_type: IntArray
     row_of_pair: IntArray
-    #: The distinct per-room instance counts by type (R, 6), and each waypoint's row (W,).
+    #: The distinct per-room instance counts by type (R, 7), and each waypoint's row (W,).
     count_rows: FloatArray
     count_row: IntArray
     #: Waypoints left out because no pair of theirs can be explained.
@@ -104,7 +104,7 @@ class TrainingSet:
 
     @property
     def type_counts(self) -> FloatArray:
-        """The instances of each type in each waypoint's room (W, 6)."""
+        """The instances of each type in each waypoint's room (W, 7)."""
         return self.count_rows[self.count_row]
 
     @property
@@ -124,7 +124,7 @@ def assemble(
 ) -> TrainingSet:
     """A training set from pairs grouped by waypoint (``waypoint`` (P,) non-decreasing, 0 … W-1).
 
-    ``type_counts`` (W, 6), ``log_area`` and ``weight`` (W,) are per waypoint.
+    ``type_counts`` (W, 7), ``log_area`` and ``weight`` (W,) are per waypoint.
     Waypoints without any explainable pair are dropped (added to ``n_dropped``,
     the waypoints the caller left out already); raises :class:`NothingToLearn` when none is left.
     """
@@ -153,7 +153,7 @@ def assemble(
         take.append((first[a:b][None, :] + np.arange(m)[:, None]).ravel())
         new_waypoint.append(np.tile(np.arange(a, b, dtype=np.int64), m))
     index = np.concatenate(take).astype(np.int64)
-    identity = bool(np.array_equal(index, np.arange(len(index))))
+    identity = len(index) == len(pairs) and bool(np.array_equal(index, np.arange(len(index))))
     types = pairs.type_index[index]
     by_type = np.argsort(types, kind="stable").astype(np.int64)
     row_of_pair = np.empty_like(by_type)
@@ -231,4 +231,5 @@ def concat_pairs(parts: Sequence[PairFeatures]) -> PairFeatures:
         np.concatenate([p.xo for p in parts]),
         np.concatenate([p.dbar for p in parts]),
         np.concatenate([p.r for p in parts]),
+        np.concatenate([p.lateral for p in parts]),
     )

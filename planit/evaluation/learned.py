@@ -36,7 +36,9 @@ AGGREGATIONS: tuple[Aggregation, ...] = ("product", "mean", "max", "logsum")
 #: ε of the literal ``logsum`` form: far below any cost a person notices (the densities
 #: are O(0.1-1)), and it keeps log finite where c is 0 (behind an edge's support).
 PRODUCT_EPS = 1e-6
-#: η₀ assumed for a model fitted without a background component (``product`` only).
+#: η₀ assumed for a model fitted without a background component (``product`` only), against
+#: its η, which sums to 1 (a constant for every trajectory: it changes no ranking within a
+#: room, only how fast the product grows).
 REFERENCE_BACKGROUND_SHARE = 0.1
 
 

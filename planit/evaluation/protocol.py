@@ -111,6 +111,8 @@ class Settings:
     #: Beyond the paper: every person's presence as a seventh component. On by default, as
     #: in the service, because it measured better on the proxemic crowd (docs/learning.md).
     presence: bool = True
+    #: Beyond the paper: a corridor term for the at-a-distance types (docs/learning.md).
+    corridor: bool = False
 
 
 def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
@@ -161,7 +163,7 @@ def fit_rooms(
         areas=areas if settings.background else None,
         weights=weights if settings.reliability_weights else None,
     )
-    config = replace(settings.em, background=settings.background)
+    config = replace(settings.em, background=settings.background, corridor=settings.corridor)
     return fit(training, np.random.default_rng(seed), config).params
 
 
