@@ -69,3 +69,16 @@ def test_configured_secret_key_wins(tmp_path: Path) -> None:
     settings = Settings(var_dir=tmp_path, secret_key="configured-secret")
     assert settings.resolved_secret_key() == "configured-secret"
     assert not (tmp_path / "secret_key").exists()
+
+
+def test_every_setting_is_documented_in_the_readme_and_nothing_else_is() -> None:
+    """The README's configuration table names exactly the settings that exist."""
+    import re
+
+    from app.settings import Settings
+    from tests.helpers import REPO_ROOT
+
+    documented = set(re.findall(r"`(PLANIT_[A-Z0-9_]+)`", (REPO_ROOT / "README.md").read_text()))
+    fields = {f"PLANIT_{name.upper()}" for name in Settings.model_fields}
+    assert fields - documented == set(), "settings missing from the README"
+    assert documented - fields == set(), "README names settings that do not exist"
