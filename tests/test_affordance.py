@@ -149,18 +149,23 @@ def test_points_on_the_edge_and_behind() -> None:
     assert xo[1] < 0
 
 
+def _naive_log_psi(point: np.ndarray, inst: Instances, i: int, p: AffordanceParams) -> float:
+    """log Ψ of one waypoint (2,) with instance ``i`` alone."""
+    f = pair_features(
+        point[None],
+        inst.human[i : i + 1],
+        inst.target[i : i + 1],
+        inst.facing[i : i + 1],
+        inst.type_index[i : i + 1],
+    )
+    return float(log_psi(f, p)[0])
+
+
 def _naive_cost(point: np.ndarray, inst: Instances, p: AffordanceParams) -> float:
     total = 0.0
     eta_sum = sum(p.eta[t] for t in inst.type_index)
     for i in range(len(inst)):
-        f = pair_features(
-            point[None],
-            inst.human[i : i + 1],
-            inst.target[i : i + 1],
-            inst.facing[i : i + 1],
-            inst.type_index[i : i + 1],
-        )
-        total += p.eta[inst.type_index[i]] / eta_sum * math.exp(float(log_psi(f, p)[0]))
+        total += p.eta[inst.type_index[i]] / eta_sum * math.exp(_naive_log_psi(point, inst, i, p))
     return total
 
 
@@ -210,15 +215,8 @@ def test_e_step_matches_a_per_waypoint_computation() -> None:
             # log c by hand in log space: with random parameters c itself can underflow.
             terms = []
             for i in range(len(inst)):
-                f = pair_features(
-                    point[None],
-                    inst.human[i : i + 1],
-                    inst.target[i : i + 1],
-                    inst.facing[i : i + 1],
-                    inst.type_index[i : i + 1],
-                )
                 share = p.eta[inst.type_index[i]] / p.eta[inst.type_index].sum()
-                terms.append(math.log(share) + float(log_psi(f, p)[0]))
+                terms.append(math.log(share) + _naive_log_psi(point, inst, i, p))
             finite = [t for t in terms if t > -math.inf]
             if finite:
                 peak = max(finite)

@@ -19,7 +19,7 @@ from planit.affordance.em import (
     sufficient_statistics,
     training_set,
 )
-from planit.affordance.features import Instances, pair_features
+from planit.affordance.features import Instances, PairFeatures, pair_features
 from planit.affordance.model import cost_map, log_psi
 from planit.affordance.params import AT_A_DISTANCE, REFERENCE_PARAMS, TYPE_INDEX
 from planit.affordance.priors import Prior, log_prior
@@ -41,16 +41,21 @@ def _rooms(seed: int, n_rooms: int = 10, per_room: int = 50) -> list[tuple[np.nd
     return rooms
 
 
-def test_log_psi_is_linear_in_the_design_matrix() -> None:
-    rng = np.random.default_rng(0)
-    n = 400
-    f = pair_features(
+def _random_pairs(rng: np.random.Generator, n: int) -> PairFeatures:
+    """``n`` pairs of random waypoints with random activity instances around them."""
+    return pair_features(
         rng.uniform(-3, 3, (n, 2)),
         rng.uniform(-1, 1, (n, 2)),
         rng.uniform(1, 3, (n, 2)),
         rng.uniform(-np.pi, np.pi, n),
         rng.integers(0, len(ActivityType), n),
     )
+
+
+def test_log_psi_is_linear_in_the_design_matrix() -> None:
+    rng = np.random.default_rng(0)
+    n = 400
+    f = _random_pairs(rng, n)
     phi, valid = design_matrix(f)
     assert phi.shape == (n, len(COLUMNS))
     for p in (REFERENCE_PARAMS, random_params(np.random.default_rng(1))):
@@ -210,13 +215,7 @@ def test_the_corridor_term_is_linear_too_and_switchable() -> None:
 
     rng = np.random.default_rng(10)
     n = 300
-    f = pair_features(
-        rng.uniform(-3, 3, (n, 2)),
-        rng.uniform(-1, 1, (n, 2)),
-        rng.uniform(1, 3, (n, 2)),
-        rng.uniform(-np.pi, np.pi, n),
-        rng.integers(0, len(ActivityType), n),
-    )
+    f = _random_pairs(rng, n)
     s2_lat = np.where(AT_A_DISTANCE, 0.3, np.nan)
     p = REFERENCE_PARAMS.replace(s2_lat=s2_lat)
     assert p.corridor
