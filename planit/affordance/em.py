@@ -53,12 +53,27 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import betaln, i0e, i1e, xlogy
+from scipy.special import xlogy
 
-from planit.affordance.densities import LOG_2PI, FloatArray, log_i0
-from planit.affordance.design import LAT2, LOG_1MD, LOG_D, ONE, U2, XH, XO, U, natural_params
+from planit.affordance.closed_forms import (
+    beta_from_moments,
+    beta_objective,
+    fit_beta_moments,
+    fit_gaussian,
+    fit_vonmises,
+    gaussian_from_sums,
+    gaussian_objective,
+    newton_kappa,
+    sra_kappa,
+    vonmises_from_sums,
+    vonmises_objective,
+    weighted_moments,
+)
+from planit.affordance.densities import FloatArray
+from planit.affordance.design import LAT2, ONE, U2, XH, XO, U, natural_params
 from planit.affordance.params import AT_A_DISTANCE, N_TYPES, PRESENCE, AffordanceParams
 from planit.affordance.priors import Prior, log_prior, pseudo_statistics
+from planit.affordance.starts import normalised_priors, random_params, with_corridor, with_presence
 from planit.affordance.training import NothingToLearn, TrainingSet, assemble, training_set
 
 __all__ = [
@@ -191,76 +206,6 @@ def log_posterior(data: TrainingSet, p: AffordanceParams, prior: Prior) -> float
     return e_step(data, p)[1] + log_prior(p, prior)
 
 
-# ---- M-step pieces: each a pure function of weighted samples ----------------------
-
-
-def sra_kappa(r_bar: float, kappa_max: float) -> float:
-    """Sra's (2012) first-order κ for a mean resultant length ``r_bar`` in [0, 1]."""
-    if r_bar >= 1.0 - 1e-12:
-        return kappa_max
-    return float(min(r_bar * (2.0 - r_bar**2) / (1.0 - r_bar**2), kappa_max))
-
-
-def _bessel_ratio(kappa: float) -> float:
-    """A(κ) = I₁(κ)/I₀(κ)."""
-    return float(i1e(kappa) / i0e(kappa))
-
-
-def newton_kappa(kappa: float, r_bar: float, steps: int, kappa_max: float) -> float:
-    """Refine κ towards the root of A(κ) = R̄ (the exact weighted maximum) by Newton steps."""
-    for _ in range(steps):
-        a = _bessel_ratio(kappa)
-        slope = 1.0 - a * a - a / kappa
-        if slope <= 0.0:
-            break
-        kappa = min(max(kappa - (a - r_bar) / slope, 1e-8), kappa_max)
-    return kappa
-
-
-def _vonmises_from_sums(
-    resultant: FloatArray, total: float, kappa_max: float, newton_steps: int
-) -> tuple[float, float]:
-    """(μ, κ) from the weighted vector sum Σwx (2,) and the weight Σw."""
-    r_bar = min(float(np.hypot(resultant[0], resultant[1])) / total, 1.0)
-    kappa = sra_kappa(r_bar, kappa_max)
-    if newton_steps and r_bar < 1.0 - 1e-12:
-        kappa = newton_kappa(kappa, r_bar, newton_steps, kappa_max)
-    return float(math.atan2(resultant[1], resultant[0])), kappa
-
-
-def fit_vonmises(
-    x: FloatArray, w: FloatArray, *, kappa_max: float = 500.0, newton_steps: int = 0
-) -> tuple[float, float]:
-    """Weighted von Mises fit of unit vectors ``x`` (n, 2) with weights ``w`` (n,): (μ, κ)."""
-    s = (w[:, None] * x).sum(axis=0)
-    return _vonmises_from_sums(s, float(w.sum()), kappa_max, newton_steps)
-
-
-def weighted_moments(v: FloatArray, w: FloatArray) -> tuple[float, float]:
-    """Weighted mean and (population) variance of ``v``."""
-    total = float(w.sum())
-    mean = float((w * v).sum() / total)
-    return mean, float((w * (v - mean) ** 2).sum() / total)
-
-
-def _beta_from_moments(m: float, v: float, fallback: float) -> tuple[float, float]:
-    if not (0.0 < m < 1.0) or v <= 0.0 or v >= m * (1.0 - m):
-        return fallback, fallback
-    common = m * (1.0 - m) / v - 1.0
-    return m * common, (1.0 - m) * common
-
-
-def fit_beta_moments(d: FloatArray, w: FloatArray, *, fallback: float) -> tuple[float, float]:
-    """Weighted method-of-moments Beta fit of ``d`` in (0, 1): (alpha, β), or the fallback."""
-    return _beta_from_moments(*weighted_moments(d, w), fallback)
-
-
-def fit_gaussian(r: FloatArray, w: FloatArray, *, variance_floor: float) -> tuple[float, float]:
-    """Weighted Gaussian fit: mean and variance (floored)."""
-    g, s2 = weighted_moments(r, w)
-    return g, max(s2, variance_floor)
-
-
 # ---- M-step ---------------------------------------------------------------------
 
 
@@ -276,31 +221,6 @@ def sufficient_statistics(data: TrainingSet, resp: FloatArray) -> FloatArray:
     for a, rows in enumerate(data.type_rows):
         stats[a] = data.design[:, rows] @ weighted[rows]
     return stats
-
-
-def _vm_objective(s: FloatArray, n: float, mu: float, kappa: float) -> float:
-    """Σ w log VM(x; μ, κ) from the vector sum ``s`` (2,) and the weight ``n``."""
-    return float(
-        kappa * (math.cos(mu) * s[0] + math.sin(mu) * s[1]) - n * (LOG_2PI + log_i0(kappa))
-    )
-
-
-def _beta_objective(s: FloatArray, alpha: float, beta: float) -> float:
-    """Σ w log B(d̄; alpha, β) from a type's statistics row (9,)."""
-    return float(
-        (alpha - 1.0) * s[LOG_D] + (beta - 1.0) * s[LOG_1MD] - s[ONE] * betaln(alpha, beta)
-    )
-
-
-def _gaussian_objective(s: FloatArray, g: float, s2: float) -> float:
-    """Σ w log N(r; g, s2) from a type's statistics row."""
-    squares = s[U2] - 2.0 * g * s[U] + s[ONE] * g * g
-    return float(-0.5 * (s[ONE] * (LOG_2PI + math.log(s2)) + squares / s2))
-
-
-def _gaussian_from_sums(s: FloatArray, floor: float) -> tuple[float, float]:
-    g = s[U] / s[ONE]
-    return float(g), max(float(s[U2] / s[ONE] - g * g), floor)
 
 
 def _eta_objective(
@@ -353,24 +273,22 @@ def m_step(
         if AT_A_DISTANCE[a]:
             sides.append((s[XO], new.mu_o, new.kappa_o))
         for resultant, mu, kappa in sides:
-            fitted = _vonmises_from_sums(resultant, s[ONE], config.kappa_max, config.newton_steps)
+            fitted = vonmises_from_sums(resultant, s[ONE], config.kappa_max, config.newton_steps)
             if accept(
-                _vm_objective(resultant, s[ONE], *fitted),
-                _vm_objective(resultant, s[ONE], mu[a], kappa[a]),
+                vonmises_objective(resultant, s[ONE], *fitted),
+                vonmises_objective(resultant, s[ONE], mu[a], kappa[a]),
             ):
                 mu[a], kappa[a] = fitted
         if AT_A_DISTANCE[a]:
             m = s[U] / s[ONE]
-            alpha, beta = _beta_from_moments(m, s[U2] / s[ONE] - m * m, config.beta_fallback)
-            if accept(
-                _beta_objective(s, alpha, beta), _beta_objective(s, old.alpha[a], old.beta[a])
-            ):
+            alpha, beta = beta_from_moments(m, s[U2] / s[ONE] - m * m, config.beta_fallback)
+            if accept(beta_objective(s, alpha, beta), beta_objective(s, old.alpha[a], old.beta[a])):
                 new.alpha[a], new.beta[a] = alpha, beta
             if old.corridor:  # the exact maximum: a zero-mean Gaussian's variance
                 new.s2_lat[a] = max(float(s[LAT2] / s[ONE]), config.variance_floor)
         else:
-            g, s2 = _gaussian_from_sums(s, config.variance_floor)
-            if accept(_gaussian_objective(s, g, s2), _gaussian_objective(s, old.g[a], old.s2[a])):
+            g, s2 = gaussian_from_sums(s, config.variance_floor)
+            if accept(gaussian_objective(s, g, s2), gaussian_objective(s, old.g[a], old.s2[a])):
                 new.g[a], new.s2[a] = g, s2
     _update_priors(data, data_stats, old, new, config, accept)
     return new, refused
@@ -430,59 +348,6 @@ def _update_priors(
     ):
         new.eta[:] = eta
         new.eta0[:] = eta0
-
-
-def random_params(rng: np.random.Generator) -> AffordanceParams:
-    """A random start: directions uniform, concentrations and shapes moderate."""
-    nan = np.full(N_TYPES, np.nan)
-    far = AT_A_DISTANCE
-    return AffordanceParams(
-        mu_h=rng.uniform(-np.pi, np.pi, N_TYPES),
-        kappa_h=rng.uniform(0.5, 4.0, N_TYPES),
-        mu_o=np.where(far, rng.uniform(-np.pi, np.pi, N_TYPES), nan),
-        kappa_o=np.where(far, rng.uniform(0.5, 4.0, N_TYPES), nan),
-        alpha=np.where(far, rng.uniform(1.0, 3.0, N_TYPES), nan),
-        beta=np.where(far, rng.uniform(1.0, 3.0, N_TYPES), nan),
-        g=np.where(far, nan, rng.uniform(0.3, 1.0, N_TYPES)),
-        s2=np.where(far, nan, rng.uniform(0.1, 0.4, N_TYPES) ** 2),
-        eta=np.full(N_TYPES, 1.0 / N_TYPES),
-    )
-
-
-#: The corridor term's variance at a start, m².
-CORRIDOR_START_M2 = 0.5**2
-
-
-def _normalised_priors(start: AffordanceParams) -> AffordanceParams:
-    """``start`` with η and η₀ scaled to sum to 1 (switching presence on adds to η)."""
-    scale = float(start.eta.sum() + start.eta0[0])
-    return start.replace(eta=start.eta / scale, eta0=start.eta0 / scale)
-
-
-def _with_corridor(start: AffordanceParams, on: bool) -> AffordanceParams:
-    """``start`` with the corridor term switched to ``on``."""
-    if start.corridor == on:
-        return start
-    s2_lat = np.full(N_TYPES, np.nan)
-    if on:
-        s2_lat[AT_A_DISTANCE] = CORRIDOR_START_M2
-    return start.replace(s2_lat=s2_lat)
-
-
-def _with_presence(start: AffordanceParams, on: bool, rng: np.random.Generator) -> AffordanceParams:
-    """``start`` with the presence component switched to ``on`` (random values when it had none)."""
-    if start.presence == on:
-        return start
-    eta = start.eta.copy()
-    if not on:
-        eta[PRESENCE] = 0.0
-        return start.replace(eta=eta)
-    fresh = random_params(rng)
-    arrays = {k: getattr(start, k).copy() for k in ("mu_h", "kappa_h", "g", "s2")}
-    for k, v in arrays.items():
-        v[PRESENCE] = getattr(fresh, k)[PRESENCE]
-    eta[PRESENCE] = eta.sum() / N_TYPES
-    return start.replace(eta=eta, **arrays)
 
 
 def nearest_instance_start(
@@ -573,7 +438,7 @@ def fit(
     while len(starts) < max(config.n_restarts, 1):
         starts.append(random_params(rng))
     starts = [
-        _with_corridor(_with_presence(s, has_presence(data), rng), config.corridor) for s in starts
+        with_corridor(with_presence(s, has_presence(data), rng), config.corridor) for s in starts
     ]
     if config.background:
         share = config.background_start
@@ -583,7 +448,7 @@ def fit(
         ]
     else:
         starts = [s.replace(eta=s.eta / s.eta.sum(), eta0=np.zeros(1)) for s in starts]
-    starts = [_normalised_priors(s) for s in starts]
+    starts = [normalised_priors(s) for s in starts]
     runs = [_run(data, start, config) for start in starts]
     best = max(runs, key=lambda r: r.log_likelihood)
     if not best.converged:
