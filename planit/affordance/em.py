@@ -52,7 +52,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.special import xlogy
 
 from planit.affordance.closed_forms import (
@@ -92,7 +91,6 @@ __all__ = [
     "m_step",
     "newton_kappa",
     "random_params",
-    "responsibilities_by_type",
     "sra_kappa",
     "sufficient_statistics",
     "training_set",
@@ -465,8 +463,3 @@ def fit(
             "restart_log_likelihoods": [r.log_likelihood for r in runs],
         }
     )
-
-
-def responsibilities_by_type(data: TrainingSet, resp: FloatArray) -> NDArray[np.float64]:
-    """Total responsibility of each type, shape (7,)."""
-    return np.bincount(data.pairs.type_index, weights=resp, minlength=N_TYPES).astype(float)
