@@ -16,13 +16,18 @@ from tests.helpers import run_planit
 pytestmark = pytest.mark.slow
 
 
+def _labelled_rooms(session_factory: SessionFactory, settings: Settings, *, seed: int) -> None:
+    """Three sampled rooms per category, labelled by six simulated annotators."""
+    seed_sampled_rooms(session_factory, per_category=3)
+    simulation.simulate_crowd(
+        session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=seed)
+    )
+
+
 def test_evaluate_writes_a_table_one_report(
     settings: Settings, session_factory: SessionFactory, tmp_path: Path
 ) -> None:
-    seed_sampled_rooms(session_factory, per_category=3)
-    simulation.simulate_crowd(
-        session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=1)
-    )
+    _labelled_rooms(session_factory, settings, seed=1)
     out = tmp_path / "report"
     result = run_planit(
         settings,
@@ -74,10 +79,7 @@ def test_evaluate_writes_a_table_one_report(
 def test_evaluate_an_exported_dataset(
     settings: Settings, session_factory: SessionFactory, tmp_path: Path
 ) -> None:
-    seed_sampled_rooms(session_factory, per_category=3)
-    simulation.simulate_crowd(
-        session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=2)
-    )
+    _labelled_rooms(session_factory, settings, seed=2)
     exported = run_planit(settings, "data", "export", str(tmp_path / "data"))
     assert exported.returncode == 0, exported.stderr
     from_db = run_planit(
@@ -116,10 +118,7 @@ def test_evaluate_without_labels_says_so(
 def test_evaluate_refuses_fewer_rooms_than_folds_and_unknown_crowds(
     settings: Settings, session_factory: SessionFactory, tmp_path: Path
 ) -> None:
-    seed_sampled_rooms(session_factory, per_category=3)
-    simulation.simulate_crowd(
-        session_factory, settings, simulation.CrowdSpec(n_annotators=6, seed=3)
-    )
+    _labelled_rooms(session_factory, settings, seed=3)
     too_many = run_planit(settings, "evaluate", "--report", str(tmp_path / "r"), "--folds", "4")
     assert too_many.returncode == 1
     assert "bedroom: 3 room(s) with labelled trajectories, fewer than the 4 folds" in (
