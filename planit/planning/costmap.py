@@ -1,0 +1,146 @@
+"""The learned cost over a room: per waypoint (with who is responsible) and on a grid.
+
+Two quantities, both from one fitted model (:class:`AffordanceParams`):
+
+* ``c(t | E)``, the mixture density of :func:`planit.affordance.model.cost_map`:
+  what the model says about a point, in the fitted mixture's units. The cost
+  map endpoints and pictures show it.
+* the **planning cost per metre**, ``log(1 + c_act(t) / c_bg)``: the term the
+  paper-form (``product``) aggregation sums per waypoint
+  (:mod:`planit.evaluation.learned`). It is dimensionless, exactly 0 far from
+  every activity, and grows where an annoyed person's label is more likely than
+  a stray one. A planner minimises ``∫ (1 + weight · that) ds`` (see
+  :mod:`planit.planning.preference`), so ``weight`` says how many metres of
+  detour one unit of annoyance is worth.
+
+Grid convention (the one ROS ``map_server`` uses): ``origin`` is the floor
+position of the lower-left corner of cell ``[0, 0]``; row ``i`` covers
+``y ∈ [origin_y + i·res, origin_y + (i+1)·res)``, so row 0 is the *lowest* y
+(an image drawn from it must be flipped to put +y up). Values are sampled at
+cell centres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planit.affordance.features import Instances, grid_features, instances_of
+from planit.affordance.model import log_instance_priors, log_psi
+from planit.affordance.params import AffordanceParams
+from planit.evaluation.learned import activity_to_background
+from planit.world import geometry
+from planit.world.geometry import BoolArray, FloatArray
+from planit.world.spec import EnvironmentSpec
+
+#: Finest and coarsest grid the service computes, metres per cell. Finer than 1 cm
+#: is below the model's own precision; coarser than 50 cm loses the person.
+MIN_RESOLUTION_M = 0.01
+MAX_RESOLUTION_M = 0.5
+#: Most cells one grid may have (a 20 m x 20 m room at 1 cm is 4e6; this is 1e6).
+MAX_CELLS = 1_000_000
+
+
+@dataclass(frozen=True)
+class WaypointCosts:
+    """The model at N points of a room with I instances."""
+
+    cost: FloatArray  # (N,) c(t | E)
+    planning_cost: FloatArray  # (N,) log(1 + c_act / c_bg), per metre
+    #: (N, I) each instance's share of c(t | E); rows sum to 1, or are 0 where c = 0.
+    responsibilities: FloatArray
+
+
+def room_instances(spec: EnvironmentSpec, params: AffordanceParams) -> Instances:
+    """The instances the model scores in ``spec``: activities, and presences if it has them."""
+    return instances_of(spec, presence=params.presence)
+
+
+def waypoint_costs(
+    points: FloatArray, spec: EnvironmentSpec, params: AffordanceParams
+) -> WaypointCosts:
+    """c(t | E), the planning cost and each instance's share at ``points`` (N, >=2)."""
+    xy = np.asarray(points, dtype=float)[:, :2]
+    instances = room_instances(spec, params)
+    n, m = len(xy), len(instances)
+    if m == 0:
+        return WaypointCosts(np.zeros(n), np.zeros(n), np.zeros((n, 0)))
+    log_terms = log_psi(grid_features(xy, instances), params).reshape(n, m)
+    log_terms += log_instance_priors(instances.type_index, params.eta)[None, :]
+    terms = np.exp(log_terms)
+    cost = terms.sum(axis=1)
+    shares = np.divide(terms, cost[:, None], out=np.zeros_like(terms), where=cost[:, None] > 0)
+    area = geometry.polygon_area(spec.room.polygon)
+    planning = np.log1p(activity_to_background(cost, instances, params, area))
+    return WaypointCosts(cost, planning, shares)
+
+
+@dataclass(frozen=True)
+class CostGrid:
+    """A room's learned cost sampled on a regular grid (module docstring: the convention)."""
+
+    origin: FloatArray  # (2,) x, y of cell [0, 0]'s lower-left corner, metres
+    resolution: float  # metres per cell
+    cost: FloatArray  # (H, W) c(t | E) at cell centres; 0 outside the room
+    planning_cost: FloatArray  # (H, W) log(1 + c_act / c_bg) at cell centres; 0 outside
+    inside: BoolArray  # (H, W) cell centre on the room's floor
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        h, w = self.cost.shape
+        return h, w
+
+    def centres(self) -> FloatArray:
+        """Floor position of every cell centre, (H, W, 2)."""
+        return grid_centres(self.origin, self.resolution, self.shape)
+
+
+def grid_centres(origin: FloatArray, resolution: float, shape: tuple[int, int]) -> FloatArray:
+    """Cell centres of a grid, (H, W, 2): ``[i, j] = origin + ((j, i) + 0.5) · resolution``."""
+    h, w = shape
+    xs = origin[0] + (np.arange(w) + 0.5) * resolution
+    ys = origin[1] + (np.arange(h) + 0.5) * resolution
+    gx, gy = np.meshgrid(xs, ys)
+    return np.stack([gx, gy], axis=-1)
+
+
+def grid_shape(spec: EnvironmentSpec, resolution: float) -> tuple[int, int]:
+    """(H, W) of the grid covering the room's bounding box at ``resolution``."""
+    x0, y0, x1, y1 = spec.room.bounds
+    return math.ceil((y1 - y0) / resolution - 1e-9), math.ceil((x1 - x0) / resolution - 1e-9)
+
+
+def check_resolution(spec: EnvironmentSpec, resolution: float) -> None:
+    """Refuse a resolution out of range, or one that makes too many cells (ValueError)."""
+    if not (MIN_RESOLUTION_M <= resolution <= MAX_RESOLUTION_M) or not math.isfinite(resolution):
+        raise ValueError(
+            f"resolution must be between {MIN_RESOLUTION_M} and {MAX_RESOLUTION_M} m, "
+            f"got {resolution}"
+        )
+    h, w = grid_shape(spec, resolution)
+    if h * w > MAX_CELLS:
+        raise ValueError(
+            f"a {resolution} m grid over this room has {h * w} cells, more than {MAX_CELLS}: "
+            "use a coarser resolution"
+        )
+
+
+def cost_grid(spec: EnvironmentSpec, params: AffordanceParams, resolution: float) -> CostGrid:
+    """The room's cost map at ``resolution`` metres per cell, over its bounding box."""
+    check_resolution(spec, resolution)
+    x0, y0, _, _ = spec.room.bounds
+    origin = np.array([x0, y0])
+    shape = grid_shape(spec, resolution)
+    centres = grid_centres(origin, resolution, shape).reshape(-1, 2)
+    inside = geometry.points_in_polygon(centres, spec.room.polygon)
+    cost = np.zeros(len(centres))
+    planning = np.zeros(len(centres))
+    if inside.any():
+        at = waypoint_costs(centres[inside], spec, params)
+        cost[inside] = at.cost
+        planning[inside] = at.planning_cost
+    return CostGrid(
+        origin, resolution, cost.reshape(shape), planning.reshape(shape), inside.reshape(shape)
+    )
