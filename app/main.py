@@ -16,7 +16,9 @@ from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import crowd as crowd_pages
+from app.pages import explore as explore_pages
 from app.pages import models as model_pages
+from app.schemas.errors import COMMON_RESPONSES
 from app.settings import Settings, get_settings
 from app.web import asset_dir
 
@@ -83,6 +85,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Crowdsourced planning affordances for robots moving among people.",
         version="0.1.0",
         lifespan=lifespan,
+        responses=COMMON_RESPONSES,
     )
     app.state.settings = settings
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
@@ -93,6 +96,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(models.router)
     app.include_router(crowd_pages.router)
     app.include_router(model_pages.router)
+    app.include_router(explore_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.
     app.mount("/static", StaticFiles(directory=asset_dir("static")), name="static")
     # Videos, posters and heatmaps; Starlette's FileResponse answers Range requests.

@@ -7,6 +7,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.api.deps import SessionDep
+from app.api.params import RowIdPath
 from app.models import Artefact, ModelVersion
 from app.schemas.models import HeatmapOut, ModelSummaryOut, ModelVersionOut
 from app.services.errors import NotFound
@@ -66,7 +67,7 @@ def list_models(session: SessionDep) -> list[ModelSummaryOut]:
 
 
 @router.get("/{version_id}")
-def get_model(version_id: int, session: SessionDep) -> ModelVersionOut:
+def get_model(version_id: RowIdPath, session: SessionDep) -> ModelVersionOut:
     version = session.get(ModelVersion, version_id)
     if version is None:
         raise NotFound(f"model version {version_id} does not exist")

@@ -1,0 +1,104 @@
+"""schemathesis against ``/openapi.json`` of a real uvicorn: no 5xx, and every response
+conforms to the schema the document gives for its status code.
+
+The database holds one generated room with sampled trajectories and a stored model
+version, so requests that name real things get past the 404s. The number of examples
+per operation is bounded (:data:`EXAMPLES_PER_OPERATION`) to keep the suite fast;
+hypothesis keeps no example database, so every run draws afresh from its seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, given, seed
+from hypothesis import settings as hypothesis_settings
+from schemathesis import checks
+
+from app import migrate
+from app.db import build_engine, build_session_factory, transaction
+from app.models import ModelVersion
+from app.services import world
+from app.settings import Settings
+from planit.affordance.params import REFERENCE_PARAMS, SCHEMA_VERSION, params_to_json
+from planit.dataset import generate_rooms, sample_room
+from planit.planning.sampler import SamplerConfig
+from tests.helpers import serving
+
+pytestmark = pytest.mark.slow
+
+#: Examples hypothesis draws per operation.
+EXAMPLES_PER_OPERATION = 12
+CHECKS = [
+    checks.not_a_server_error,
+    checks.response_schema_conformance,
+    checks.content_type_conformance,
+]
+
+
+def _seed_database(settings: Settings) -> None:
+    engine = build_engine(settings, name="planit-fuzz")
+    try:
+        migrate.upgrade(engine)
+        rooms = generate_rooms(0, 1, seed=3)
+        with transaction(build_session_factory(engine)) as session:
+            world.add_environments(session, rooms)
+            world.add_trajectories(
+                session, sample_room(rooms[0].spec, 3, SamplerConfig(n_trajectories=2))
+            )
+            session.add(
+                ModelVersion(
+                    schema_version=SCHEMA_VERSION,
+                    parameters=params_to_json(REFERENCE_PARAMS),
+                    log_likelihood_trace=[0.0],
+                    n_iter=1,
+                    converged=True,
+                    n_labels=0,
+                    n_waypoints=0,
+                    n_annotators=0,
+                    fit_seconds=0.0,
+                    is_current=True,
+                )
+            )
+    finally:
+        engine.dispose()
+
+
+@pytest.fixture(scope="module")
+def live_schema(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    root: Path = tmp_path_factory.mktemp("fuzz")
+    settings = Settings(
+        database_url=f"sqlite:///{root / 'planit.db'}",
+        var_dir=root / "var",
+        media_root=root / "var" / "media",
+        environment="test",
+    )
+    _seed_database(settings)
+    with serving(settings) as base:
+        yield schemathesis.openapi.from_url(f"{base}/openapi.json")
+
+
+def test_every_operation_answers_within_its_schema(live_schema: Any) -> None:
+    operations = [result.ok() for result in live_schema.get_all_operations()]
+    assert len(operations) > 5
+    for operation in operations:
+
+        @seed(0)
+        @hypothesis_settings(
+            max_examples=EXAMPLES_PER_OPERATION,
+            deadline=None,
+            database=None,
+            suppress_health_check=list(HealthCheck),
+        )
+        @given(case=operation.as_strategy())
+        def call(case: schemathesis.Case) -> None:
+            case.call_and_validate(checks=CHECKS)
+
+        try:
+            call()
+        except Exception as exc:
+            raise AssertionError(f"{operation.label}: {exc}") from exc
