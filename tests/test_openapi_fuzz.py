@@ -95,7 +95,7 @@ def test_every_operation_answers_within_its_schema(live_schema: Any) -> None:
             suppress_health_check=list(HealthCheck),
         )
         @given(case=operation.as_strategy())
-        def call(case: schemathesis.Case) -> None:
+        def call(case: Any) -> None:
             case.call_and_validate(checks=CHECKS)
 
         try:
