@@ -10,7 +10,7 @@ import anyio
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app.api import crowd, health, labels, models
+from app.api import costs, crowd, environments, health, heatmaps, knowledge_graph, labels, models
 from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
@@ -91,6 +91,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(crowd.router)
     app.include_router(labels.router)
     app.include_router(models.router)
+    # The researchers' read API (docs/api.md).
+    app.include_router(environments.router)
+    app.include_router(costs.router)
+    app.include_router(heatmaps.router)
+    app.include_router(knowledge_graph.router)
     app.include_router(crowd_pages.router)
     app.include_router(model_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.

@@ -1,0 +1,138 @@
+"""The learned cost: of a robot's waypoints, and as a cost map of a room."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Query, Request, Response
+from sqlalchemy.orm import Session
+
+from app.api.auth import ReadAccess
+from app.api.deps import SessionDep
+from app.api.environments import EnvironmentId
+from app.schemas.research import (
+    DEFAULT_RESOLUTION_M,
+    ERROR_RESPONSES,
+    CostIn,
+    CostMapFormat,
+    CostMapIn,
+    CostMapOut,
+    CostOut,
+    EnvironmentRef,
+    ModelVersionId,
+    Resolution,
+)
+from app.services.costs import MEDIA_TYPES, costmap_bytes, score_waypoints, spec_key
+from app.services.research import ResearchCache, resolve_version, stored_spec, version_params
+from planit.affordance.params import AffordanceParams
+from planit.world.spec import EnvironmentSpec
+
+router = APIRouter(prefix="/api/v1", tags=["costs"])
+
+
+async def get_cache(request: Request) -> ResearchCache:
+    """The app's caches, made on first use (the event loop runs this, so never twice)."""
+    cache = getattr(request.app.state, "research_cache", None)
+    if not isinstance(cache, ResearchCache):
+        cache = ResearchCache()
+        request.app.state.research_cache = cache
+    return cache
+
+
+CacheDep = Annotated[ResearchCache, Depends(get_cache)]
+
+
+def _room_and_model(
+    session: Session, cache: ResearchCache, ref: EnvironmentRef
+) -> tuple[str, str, EnvironmentSpec, int, AffordanceParams]:
+    """(cache key, environment id, spec, model version id, parameters) of a request."""
+    if ref.environment is not None:
+        spec, room_key = ref.environment, spec_key(ref.environment)
+    else:
+        assert ref.environment_id is not None  # EnvironmentRef: exactly one
+        spec, room_key = stored_spec(session, cache, ref.environment_id), f"id:{ref.environment_id}"
+    version = resolve_version(session, ref.model_version)
+    return room_key, spec.id, spec, version.id, version_params(cache, version)
+
+
+@router.post("/cost", responses=ERROR_RESPONSES, summary="Score waypoints with the learned cost")
+def post_cost(body: CostIn, session: SessionDep, cache: CacheDep, _caller: ReadAccess) -> CostOut:
+    """Each waypoint's cost c(t | E) and planning cost, which activity instance makes it
+    costly (its responsibilities), and the trajectory's cost under every aggregation.
+    The numbers are the `planit` library's (`planit.planning.costmap.waypoint_costs`,
+    `planit.evaluation.learned.trajectory_cost`) for the same model and room."""
+    _, environment_id, spec, version_id, params = _room_and_model(session, cache, body)
+    return score_waypoints(
+        spec, environment_id, version_id, params, body.waypoints, body.aggregation
+    )
+
+
+BINARY: dict[str, Any] = {"schema": {"type": "string", "format": "binary"}}
+COSTMAP_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {
+        "model": CostMapOut,
+        "description": "The cost map: JSON (below), a PNG image (+y up), a float32 .npy "
+        "(row 0 = lowest y) or a zip holding a ROS map_server map (docs/api.md).",
+        "content": {
+            MEDIA_TYPES[CostMapFormat.png]: BINARY,
+            MEDIA_TYPES[CostMapFormat.npy]: BINARY,
+            MEDIA_TYPES[CostMapFormat.ros]: BINARY,
+        },
+    },
+    **ERROR_RESPONSES,
+}
+
+
+def _costmap_response(
+    session: Session,
+    cache: ResearchCache,
+    ref: EnvironmentRef,
+    resolution: float,
+    fmt: CostMapFormat,
+) -> Response:
+    room_key, environment_id, spec, version_id, params = _room_and_model(session, cache, ref)
+    data = costmap_bytes(cache, room_key, spec, environment_id, version_id, params, resolution, fmt)
+    headers = {"X-Model-Version": str(version_id)}
+    if fmt is not CostMapFormat.json:
+        suffix = {"png": "png", "npy": "npy", "ros": "zip"}[fmt.value]
+        name = f"{environment_id}-v{version_id}-costmap.{suffix}"
+        headers["Content-Disposition"] = f'attachment; filename="{name}"'
+    return Response(data, media_type=MEDIA_TYPES[fmt], headers=headers)
+
+
+@router.get(
+    "/environments/{environment_id}/costmap",
+    response_class=Response,
+    responses=COSTMAP_RESPONSES,
+    summary="A stored room's cost map",
+)
+def get_costmap(
+    environment_id: EnvironmentId,
+    session: SessionDep,
+    cache: CacheDep,
+    _caller: ReadAccess,
+    resolution: Annotated[Resolution, Query()] = DEFAULT_RESOLUTION_M,
+    format: Annotated[CostMapFormat, Query(description="json, png, npy or ros.")] = (
+        CostMapFormat.json
+    ),
+    model_version: Annotated[ModelVersionId | None, Query(description="Default: current.")] = None,
+) -> Response:
+    """The learned cost c(t | E) on a grid over the room's bounding box. Row 0 is the
+    lowest y (the ROS convention); `origin` is the lower-left corner of cell [0][0].
+    The same (room, model version, resolution) is computed once and then served from memory."""
+    ref = EnvironmentRef(environment_id=environment_id, model_version=model_version)
+    return _costmap_response(session, cache, ref, resolution, format)
+
+
+@router.post(
+    "/costmap",
+    response_class=Response,
+    responses=COSTMAP_RESPONSES,
+    summary="The cost map of a room given inline (or by id)",
+)
+def post_costmap(
+    body: CostMapIn, session: SessionDep, cache: CacheDep, _caller: ReadAccess
+) -> Response:
+    """As `GET /api/v1/environments/{id}/costmap`, for a room of your own (`environment`)
+    or a stored one (`environment_id`)."""
+    return _costmap_response(session, cache, body, body.resolution, body.format)
