@@ -281,6 +281,15 @@ BAD_COSTS: list[tuple[str, Body | str, int, str]] = [
         422,
         "activities",
     ),
+    (
+        "room at 1e300 m",
+        {
+            "environment": _spec_with(room={"outline": [[0, 0], [1e300, 0], [1e300, 1e300]]}),
+            "waypoints": [[0, 0]],
+        },
+        422,
+        "room.outline.1.0: every number",
+    ),
     ("not JSON", "{", 422, "not valid JSON"),
 ]
 

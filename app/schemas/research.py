@@ -10,7 +10,7 @@ import math
 from enum import StrEnum
 from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from app.schemas.models import HeatmapOut
 from planit.evaluation.learned import Aggregation
@@ -92,6 +92,28 @@ EXAMPLE_SPEC: dict[str, Any] = {
 }
 
 
+#: Most vertices of an inline room's outline.
+MAX_OUTLINE_VERTICES = 1000
+
+
+def _first_unbounded_number(value: Any, path: str) -> str | None:
+    """The path of the first number in a JSON document beyond ±MAX_COORDINATE_M, if any."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int | float):
+        return None if abs(value) <= MAX_COORDINATE_M else (path or "environment")
+    items: list[tuple[str, Any]] = []
+    if isinstance(value, dict):
+        items = [(f"{path}.{k}" if path else str(k), v) for k, v in value.items()]
+    elif isinstance(value, list):
+        items = [(f"{path}.{i}", v) for i, v in enumerate(value)]
+    for child_path, child in items:
+        found = _first_unbounded_number(child, child_path)
+        if found is not None:
+            return found
+    return None
+
+
 class Closed(BaseModel):
     """A request body: unknown fields are an error, not silently dropped."""
 
@@ -108,6 +130,29 @@ class EnvironmentRef(Closed):
     model_version: ModelVersionId | None = Field(
         None, description="A model version's id; the current model when left out."
     )
+
+    @field_validator("environment", mode="before")
+    @classmethod
+    def _bounded_room(cls, value: Any) -> Any:
+        # EnvironmentSpec bounds sizes but not positions; a room at 1e308 m would overflow its
+        # geometry checks. Refuse such numbers before the spec is validated.
+        if isinstance(value, dict):
+            outline = (
+                value.get("room", {}).get("outline")
+                if isinstance(value.get("room"), dict)
+                else None
+            )
+            if isinstance(outline, list) and len(outline) > MAX_OUTLINE_VERTICES:
+                raise ValueError(
+                    f"room.outline: at most {MAX_OUTLINE_VERTICES} vertices, got {len(outline)}"
+                )
+            where = _first_unbounded_number(value, "")
+            if where is not None:
+                raise ValueError(
+                    f"{where}: every number of an inline room must be within "
+                    f"±{MAX_COORDINATE_M:g} (metres)"
+                )
+        return value
 
     @model_validator(mode="after")
     def _exactly_one_environment(self) -> Self:
