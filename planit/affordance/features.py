@@ -101,10 +101,12 @@ class PairFeatures:
 
 def _normalised(v: FloatArray) -> FloatArray:
     norm = np.hypot(v[:, 0], v[:, 1])
-    out = np.empty_like(v)
     ok = norm > COINCIDENT_M
-    out[ok] = v[ok] / norm[ok, None]
-    out[~ok] = (1.0, 0.0)
+    # Divide everything and patch the rare coincident rows: boolean gathers of every row
+    # were a third of a 5 cm cost map's time (docs/api.md); the values are the same.
+    out: FloatArray = v / np.where(ok, norm, 1.0)[:, None]
+    if not ok.all():
+        out[~ok] = (1.0, 0.0)
     return out
 
 
