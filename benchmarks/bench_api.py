@@ -21,12 +21,14 @@ from __future__ import annotations
 import argparse
 import asyncio
 import copy
+import functools
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import httpx
@@ -102,9 +104,9 @@ def percentiles(ms: list[float]) -> str:
     return f"p50 {q[0]:6.1f} ms  p95 {q[1]:6.1f} ms  (n={len(ms)})"
 
 
-def timed(send: object) -> float:
+def timed(send: Callable[[], httpx.Response]) -> float:
     start = time.perf_counter()
-    response = send()  # type: ignore[operator]
+    response = send()
     elapsed = (time.perf_counter() - start) * 1000
     if response.status_code != 200:
         raise SystemExit(f"{response.request.url}: {response.status_code} {response.text[:300]}")
@@ -157,7 +159,7 @@ def run(client: httpx.Client, ids: list[str], repeats: int) -> None:
     url = "/api/v1/environments/{}/costmap"
     params = {"resolution": 0.05}
     client.get("/api/v1/environments")  # the first request opens the database connection
-    cold = [timed(lambda i=i: client.get(url.format(i), params=params)) for i in ids[1:]]
+    cold = [timed(functools.partial(client.get, url.format(i), params=params)) for i in ids[1:]]
     first = client.get(url.format(ids[0]), params=params).json()
     warm = [timed(lambda: client.get(url.format(ids[0]), params=params)) for _ in range(repeats)]
     t = np.linspace(0, 1, N_WAYPOINTS)[:, None]
