@@ -99,14 +99,16 @@ def store_model(factory: SessionFactory, params: AffordanceParams, *, current: b
         return version.id
 
 
-def store_heatmaps(factory: SessionFactory, version_id: int, keys: list[str]) -> None:
+def store_heatmaps(
+    factory: SessionFactory, version_id: int, keys: list[str], kind: str = "activity_heatmap"
+) -> None:
     with transaction(factory) as session:
         session.add_all(
             Artefact(
                 model_version_id=version_id,
-                kind="activity_heatmap",
+                kind=kind,
                 key=key,
-                path=f"heatmaps/v{version_id}/activity_heatmap-{key}.png",
+                path=f"heatmaps/v{version_id}/{kind}-{key}.png",
                 media_type="image/png",
                 size_bytes=1,
                 sha256="0" * 64,

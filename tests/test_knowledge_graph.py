@@ -69,6 +69,7 @@ def test_graph_with_a_current_model(kg_settings: Settings, session_factory: Sess
     old = store_model(session_factory, presence_params())
     current = store_model(session_factory, REFERENCE_PARAMS)
     store_heatmaps(session_factory, current, ["watching", "walking"])
+    store_heatmaps(session_factory, current, ["room-a"], kind="cost_map")
     nodes = check_shape(fetch(kg_settings))
 
     watching = nodes["activity/watching"]
@@ -85,6 +86,7 @@ def test_graph_with_a_current_model(kg_settings: Settings, session_factory: Sess
     heatmap = f"{BASE}/media/heatmaps/v{current}/activity_heatmap-watching.png"
     assert affordance["heatmap"] == [heatmap]
     assert nodes[heatmap]["@type"] == "Heatmap"
+    assert not any("cost_map" in node_id for node_id in nodes)  # a room's, not an affordance's
     assert nodes["affordance/sitting/v" + str(current)]["parameters"]["distance"]
     types = {n["@type"] for n in nodes.values()}
     assert types == {

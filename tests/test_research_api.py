@@ -14,9 +14,22 @@ import numpy as np
 import pytest
 from fastapi import HTTPException
 from fastapi.testclient import TestClient
+from pydantic import BaseModel
 
 from app.api.auth import read_access
 from app.db import SessionFactory
+from app.schemas.research import (
+    EXAMPLE_SPEC,
+    CostIn,
+    CostMapIn,
+    CostMapOut,
+    CostOut,
+    EnvironmentOut,
+    EnvironmentPageOut,
+    ErrorOut,
+    HeatmapsOut,
+    KnowledgeGraphOut,
+)
 from app.services.research import ResearchCache
 from app.settings import Settings
 from planit.affordance.params import (
@@ -498,3 +511,35 @@ def test_every_research_operation_is_documented(client: TestClient) -> None:
             assert components[body_ref.rsplit("/", 1)[-1]].get("examples"), path
     assert paths <= set(documented)
     json.dumps(schema)
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        CostIn,
+        CostOut,
+        CostMapIn,
+        CostMapOut,
+        EnvironmentPageOut,
+        EnvironmentOut,
+        HeatmapsOut,
+        KnowledgeGraphOut,
+        ErrorOut,
+    ],
+)
+def test_openapi_examples_are_valid(model: type[BaseModel]) -> None:
+    extra = model.model_config.get("json_schema_extra")
+    assert isinstance(extra, dict)
+    examples = extra.get("examples")
+    assert isinstance(examples, list)
+    assert examples
+    for example in examples:
+        model.model_validate(example)
+
+
+def test_the_inline_example_room_scores(client: TestClient) -> None:
+    response = client.post(
+        "/api/v1/cost", json={"environment": EXAMPLE_SPEC, "waypoints": [[2.0, 2.0]]}
+    )
+    assert response.status_code == 200, response.text
+    assert response.json()["cost"][0] > 0  # between the watcher and the TV

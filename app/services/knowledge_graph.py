@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from app.models import Artefact, ModelVersion
 from app.services.learning import current_version
-from planit.affordance.params import TYPES, Component, params_from_json, params_to_json
+from planit.affordance.params import Component, params_from_json, params_to_json
 from planit.world.vocabulary import ACTIVITY_TARGETS, OBJECT_KINDS, ActivityType, ObjectType
 
 #: Most model versions listed (the newest); a graph is a summary, /api/v1/models has them all.
@@ -33,6 +33,8 @@ EDGE_TERMS = (
     "ofModel",
 )
 PERSON_ID = "person"
+#: The artefacts that picture one affordance (app.services.learning.publish_heatmaps).
+AFFORDANCE_IMAGE_KINDS = frozenset({"activity_heatmap", "edge_curve"})
 
 
 def context(public_base_url: str) -> dict[str, Any]:
@@ -138,10 +140,11 @@ def _affordance_nodes(
     model_id = _id("model", version.id)
     nodes: list[dict[str, Any]] = []
     by_activity: dict[str, str] = {}
-    component_names = {t.value for t in TYPES}
+    # Room cost maps are keyed by environment id, not by component: they are not an affordance's.
+    artefacts = [a for a in artefacts if a.kind in AFFORDANCE_IMAGE_KINDS]
     for component, parameters in doc["activities"].items():
         node_id = f"affordance/{component}/v{version.id}"
-        images = [a for a in artefacts if a.key == component and a.key in component_names]
+        images = [a for a in artefacts if a.key == component]
         node: dict[str, Any] = {
             "@id": node_id,
             "@type": "PlanningAffordance",
@@ -167,7 +170,7 @@ def _affordance_nodes(
             "ofModel": [model_id],
         }
         for a in artefacts
-        if a.key in component_names
+        if a.key in doc["activities"]
     ]
     return nodes, by_activity
 
