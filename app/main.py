@@ -8,15 +8,17 @@ from contextlib import asynccontextmanager
 
 import anyio
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
-from app.api import crowd, health, labels, models
+from app.api import crowd, docs, exports, health, labels, models
 from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import crowd as crowd_pages
 from app.pages import models as model_pages
+from app.ratelimit import RateLimiter
 from app.settings import Settings, get_settings
 from app.web import asset_dir
 
@@ -83,14 +85,29 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Crowdsourced planning affordances for robots moving among people.",
         version="0.1.0",
         lifespan=lifespan,
+        docs_url=None,  # app.api.docs serves /docs and /redoc from our own static files
+        redoc_url=None,
     )
     app.state.settings = settings
+    app.state.rate_limiter = RateLimiter()
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
+    if settings.cors_origins:
+        # Added last, so it is outermost: even a 413 or a 429 carries the CORS headers.
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST", "OPTIONS"],
+            allow_headers=["Authorization", "Content-Type"],
+            expose_headers=["Retry-After", "Content-Disposition"],
+            max_age=600,
+        )
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(crowd.router)
     app.include_router(labels.router)
     app.include_router(models.router)
+    app.include_router(exports.router)
+    app.include_router(docs.router)
     app.include_router(crowd_pages.router)
     app.include_router(model_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.

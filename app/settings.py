@@ -8,15 +8,16 @@ for ``make demo`` is the repository root.
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 from enum import StrEnum
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal, Self
+from typing import Annotated, Any, Literal, Self
 
 from pydantic import Field, SecretStr, field_validator, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 #: Placeholder values that must never protect a deployment.
 PLACEHOLDER_SECRETS = frozenset({"changethis", "changeme", "secret", "planit"})
@@ -125,6 +126,23 @@ class Settings(BaseSettings):
         "(0: the paper's maximum likelihood; docs/learning.md).",
     )
 
+    api_reads_open: bool = Field(
+        True,
+        description="Research API reads need no key (a key, if sent, must be valid); "
+        "false: every read needs one.",
+    )
+    api_key_rate_limit: int = Field(
+        600, ge=1, le=1_000_000, description="Requests per minute of a key created without one."
+    )
+    api_anonymous_rate_limit: int = Field(
+        120, ge=1, le=1_000_000, description="Requests per minute per client address, keyless."
+    )
+    cors_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Browser origins allowed to call the API (comma-separated or a JSON list); "
+        "empty: no CORS headers.",
+    )
+
     job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")
     job_poll_s: float = Field(1.0, gt=0, description="Worker sleep when no job is ready.")
     job_max_attempts: int = Field(5, ge=1, description="Attempts before a job is failed.")
@@ -139,6 +157,18 @@ class Settings(BaseSettings):
             if url.startswith(prefix):
                 return "postgresql+psycopg://" + url[len(prefix) :]
         return url
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: Any) -> Any:
+        """``a,b`` or ``["a", "b"]`` from the environment; origins have no trailing slash."""
+        if isinstance(value, str):
+            text = value.strip()
+            parsed = json.loads(text) if text.startswith("[") else text.split(",")
+            value = parsed
+        if isinstance(value, list):
+            return [str(o).strip().rstrip("/") for o in value if str(o).strip()]
+        return value
 
     @field_validator("log_level")
     @classmethod

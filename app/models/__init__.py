@@ -1,5 +1,6 @@
 """Typed SQLAlchemy 2 models. Importing this package registers every table on ``Base.metadata``."""
 
+from app.models.api_key import ApiKey
 from app.models.base import Base, utcnow
 from app.models.crowd import (
     Annotator,
@@ -26,6 +27,7 @@ from app.models.world import Environment, Trajectory
 __all__ = [
     "Annotator",
     "AnnotatorSource",
+    "ApiKey",
     "Artefact",
     "Assignment",
     "AssignmentStatus",

@@ -49,25 +49,24 @@ def export_dataset(session: Session, directory: Path) -> dict[str, int]:
         .options(selectinload(LabelSubmission.segments))
         .order_by(LabelSubmission.client_submission_id)
     )
-    labels = [
-        LabelRecord(
-            id=s.client_submission_id,
-            trajectory_id=s.trajectory_id,
-            annotator=AnnotatorRef(
-                source=annotators[s.annotator_id].source.value,
-                external_id=annotators[s.annotator_id].external_id,
-            ),
-            source=s.source.value,
-            excluded=s.excluded,
-            created_at=s.created_at,
-            segments=[
-                SegmentRecord(start_s=g.start_s, end_s=g.end_s, label=g.label.value)
-                for g in s.segments
-            ],
-        )
-        for s in submissions
-    ]
+    labels = [label_record(s, annotators[s.annotator_id]) for s in submissions]
     return write_dataset(Dataset(environments, trajectories, labels), directory)
+
+
+def label_record(submission: LabelSubmission, annotator: Annotator) -> LabelRecord:
+    """One line of ``labels.jsonl``: a submission with its segments, by its annotator."""
+    return LabelRecord(
+        id=submission.client_submission_id,
+        trajectory_id=submission.trajectory_id,
+        annotator=AnnotatorRef(source=annotator.source.value, external_id=annotator.external_id),
+        source=submission.source.value,
+        excluded=submission.excluded,
+        created_at=submission.created_at,
+        segments=[
+            SegmentRecord(start_s=g.start_s, end_s=g.end_s, label=g.label.value)
+            for g in submission.segments
+        ],
+    )
 
 
 def import_dataset(session: Session, directory: Path) -> dict[str, int]:
