@@ -81,7 +81,8 @@ def _bearer(key: str) -> dict[str, str]:
 def test_only_the_hash_is_stored(session_factory: SessionFactory) -> None:
     with transaction(session_factory) as session:
         created = api_keys.create(session, "lab-a", rate_limit_per_minute=30)
-    assert created.plaintext.startswith("planit_") and len(created.plaintext) >= 40
+    assert created.plaintext.startswith("planit_")
+    assert len(created.plaintext) >= 40
     assert created.prefix == created.plaintext[: len(created.prefix)]
     with transaction(session_factory) as session:
         row = session.scalars(select(ApiKey)).one()
@@ -100,7 +101,9 @@ def test_create_list_revoke_authenticate(session_factory: SessionFactory) -> Non
     with transaction(session_factory) as session:
         assert [k.name for k in api_keys.list_keys(session)] == ["lab-a", "lab-b"]
         key = api_keys.authenticate(session, first)
-        assert key is not None and key.name == "lab-a" and key.last_used_at is not None
+        assert key is not None
+        assert key.name == "lab-a"
+        assert key.last_used_at is not None
         assert (
             api_keys.authenticate(session, first[:-1] + ("A" if first[-1] != "A" else "B")) is None
         )
@@ -109,7 +112,8 @@ def test_create_list_revoke_authenticate(session_factory: SessionFactory) -> Non
         assert revoked.revoked_at is not None
         assert api_keys.authenticate(session, first) is None
         by_id = api_keys.revoke(session, str(api_keys.find(session, "lab-b").id))
-        assert by_id.name == "lab-b" and api_keys.authenticate(session, second) is None
+        assert by_id.name == "lab-b"
+        assert api_keys.authenticate(session, second) is None
 
 
 def test_last_used_is_stamped_at_most_once_a_minute(session_factory: SessionFactory) -> None:
@@ -150,11 +154,15 @@ def test_the_cli_shows_a_key_once_lists_without_secrets_and_revokes(
 
     listed = run_planit(settings, "keys", "list")
     assert listed.returncode == 0, listed.stderr
-    assert "lab-cli" in listed.stdout and "5/min" in listed.stdout and "active" in listed.stdout
-    assert plaintext not in listed.stdout and plaintext[15:] not in listed.stdout
+    assert "lab-cli" in listed.stdout
+    assert "5/min" in listed.stdout
+    assert "active" in listed.stdout
+    assert plaintext not in listed.stdout
+    assert plaintext[15:] not in listed.stdout
 
     duplicate = run_planit(settings, "keys", "create", "lab-cli")
-    assert duplicate.returncode != 0 and "already exists" in duplicate.stderr
+    assert duplicate.returncode != 0
+    assert "already exists" in duplicate.stderr
 
     revoked = run_planit(settings, "keys", "revoke", "lab-cli")
     assert revoked.returncode == 0, revoked.stderr
@@ -163,7 +171,8 @@ def test_the_cli_shows_a_key_once_lists_without_secrets_and_revokes(
     with transaction(session_factory) as session:
         assert api_keys.authenticate(session, plaintext) is None
     missing = run_planit(settings, "keys", "revoke", "nobody")
-    assert missing.returncode != 0 and "no API key" in missing.stderr
+    assert missing.returncode != 0
+    assert "no API key" in missing.stderr
 
 
 # --- over HTTP -----------------------------------------------------------------------------
@@ -195,7 +204,8 @@ def test_a_revoked_or_wrong_key_is_refused(
     # Reads are open, but a key that is sent must be right, and the header well-formed.
     assert client.get("/probe/read", headers=_bearer("planit_wrong")).status_code == 401
     basic = client.get("/probe/read", headers={"Authorization": "Basic dTpw"})
-    assert basic.status_code == 401 and "Bearer KEY" in basic.json()["detail"]
+    assert basic.status_code == 401
+    assert "Bearer KEY" in basic.json()["detail"]
 
 
 def test_reads_are_open_by_default(client: TestClient, session_factory: SessionFactory) -> None:

@@ -26,7 +26,9 @@ def test_a_minutes_worth_then_the_steady_rate(clock: FakeClock) -> None:
     assert all(d.allowed for d in decisions[:60])
     assert [d.remaining for d in decisions[:3]] == [59, 58, 57]
     refused = decisions[60]
-    assert not refused.allowed and refused.retry_after_s == 1 and refused.remaining == 0
+    assert not refused.allowed
+    assert refused.retry_after_s == 1
+    assert refused.remaining == 0
     clock.now += 1.0
     assert limiter.hit("key:1", 60).allowed
     assert not limiter.hit("key:1", 60).allowed
