@@ -142,6 +142,7 @@ def test_names_are_checked(session_factory: SessionFactory) -> None:
             api_keys.revoke(session, "nobody")
 
 
+@pytest.mark.slow  # three real `planit` processes, ~2 s each
 def test_the_cli_shows_a_key_once_lists_without_secrets_and_revokes(
     settings: Settings, session_factory: SessionFactory
 ) -> None:
@@ -160,19 +161,40 @@ def test_the_cli_shows_a_key_once_lists_without_secrets_and_revokes(
     assert plaintext not in listed.stdout
     assert plaintext[15:] not in listed.stdout
 
-    duplicate = run_planit(settings, "keys", "create", "lab-cli")
-    assert duplicate.returncode != 0
-    assert "already exists" in duplicate.stderr
-
     revoked = run_planit(settings, "keys", "revoke", "lab-cli")
     assert revoked.returncode == 0, revoked.stderr
     assert "revoked API key" in revoked.stdout
-    assert "revoked 20" in run_planit(settings, "keys", "list").stdout
     with transaction(session_factory) as session:
         assert api_keys.authenticate(session, plaintext) is None
-    missing = run_planit(settings, "keys", "revoke", "nobody")
-    assert missing.returncode != 0
-    assert "no API key" in missing.stderr
+
+
+def test_the_cli_in_process(
+    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The same commands' other paths, without a process each (the settings are the test's)."""
+    from click.testing import CliRunner
+
+    from app import cli_keys, cli_support
+
+    for module in (cli_keys, cli_support):
+        monkeypatch.setattr(module, "get_settings", lambda: settings)
+    runner = CliRunner()
+    assert "no API keys yet" in runner.invoke(cli_keys.keys_group, ["list"]).output
+    created = runner.invoke(cli_keys.keys_group, ["create", "lab-a"])
+    assert created.exit_code == 0, created.output
+    assert "the default (600)" in created.output
+    duplicate = runner.invoke(cli_keys.keys_group, ["create", "lab-a"])
+    assert duplicate.exit_code != 0
+    assert "already exists" in duplicate.output
+    assert runner.invoke(cli_keys.keys_group, ["create", "x", "--rate-limit", "0"]).exit_code == 2
+    assert runner.invoke(cli_keys.keys_group, ["revoke", "1"]).exit_code == 0
+    listed = runner.invoke(cli_keys.keys_group, ["list"]).output
+    assert "600/min*" in listed
+    assert "revoked 20" in listed
+    assert "follows PLANIT_API_KEY_RATE_LIMIT" in listed
+    missing = runner.invoke(cli_keys.keys_group, ["revoke", "nobody"])
+    assert missing.exit_code == 1
+    assert "no API key with id or name 'nobody'" in missing.output
 
 
 # --- over HTTP -----------------------------------------------------------------------------

@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 
 from app.db import SessionFactory, transaction
 from app.main import create_app
-from app.services import api_keys, exports, world
+from app.services import api_keys, datasets, exports, world
 from app.settings import Settings
 from planit.dataset import (
     AnnotatorRef,
@@ -82,8 +82,8 @@ def dataset_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_streams_equal_what_planit_data_export_writes(
     settings: Settings, session_factory: SessionFactory, dataset_dir: Path, tmp_path: Path
 ) -> None:
-    imported = run_planit(settings, "data", "import", str(dataset_dir))
-    assert imported.returncode == 0, imported.stderr
+    with transaction(session_factory) as session:
+        datasets.import_dataset(session, dataset_dir)
     exported = run_planit(settings, "data", "export", str(tmp_path / "cli"))
     assert exported.returncode == 0, exported.stderr
     with transaction(session_factory) as session:

@@ -29,7 +29,7 @@ def swagger_ui(request: Request) -> HTMLResponse:
         swagger_css_url=static_url("vendor/swagger-ui.css"),
         swagger_favicon_url=static_url("vendor/swagger-favicon-32x32.png"),
         # No badge fetched from validator.swagger.io.
-        swagger_ui_parameters={"validatorUrl": None, "persistAuthorization": True},
+        swagger_ui_parameters={"validatorUrl": None},
     )
 
 
