@@ -293,6 +293,20 @@ def test_anonymous_reads_are_limited_per_client_address(
         assert client.get("/probe/read", headers=_bearer(key)).status_code == 200
 
 
+def test_wrong_keys_count_against_the_address(
+    settings: Settings, session_factory: SessionFactory, clock: FakeClock
+) -> None:
+    limited = settings.model_copy(update={"api_anonymous_rate_limit": 2})
+    wrong = _bearer("planit_" + "x" * 43)
+    with TestClient(_app(limited, clock)) as client:
+        codes = [client.get("/probe/keyed", headers=wrong).status_code for _ in range(3)]
+        assert codes == [401, 401, 429]
+        assert client.get("/probe/read").status_code == 429
+        # A valid key is still served.
+        key = _new_key(session_factory, "lab-a")
+        assert client.get("/probe/keyed", headers=_bearer(key)).status_code == 200
+
+
 def test_cors_headers_only_for_a_configured_origin(
     settings: Settings, session_factory: SessionFactory
 ) -> None:

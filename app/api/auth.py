@@ -95,6 +95,9 @@ async def _caller(request: Request) -> ApiCaller | None:
     factory: SessionFactory = request.app.state.session_factory
     caller = await anyio.to_thread.run_sync(partial(_authenticate, factory, plaintext))
     if caller is None:
+        # Wrong keys count against the address like keyless reads, so a client
+        # trying keys in a loop is slowed to that rate (and to 429s).
+        _limit_address(request)
         raise _unauthorized("this API key is not valid (unknown or revoked)")
     return caller
 
@@ -109,6 +112,12 @@ def _limit(request: Request, bucket: str, per_minute: int) -> None:
             f"retry in {decision.retry_after_s} s",
             headers={"Retry-After": str(decision.retry_after_s)},
         )
+
+
+def _limit_address(request: Request) -> None:
+    settings: Settings = request.app.state.settings
+    address = request.client.host if request.client else "unknown"
+    _limit(request, f"ip:{address}", settings.api_anonymous_rate_limit)
 
 
 def _limit_key(request: Request, caller: ApiCaller) -> None:
@@ -126,8 +135,7 @@ async def read_access(request: Request, _scheme: _Documented) -> ApiCaller | Non
         return caller
     if not settings.api_reads_open:
         raise _unauthorized(f"this server's API needs a key for reads too: {HOW_TO_GET_A_KEY}")
-    address = request.client.host if request.client else "unknown"
-    _limit(request, f"ip:{address}", settings.api_anonymous_rate_limit)
+    _limit_address(request)
     return None
 
 
