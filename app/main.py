@@ -8,9 +8,21 @@ from contextlib import asynccontextmanager
 
 import anyio
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
-from app.api import costs, crowd, environments, health, heatmaps, knowledge_graph, labels, models
+from app.api import (
+    costs,
+    crowd,
+    docs,
+    environments,
+    exports,
+    health,
+    heatmaps,
+    knowledge_graph,
+    labels,
+    models,
+)
 from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
@@ -18,6 +30,7 @@ from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import crowd as crowd_pages
 from app.pages import explore as explore_pages
 from app.pages import models as model_pages
+from app.ratelimit import RateLimiter
 from app.schemas.errors import COMMON_RESPONSES
 from app.settings import Settings, get_settings
 from app.web import asset_dir
@@ -86,9 +99,22 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         lifespan=lifespan,
         responses=COMMON_RESPONSES,
+        docs_url=None,  # app.api.docs serves /docs and /redoc from our own static files
+        redoc_url=None,
     )
     app.state.settings = settings
+    app.state.rate_limiter = RateLimiter()
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
+    if settings.cors_origins:
+        # Added last, so it is outermost: even a 413 or a 429 carries the CORS headers.
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST", "OPTIONS"],
+            allow_headers=["Authorization", "Content-Type"],
+            expose_headers=["Retry-After", "Content-Disposition"],
+            max_age=600,
+        )
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(crowd.router)
@@ -99,6 +125,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(costs.router)
     app.include_router(heatmaps.router)
     app.include_router(knowledge_graph.router)
+    app.include_router(exports.router)
+    app.include_router(docs.router)
     app.include_router(crowd_pages.router)
     app.include_router(model_pages.router)
     app.include_router(explore_pages.router)

@@ -19,7 +19,6 @@ Times are wall-clock per request from an ``httpx`` client on the same machine
 from __future__ import annotations
 
 import argparse
-import asyncio
 import copy
 import functools
 import os
@@ -43,24 +42,10 @@ N_WAYPOINTS = 200
 def _serve(port: int) -> None:
     """Child process: uvicorn serving the app of the environment's settings."""
     import uvicorn
-    from starlette.requests import Request
 
-    from app.api.auth import read_access
     from app.main import create_app
 
     app = create_app()
-    try:
-        asyncio.run(read_access(Request({"type": "http", "headers": [], "app": app})))
-    except NotImplementedError:
-        # app.api.auth is still the interface only (the keys branch implements it): open reads,
-        # which is what the default settings do once it lands.
-        async def open_reads() -> None:
-            return None
-
-        app.dependency_overrides[read_access] = open_reads
-        print("bench_api: app.api.auth is an interface only; reads opened", flush=True)
-    except Exception:  # a real implementation that rejected our fake request: leave it
-        pass
     uvicorn.run(app, host="127.0.0.1", port=port, log_level="warning")
 
 

@@ -1,8 +1,6 @@
 """A database with rooms and a stored model, and the app that serves it, for the research API.
 
-Until the ``keys`` branch lands, ``app.api.auth.read_access`` is an interface
-that raises; :func:`research_app` opens reads in this one place (the lead
-removes the override at merge, when reads are open by default).
+Reads are open by default (``api_reads_open``), so the app needs no key here.
 """
 
 from __future__ import annotations
@@ -14,7 +12,6 @@ import numpy as np
 from fastapi import FastAPI
 from sqlalchemy import update
 
-from app.api.auth import ApiCaller, read_access
 from app.db import SessionFactory, transaction
 from app.main import create_app
 from app.models import Artefact, ModelVersion, Trajectory
@@ -37,15 +34,9 @@ ROOM_IDS = ("room-a", "room-b", "room-c", "room-d", "room-e")
 BEDROOMS = {"room-b", "room-d"}
 
 
-async def _open_reads() -> ApiCaller | None:
-    return None
-
-
 def research_app(settings: Settings) -> FastAPI:
-    """The real app, reads open (see the module docstring: removed at merge)."""
-    app = create_app(settings)
-    app.dependency_overrides[read_access] = _open_reads
-    return app
+    """The real app of ``settings``."""
+    return create_app(settings)
 
 
 def room_spec(room_id: str, category: str = "living_room") -> dict[str, Any]:

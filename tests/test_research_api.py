@@ -12,11 +12,9 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
-from fastapi import HTTPException
 from fastapi.testclient import TestClient
 from pydantic import BaseModel
 
-from app.api.auth import read_access
 from app.db import SessionFactory
 from app.schemas.research import (
     EXAMPLE_SPEC,
@@ -481,14 +479,15 @@ RESEARCH_ROUTES = [
 ]
 
 
-def test_every_research_route_asks_read_access(client: TestClient) -> None:
-    async def refuse() -> None:
-        raise HTTPException(status_code=401, detail="no key")
-
-    client.app.dependency_overrides[read_access] = refuse  # type: ignore[attr-defined]
-    for method, path, body in RESEARCH_ROUTES:
-        response = client.request(method, path, json=body)
-        assert response.status_code == 401, (method, path)
+def test_every_research_route_asks_read_access(
+    settings: Settings, versions: dict[str, int]
+) -> None:
+    closed = settings.model_copy(update={"api_reads_open": False})
+    with TestClient(research_app(closed)) as keyless:
+        for method, path, body in RESEARCH_ROUTES:
+            response = keyless.request(method, path, json=body)
+            assert response.status_code == 401, (method, path)
+            assert response.headers["www-authenticate"] == "Bearer"
 
 
 def test_every_research_operation_is_documented(client: TestClient) -> None:
