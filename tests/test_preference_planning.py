@@ -1,0 +1,226 @@
+"""Planning with the learned cost (planit.planning.preference): the paper's claim and the edges.
+
+The claim (issue 12, "Done when"): in a living room where the straight line
+from start to goal passes between a person and the TV they watch, the plans of
+``grid`` and ``rrtstar`` under a model *learned* from a simulated crowd's
+labels keep out of that line of sight, and ``shortest`` does not.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from planit.affordance.params import REFERENCE_PARAMS, AffordanceParams
+from planit.dataset import generate_rooms
+from planit.planning.collision import CollisionWorld
+from planit.planning.objective import CostField, path_cost, pull_string
+from planit.planning.preference import (
+    MAX_TIME_LIMIT_S,
+    EndpointNotFree,
+    NoPathFound,
+    PlanResult,
+    plan,
+)
+from planit.planning.sampler import endpoint_candidates
+from planit.world import geometry
+from planit.world.spec import EnvironmentSpec
+from tests.planning_fixtures import GOAL, START, WATCHING_ROOM, WEIGHT, learned, watching_room
+
+
+@pytest.fixture(scope="module")
+def model() -> AffordanceParams:
+    return learned()
+
+
+def crosses_line_of_sight(path: np.ndarray, spec: EnvironmentSpec) -> bool:
+    """Whether a (K, >=2) path crosses the segment from a watcher to their TV."""
+    for activity in spec.activities:
+        if activity.type.value != "watching":
+            continue
+        human = spec.humans_by_id[activity.human].pose.xy[None]
+        target = spec.target_position(activity)[None]
+        if geometry.segments_cross(path[:-1, :2], path[1:, :2], human, target).any():
+            return True
+    return False
+
+
+def assert_collision_free(result: PlanResult, spec: EnvironmentSpec) -> None:
+    world = CollisionWorld.from_spec(spec)
+    assert result.path.shape[1] == 3
+    assert not world.footprint_collisions(result.path).any()
+    steps = np.linalg.norm(np.diff(result.path[:, :2], axis=0), axis=1)
+    assert steps.max() <= 0.05 + 1e-9  # every waypoint's footprint was checked
+
+
+@pytest.mark.slow
+def test_learned_plans_keep_out_of_the_watchers_line_of_sight(model: AffordanceParams) -> None:
+    spec = watching_room()
+    straight = np.array([START, GOAL])
+    assert crosses_line_of_sight(straight, spec)
+    results = {
+        name: plan(spec, model, START, GOAL, planner=name, weight=WEIGHT, time_limit_s=2.0, seed=3)
+        for name in ("shortest", "grid", "rrtstar")
+    }
+    assert crosses_line_of_sight(results["shortest"].path, spec)
+    assert not crosses_line_of_sight(results["grid"].path, spec)
+    assert not crosses_line_of_sight(results["rrtstar"].path, spec)
+    for result in results.values():
+        assert_collision_free(result, spec)
+        assert np.allclose(result.path[0, :2], START)
+        assert np.allclose(result.path[-1, :2], GOAL)
+    # Going around is longer but, under the learned cost, cheaper.
+    shortest = results["shortest"]
+    for name in ("grid", "rrtstar"):
+        assert results[name].length_m > shortest.length_m + 1.0
+        assert results[name].cost < 0.9 * shortest.cost
+        assert results[name].preference_cost < shortest.preference_cost
+
+
+@pytest.mark.slow
+def test_grid_is_never_costlier_than_shortest_in_generated_rooms(model: AffordanceParams) -> None:
+    spec = generate_rooms(0, 3, seed=1)[1].spec  # not one the model learned from
+    ends = endpoint_candidates(spec, CollisionWorld.from_spec(spec))
+    compared = 0
+    for a, b in zip(ends[:3], ends[::-1][:3], strict=True):
+        grid = plan(spec, model, a, b, planner="grid", weight=2.0)
+        shortest = plan(spec, model, a, b, planner="shortest", weight=2.0)
+        assert grid.cost <= shortest.cost
+        assert grid.length_m >= shortest.length_m - 0.05
+        assert_collision_free(grid, spec)
+        compared += 1
+    assert compared == 3
+
+
+def test_weight_zero_makes_grid_the_shortest_path() -> None:
+    spec = watching_room()
+    grid = plan(spec, REFERENCE_PARAMS, START, GOAL, planner="grid", weight=0.0)
+    shortest = plan(spec, REFERENCE_PARAMS, START, GOAL, planner="shortest", weight=0.0)
+    assert grid.length_m == pytest.approx(shortest.length_m, abs=0.02)
+    straight = math.dist(START, GOAL)
+    assert shortest.length_m == pytest.approx(straight, abs=0.02)
+    assert shortest.cost == pytest.approx(shortest.length_m)
+
+
+def test_shortest_needs_no_model_and_is_scored_with_one() -> None:
+    spec = watching_room()
+    bare = plan(spec, None, START, GOAL, planner="shortest")
+    assert bare.preference_cost == 0.0
+    assert bare.cost == pytest.approx(bare.length_m)
+    scored = plan(spec, REFERENCE_PARAMS, START, GOAL, planner="shortest", weight=2.0)
+    assert np.array_equal(scored.path, bare.path)  # planned alike: preferences ignored
+    assert scored.preference_cost > 0
+    assert scored.cost == pytest.approx(scored.length_m + 2.0 * scored.preference_cost)
+
+
+def test_plans_are_deterministic_for_a_seed() -> None:
+    spec = watching_room()
+    one = plan(spec, REFERENCE_PARAMS, START, GOAL, planner="grid", weight=WEIGHT)
+    two = plan(spec, REFERENCE_PARAMS, START, GOAL, planner="grid", weight=WEIGHT)
+    assert np.array_equal(one.path, two.path)
+
+    def rrt(seed: int) -> PlanResult:
+        return plan(
+            spec,
+            REFERENCE_PARAMS,
+            START,
+            GOAL,
+            planner="rrtstar",
+            weight=WEIGHT,
+            seed=seed,
+            time_limit_s=MAX_TIME_LIMIT_S,
+            max_iterations=300,
+        )
+
+    first, again, other = rrt(7), rrt(7), rrt(8)
+    assert first.stats["iterations"] == 300
+    assert np.array_equal(first.path, again.path)
+    assert first.stats["tree_cost"] == again.stats["tree_cost"]
+    # Another seed grows another tree (its simplified path may still be the same line).
+    assert first.stats["tree_cost"] != other.stats["tree_cost"]
+
+
+@pytest.mark.parametrize(
+    ("start", "goal", "which"),
+    [
+        ((3.6, 2.5), GOAL, "start"),  # on the watcher's chair
+        (START, (0.3, 2.5), "goal"),  # on the TV stand
+        (START, (8.0, 1.0), "goal"),  # outside the room
+        ((0.1, 0.1), GOAL, "start"),  # in a corner: the footprint hits the walls
+    ],
+)
+def test_an_endpoint_off_the_free_floor_is_named(
+    start: tuple[float, float], goal: tuple[float, float], which: str
+) -> None:
+    with pytest.raises(EndpointNotFree) as caught:
+        plan(watching_room(), REFERENCE_PARAMS, start, goal, planner="grid")
+    assert isinstance(caught.value, ValueError)
+    assert caught.value.which == which
+    point = start if which == "start" else goal
+    message = str(caught.value)
+    assert message.startswith(which)
+    assert f"({point[0]:.3f}, {point[1]:.3f})" in message
+
+
+def test_no_path_between_parts_of_a_room_is_its_own_error() -> None:
+    walled = copy.deepcopy(WATCHING_ROOM)
+    for i, y in enumerate((0.8, 2.5, 4.2)):  # gaps of 30 cm: the PR2 cannot pass
+        walled["objects"].append(
+            {
+                "id": f"wardrobe-{i}",
+                "type": "wardrobe",
+                "pose": {"x": 5.0, "y": y, "theta": 0.0},
+                "width": 1.4,
+                "depth": 0.6,
+                "height": 2.0,
+            }
+        )
+    spec = EnvironmentSpec.model_validate(walled)
+    for planner in ("grid", "shortest"):
+        with pytest.raises(NoPathFound):
+            plan(spec, REFERENCE_PARAMS, (2.0, 1.0), (6.2, 2.5), planner=planner)  # type: ignore[arg-type]
+    with pytest.raises(NoPathFound):
+        plan(spec, REFERENCE_PARAMS, (2.0, 1.0), (6.2, 2.5), planner="rrtstar", time_limit_s=0.2)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"weight": -1.0}, "weight"),
+        ({"weight": math.nan}, "weight"),
+        ({"weight": math.inf}, "weight"),
+        ({"time_limit_s": 0.0}, "time_limit_s"),
+        ({"time_limit_s": 31.0}, "time_limit_s"),
+        ({"time_limit_s": math.nan}, "time_limit_s"),
+        ({"planner": "dijkstra"}, "planner"),
+        ({"resolution": 0.001}, "resolution"),
+        ({"max_iterations": 0}, "max_iterations"),
+        ({"params": None}, "needs a model"),
+    ],
+)
+def test_bad_inputs_are_value_errors(kwargs: dict[str, object], fragment: str) -> None:
+    arguments: dict[str, object] = {"params": REFERENCE_PARAMS, "planner": "grid", **kwargs}
+    with pytest.raises(ValueError, match=fragment) as caught:
+        plan(watching_room(), start=START, goal=GOAL, **arguments)  # type: ignore[arg-type]
+    assert not isinstance(caught.value, EndpointNotFree | NoPathFound)
+
+
+def test_the_evaluator_integrates_the_cost_and_pulling_never_raises_it() -> None:
+    flat = CostField(np.zeros(2), 0.05, np.full((20, 40), 0.5))
+    segment = np.array([[0.2, 0.2], [1.7, 0.6]])
+    j, preference, length = path_cost(segment, flat, 3.0)
+    assert length == pytest.approx(math.dist(*segment))
+    assert preference == pytest.approx(0.5 * length)
+    assert j == pytest.approx(length * (1 + 3.0 * 0.5))
+
+    rng = np.random.default_rng(1)
+    bumpy = CostField(np.zeros(2), 0.05, rng.uniform(0, 4, (40, 40)))
+    zigzag = np.column_stack([np.linspace(0.2, 1.8, 15), 1.0 + 0.3 * rng.standard_normal(15)])
+    before = path_cost(zigzag, bumpy, 2.0)[0]
+    pulled = pull_string(zigzag, lambda a, b: True, bumpy, 2.0)
+    assert len(pulled) < len(zigzag)
+    assert np.array_equal(pulled[[0, -1]], zigzag[[0, -1]])
+    assert path_cost(pulled, bumpy, 2.0)[0] <= before
