@@ -181,7 +181,7 @@ def test_no_path_between_parts_of_a_room_is_its_own_error() -> None:
     spec = EnvironmentSpec.model_validate(walled)
     for planner in ("grid", "shortest"):
         with pytest.raises(NoPathFound):
-            plan(spec, REFERENCE_PARAMS, (2.0, 1.0), (6.2, 2.5), planner=planner)  # type: ignore[arg-type]
+            plan(spec, REFERENCE_PARAMS, (2.0, 1.0), (6.2, 2.5), planner=planner)
     with pytest.raises(NoPathFound):
         plan(spec, REFERENCE_PARAMS, (2.0, 1.0), (6.2, 2.5), planner="rrtstar", time_limit_s=0.2)
 
