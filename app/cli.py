@@ -21,6 +21,7 @@ from sqlalchemy import select
 from app import migrate
 from app.cli_crowd import crowd_group, evaluate_command, gold_group, learn_command
 from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
+from app.cli_plan import plan_command
 from app.db import build_engine, build_session_factory, transaction
 from app.logs import configure_logging
 from app.main import DatabaseNotReady, check_database
@@ -172,6 +173,7 @@ cli.add_command(gold_group)
 cli.add_command(crowd_group)
 cli.add_command(learn_command)
 cli.add_command(evaluate_command)
+cli.add_command(plan_command)
 
 
 @cli.group("jobs")
