@@ -20,9 +20,11 @@ the post-processing below promise never to raise J.
 where the PR2 footprint square fits at some heading. The exact oriented
 square is checked again on every waypoint of the returned path (headings from
 :func:`paths.assign_headings`, then :meth:`CollisionWorld.footprint_collisions`).
-Between cell centres it can still touch something; then the query is planned
-again with a larger square (``FOOTPRINT_MARGINS_M``). A colliding path is
-never returned.
+Between cell centres it can still touch something (most often where an optimum
+hugs a wall); then the query is planned again with a larger square
+(``FOOTPRINT_MARGINS_M``) until the planner's own path passes, and the lowest-J
+candidate that passed, at any margin, is returned. A colliding path is never
+returned.
 
 **Planners.**
 
@@ -157,6 +159,8 @@ def plan(
     cost_s = time.perf_counter() - began
     plan_weight = 0.0 if planner == "shortest" else weight
     attempts: list[str] = []
+    best: PlanResult | None = None
+    best_plan_j = math.inf
     for margin in FOOTPRINT_MARGINS_M:
         space = FreeSpace.of(world, cost.origin, cost.resolution, cost.values.shape, margin=margin)
         space = space.with_cells_free(a, b)
@@ -175,8 +179,8 @@ def plan(
             ]
         else:
             candidates = grid_candidates(space, cost, a, b, weight=plan_weight)
-        best: PlanResult | None = None
-        for polyline, stats in candidates:
+        planner_passed = False
+        for index, (polyline, stats) in enumerate(candidates):
             dense = densify(polyline, PATH_SPACING_M)
             headings = paths.assign_headings(dense, world)
             if headings is None:
@@ -184,24 +188,27 @@ def plan(
             poses = np.column_stack([dense, headings])
             if world.footprint_collisions(poses).any():
                 continue
-            j, preference, length = path_cost(dense, cost, weight)
-            if best is None or j < best.cost:
-                best = PlanResult(poses, length, j, preference, planner, stats)
-        if best is not None:
-            best.stats.update(
-                footprint_margin_m=margin,
-                attempts=len(attempts) + 1,
-                cost_grid_s=cost_s,
-                total_s=time.perf_counter() - began,
-                weight=weight,
-                resolution_m=resolution,
-            )
-            return best
+            planner_passed |= index == 0
+            plan_j = path_cost(dense, cost, plan_weight)[0]
+            if best is None or plan_j < best_plan_j:
+                j, preference, length = path_cost(dense, cost, weight)
+                stats = {**stats, "footprint_margin_m": margin, "attempts": len(attempts) + 1}
+                best, best_plan_j = PlanResult(poses, length, j, preference, planner, stats), plan_j
+        if planner_passed:
+            break
         attempts.append(f"{margin:.2f}")
-    raise NoPathFound(
-        "no path from start to goal on which the PR2 footprint fits "
-        f"(tried extra footprint margins {', '.join(attempts)} m)"
+    if best is None:
+        raise NoPathFound(
+            "no path from start to goal on which the PR2 footprint fits "
+            f"(tried extra footprint margins {', '.join(attempts)} m)"
+        )
+    best.stats.update(
+        cost_grid_s=cost_s,
+        total_s=time.perf_counter() - began,
+        weight=weight,
+        resolution_m=resolution,
     )
+    return best
 
 
 def _point(value: FloatArray | tuple[float, float], which: str) -> FloatArray:
