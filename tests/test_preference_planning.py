@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import copy
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from planit.affordance.params import REFERENCE_PARAMS, AffordanceParams
-from planit.dataset import generate_rooms
+from planit.dataset import EnvironmentRecord, generate_rooms
 from planit.planning.collision import CollisionWorld
 from planit.planning.objective import CostField, path_cost, pull_string
 from planit.planning.preference import (
@@ -224,3 +225,11 @@ def test_the_evaluator_integrates_the_cost_and_pulling_never_raises_it() -> None
     assert len(pulled) < len(zigzag)
     assert np.array_equal(pulled[[0, -1]], zigzag[[0, -1]])
     assert path_cost(pulled, bumpy, 2.0)[0] <= before
+
+
+def test_the_readme_example_room_is_the_tested_one() -> None:
+    """docs/examples/watching-room (imported for the README's video) is this test's room."""
+    path = Path(__file__).parents[1] / "docs" / "examples" / "watching-room" / "environments.jsonl"
+    (line,) = path.read_text().splitlines()
+    record = EnvironmentRecord.model_validate_json(line)
+    assert record.spec == watching_room()
