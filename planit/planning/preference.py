@@ -134,20 +134,7 @@ def plan(
     resolution (:func:`costmap.check_resolution`), ``max_iterations < 1``, or
     ``params=None`` with a planner other than ``shortest``.
     """
-    if planner not in PLANNERS:
-        raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
-    if not (math.isfinite(weight) and 0.0 <= weight <= MAX_WEIGHT):
-        raise ValueError(f"weight must be finite and between 0 and {MAX_WEIGHT:g}, got {weight}")
-    if not (math.isfinite(time_limit_s) and 0.0 < time_limit_s <= MAX_TIME_LIMIT_S):
-        raise ValueError(
-            f"time_limit_s must be in (0, {MAX_TIME_LIMIT_S:g}] seconds, got {time_limit_s}"
-        )
-    if max_iterations is not None and max_iterations < 1:
-        raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
-    if params is None and planner != "shortest":
-        raise ValueError(
-            f"the {planner!r} planner needs a model (params); only 'shortest' does not"
-        )
+    _check_arguments(params, planner, weight, time_limit_s, max_iterations)
     check_resolution(spec, resolution)
     a = _point(start, "start")
     b = _point(goal, "goal")
@@ -164,9 +151,9 @@ def plan(
     for margin in FOOTPRINT_MARGINS_M:
         space = FreeSpace.of(world, cost.origin, cost.resolution, cost.values.shape, margin=margin)
         space = space.with_cells_free(a, b)
-        if planner == "rrtstar":
-            candidates = [
-                plan_rrtstar(
+        try:
+            if planner == "rrtstar":
+                found = plan_rrtstar(
                     space,
                     cost,
                     a,
@@ -176,22 +163,22 @@ def plan(
                     seed=seed,
                     max_iterations=max_iterations,
                 )
-            ]
-        else:
-            candidates = grid_candidates(space, cost, a, b, weight=plan_weight)
+                candidates = [found]
+            else:
+                candidates = grid_candidates(space, cost, a, b, weight=plan_weight)
+        except NoPathFound:
+            if best is None:
+                raise
+            break  # a larger square closed the way; keep what passed before
         planner_passed = False
         for index, (polyline, stats) in enumerate(candidates):
-            dense = densify(polyline, PATH_SPACING_M)
-            headings = paths.assign_headings(dense, world)
-            if headings is None:
-                continue
-            poses = np.column_stack([dense, headings])
-            if world.footprint_collisions(poses).any():
+            poses = footprint_checked(polyline, world)
+            if poses is None:
                 continue
             planner_passed |= index == 0
-            plan_j = path_cost(dense, cost, plan_weight)[0]
+            plan_j = path_cost(poses, cost, plan_weight)[0]
             if best is None or plan_j < best_plan_j:
-                j, preference, length = path_cost(dense, cost, weight)
+                j, preference, length = path_cost(poses, cost, weight)
                 stats = {**stats, "footprint_margin_m": margin, "attempts": len(attempts) + 1}
                 best, best_plan_j = PlanResult(poses, length, j, preference, planner, stats), plan_j
         if planner_passed:
@@ -209,6 +196,40 @@ def plan(
         resolution_m=resolution,
     )
     return best
+
+
+def footprint_checked(polyline: FloatArray, world: CollisionWorld) -> FloatArray | None:
+    """(K, 2) -> (T, 3) poses every ``PATH_SPACING_M`` with headings at which the exact
+    footprint touches nothing, or ``None`` if some waypoint fits at no heading."""
+    dense = densify(polyline, PATH_SPACING_M)
+    headings = paths.assign_headings(dense, world)
+    if headings is None:
+        return None
+    poses = np.column_stack([dense, headings])
+    return None if world.footprint_collisions(poses).any() else poses
+
+
+def _check_arguments(
+    params: AffordanceParams | None,
+    planner: str,
+    weight: float,
+    time_limit_s: float,
+    max_iterations: int | None,
+) -> None:
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+    if not (math.isfinite(weight) and 0.0 <= weight <= MAX_WEIGHT):
+        raise ValueError(f"weight must be finite and between 0 and {MAX_WEIGHT:g}, got {weight}")
+    if not (math.isfinite(time_limit_s) and 0.0 < time_limit_s <= MAX_TIME_LIMIT_S):
+        raise ValueError(
+            f"time_limit_s must be in (0, {MAX_TIME_LIMIT_S:g}] seconds, got {time_limit_s}"
+        )
+    if max_iterations is not None and max_iterations < 1:
+        raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
+    if params is None and planner != "shortest":
+        raise ValueError(
+            f"the {planner!r} planner needs a model (params); only 'shortest' does not"
+        )
 
 
 def _point(value: FloatArray | tuple[float, float], which: str) -> FloatArray:
