@@ -23,13 +23,19 @@ def keys_group() -> None:
     default=None,
     help="Requests per minute (default: PLANIT_API_KEY_RATE_LIMIT, followed if it changes).",
 )
-def keys_create(name: str, rate_limit: int | None) -> None:
+@click.option(
+    "--quiet", "-q", is_flag=True, help="Print the key alone (for `KEY=$(planit keys create …)`)."
+)
+def keys_create(name: str, rate_limit: int | None, quiet: bool) -> None:
     """Create a key called NAME and print it once."""
     try:
         with one_transaction() as session:
             created = api_keys.create(session, name, rate_limit_per_minute=rate_limit)
     except ServiceError as exc:
         raise click.ClickException(str(exc)) from None
+    if quiet:
+        click.echo(created.plaintext)
+        return
     limit = rate_limit or f"the default ({get_settings().api_key_rate_limit})"
     click.echo(f"created API key {created.id} {created.name!r}, {limit} requests per minute:")
     click.echo(created.plaintext)

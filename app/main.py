@@ -22,6 +22,7 @@ from app.api import (
     knowledge_graph,
     labels,
     models,
+    plans,
 )
 from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
@@ -125,6 +126,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(costs.router)
     app.include_router(heatmaps.router)
     app.include_router(knowledge_graph.router)
+    app.include_router(plans.router)
     app.include_router(exports.router)
     app.include_router(docs.router)
     app.include_router(crowd_pages.router)

@@ -6,8 +6,11 @@ import functools
 import math
 from typing import Any
 
+import numpy as np
+
 from planit.affordance.params import AffordanceParams
 from planit.planning.simulated_model import learned_on_living_rooms
+from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
 
 #: A 7 m x 5 m living room: a TV on the west wall, one person on a chair in the middle of
@@ -78,3 +81,15 @@ def watching_room() -> EnvironmentSpec:
 def learned() -> AffordanceParams:
     """EM on a simulated crowd's labels in the 8 generated living rooms of seed 0 (~10 s)."""
     return learned_on_living_rooms(8, seed=0)
+
+
+def crosses_line_of_sight(path: np.ndarray, spec: EnvironmentSpec) -> bool:
+    """Whether a (K, >=2) path crosses the segment from a watcher to their TV."""
+    for activity in spec.activities:
+        if activity.type.value != "watching":
+            continue
+        human = spec.humans_by_id[activity.human].pose.xy[None]
+        target = spec.target_position(activity)[None]
+        if geometry.segments_cross(path[:-1, :2], path[1:, :2], human, target).any():
+            return True
+    return False

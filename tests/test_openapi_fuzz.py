@@ -1,10 +1,12 @@
 """schemathesis against ``/openapi.json`` of a real uvicorn: no 5xx, and every response
 conforms to the schema the document gives for its status code.
 
-The database holds one generated room with sampled trajectories and a stored model
-version, so requests that name real things get past the 404s. The number of examples
-per operation is bounded (:data:`EXAMPLES_PER_OPERATION`) to keep the suite fast;
-hypothesis keeps no example database, so every run draws afresh from its seed.
+The database holds one generated room with sampled trajectories, a stored model
+version and an API key that every request outside the crowd's routes carries, so
+requests that name real things get past the 404s and the keyed routes (planning,
+exports) are exercised too. The number of examples per operation is bounded
+(:data:`EXAMPLES_PER_OPERATION`) to keep the suite fast; hypothesis keeps no
+example database and draws from a fixed seed.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from schemathesis import checks
 from app import migrate
 from app.db import build_engine, build_session_factory, transaction
 from app.models import ModelVersion
-from app.services import world
+from app.services import api_keys, world
 from app.settings import Settings
 from planit.affordance.params import REFERENCE_PARAMS, SCHEMA_VERSION, params_to_json
 from planit.dataset import generate_rooms, sample_room
@@ -33,6 +35,7 @@ pytestmark = pytest.mark.slow
 
 #: Examples hypothesis draws per operation.
 EXAMPLES_PER_OPERATION = 12
+CROWD_PATHS = ("/api/v1/crowd", "/api/v1/labels")
 CHECKS = [
     checks.not_a_server_error,
     checks.response_schema_conformance,
@@ -40,7 +43,8 @@ CHECKS = [
 ]
 
 
-def _seed_database(settings: Settings) -> None:
+def _seed_database(settings: Settings) -> str:
+    """Fill the database; the plaintext of its API key."""
     engine = build_engine(settings, name="planit-fuzz")
     try:
         migrate.upgrade(engine)
@@ -64,12 +68,14 @@ def _seed_database(settings: Settings) -> None:
                     is_current=True,
                 )
             )
+            key = api_keys.create(session, "fuzz", rate_limit_per_minute=100_000).plaintext
     finally:
         engine.dispose()
+    return key
 
 
 @pytest.fixture(scope="module")
-def live_schema(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+def live_schema(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, str]]:
     root: Path = tmp_path_factory.mktemp("fuzz")
     settings = Settings(
         database_url=f"sqlite:///{root / 'planit.db'}",
@@ -77,28 +83,34 @@ def live_schema(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
         media_root=root / "var" / "media",
         environment="test",
     )
-    _seed_database(settings)
+    key = _seed_database(settings)
     with serving(settings) as base:
-        yield schemathesis.openapi.from_url(f"{base}/openapi.json")
+        yield schemathesis.openapi.from_url(f"{base}/openapi.json"), key
 
 
-def test_every_operation_answers_within_its_schema(live_schema: Any) -> None:
-    operations = [result.ok() for result in live_schema.get_all_operations()]
-    assert len(operations) > 5
+def _fuzz(operation: Any, headers: dict[str, str]) -> None:
+    @seed(0)
+    @hypothesis_settings(
+        max_examples=EXAMPLES_PER_OPERATION,
+        deadline=None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
+    @given(case=operation.as_strategy())
+    def call(case: Any) -> None:
+        case.call_and_validate(headers=headers, checks=CHECKS)
+
+    try:
+        call()
+    except Exception as exc:
+        raise AssertionError(f"{operation.label}: {exc}") from exc
+
+
+def test_every_operation_answers_within_its_schema(live_schema: tuple[Any, str]) -> None:
+    schema, key = live_schema
+    operations = [result.ok() for result in schema.get_all_operations()]
+    assert len(operations) > 10
     for operation in operations:
-
-        @seed(0)
-        @hypothesis_settings(
-            max_examples=EXAMPLES_PER_OPERATION,
-            deadline=None,
-            database=None,
-            suppress_health_check=list(HealthCheck),
-        )
-        @given(case=operation.as_strategy())
-        def call(case: Any) -> None:
-            case.call_and_validate(checks=CHECKS)
-
-        try:
-            call()
-        except Exception as exc:
-            raise AssertionError(f"{operation.label}: {exc}") from exc
+        # The crowd's routes read a Bearer header as a labeling-session token: no key there.
+        crowd = operation.path.startswith(CROWD_PATHS)
+        _fuzz(operation, {} if crowd else {"Authorization": f"Bearer {key}"})

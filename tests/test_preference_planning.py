@@ -27,26 +27,21 @@ from planit.planning.preference import (
     plan,
 )
 from planit.planning.sampler import endpoint_candidates
-from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
-from tests.planning_fixtures import GOAL, START, WATCHING_ROOM, WEIGHT, learned, watching_room
+from tests.planning_fixtures import (
+    GOAL,
+    START,
+    WATCHING_ROOM,
+    WEIGHT,
+    crosses_line_of_sight,
+    learned,
+    watching_room,
+)
 
 
 @pytest.fixture(scope="module")
 def model() -> AffordanceParams:
     return learned()
-
-
-def crosses_line_of_sight(path: np.ndarray, spec: EnvironmentSpec) -> bool:
-    """Whether a (K, >=2) path crosses the segment from a watcher to their TV."""
-    for activity in spec.activities:
-        if activity.type.value != "watching":
-            continue
-        human = spec.humans_by_id[activity.human].pose.xy[None]
-        target = spec.target_position(activity)[None]
-        if geometry.segments_cross(path[:-1, :2], path[1:, :2], human, target).any():
-            return True
-    return False
 
 
 def assert_collision_free(result: PlanResult, spec: EnvironmentSpec) -> None:

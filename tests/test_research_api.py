@@ -16,6 +16,7 @@ from fastapi.testclient import TestClient
 from pydantic import BaseModel
 
 from app.db import SessionFactory
+from app.schemas.errors import ErrorOut
 from app.schemas.research import (
     EXAMPLE_SPEC,
     CostIn,
@@ -24,7 +25,6 @@ from app.schemas.research import (
     CostOut,
     EnvironmentOut,
     EnvironmentPageOut,
-    ErrorOut,
     HeatmapsOut,
     KnowledgeGraphOut,
 )

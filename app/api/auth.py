@@ -12,6 +12,10 @@ key). Both apply the caller's rate limit (429 with ``Retry-After``).
   ``PLANIT_API_KEY_RATE_LIMIT``); an anonymous reader per client address
   (``PLANIT_API_ANONYMOUS_RATE_LIMIT``). See :mod:`app.ratelimit`.
 
+Planning (``PlanAccess``) takes a key, or the grant the ``/explore`` page hands
+its visitors in a cookie (:mod:`app.services.page_grants`); a grant's plans count
+against its client address like anonymous reads.
+
 The crowd's routes read a ``Bearer`` header as a labeling-session token
 (:func:`app.api.deps.session_token`); the two never meet, because a route
 depends on one or the other.
@@ -25,6 +29,7 @@ while its dependencies resolve, and waiting for a second one could deadlock.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from functools import partial
 from typing import Annotated
@@ -36,6 +41,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from app.db import SessionFactory, transaction
 from app.ratelimit import RateLimiter
 from app.services import api_keys
+from app.services.page_grants import GRANT_COOKIE, verify_grant
 from app.settings import Settings
 
 #: What a 401 tells the client to do.
@@ -148,8 +154,32 @@ async def key_required(request: Request, _scheme: _Documented) -> ApiCaller:
     return caller
 
 
+@dataclass(frozen=True)
+class ExplorerGrant:
+    """A visitor of ``/explore`` planning under the page's grant (no key of their own)."""
+
+    nonce: str
+
+
+async def plan_access(request: Request, _scheme: _Documented) -> ApiCaller | ExplorerGrant:
+    """The caller of the plan route: a key holder, or a visitor of ``/explore``; else 401."""
+    caller = await _caller(request)
+    if caller is not None:
+        _limit_key(request, caller)
+        return caller
+    settings: Settings = request.app.state.settings
+    nonce = verify_grant(
+        settings.resolved_secret_key(), request.cookies.get(GRANT_COOKIE), time.time()
+    )
+    if nonce is None:
+        raise _unauthorized(f"planning needs an API key: {HOW_TO_GET_A_KEY}")
+    _limit_address(request)
+    return ExplorerGrant(nonce)
+
+
 ReadAccess = Annotated[ApiCaller | None, Depends(read_access)]
 KeyRequired = Annotated[ApiCaller, Depends(key_required)]
+PlanAccess = Annotated[ApiCaller | ExplorerGrant, Depends(plan_access)]
 
 _ERROR_SCHEMA = {
     "type": "object",

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query, Request, Response
 from sqlalchemy.orm import Session
 
-from app.api.auth import ReadAccess
+from app.api.auth import AUTH_RESPONSES, ReadAccess
 from app.api.deps import SessionDep
 from app.api.environments import EnvironmentId
 from app.schemas.research import (
@@ -27,7 +27,7 @@ from app.services.research import ResearchCache, resolve_version, stored_spec, v
 from planit.affordance.params import AffordanceParams
 from planit.world.spec import EnvironmentSpec
 
-router = APIRouter(prefix="/api/v1", tags=["costs"])
+router = APIRouter(prefix="/api/v1", tags=["costs"], responses=AUTH_RESPONSES)
 
 
 async def get_cache(request: Request) -> ResearchCache:

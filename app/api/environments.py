@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query
 
-from app.api.auth import ReadAccess
+from app.api.auth import AUTH_RESPONSES, ReadAccess
 from app.api.deps import SessionDep
 from app.models import Environment, EnvironmentCategory
 from app.schemas.research import (
@@ -18,7 +18,7 @@ from app.schemas.research import (
 from app.services.research import count_trajectories, environment_page, get_environment
 from planit.world.spec import EnvironmentSpec
 
-router = APIRouter(prefix="/api/v1/environments", tags=["environments"])
+router = APIRouter(prefix="/api/v1/environments", tags=["environments"], responses=AUTH_RESPONSES)
 
 MAX_PAGE = 100
 #: Longest cursor accepted (ours are ~100 characters).

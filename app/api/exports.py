@@ -18,7 +18,7 @@ from app.api.auth import AUTH_RESPONSES, KeyRequired
 from app.db import SessionFactory
 from app.services import exports
 
-router = APIRouter(prefix="/api/v1/export", tags=["exports"])
+router = APIRouter(prefix="/api/v1/export", tags=["exports"], responses=AUTH_RESPONSES)
 
 NDJSON = "application/x-ndjson"
 

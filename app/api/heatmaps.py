@@ -8,14 +8,14 @@ from fastapi import APIRouter, Query
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.api.auth import ReadAccess
+from app.api.auth import AUTH_RESPONSES, ReadAccess
 from app.api.deps import SessionDep
 from app.models import Artefact
 from app.schemas.models import HeatmapOut
 from app.schemas.research import ERROR_RESPONSES, HeatmapsOut, ModelVersionId
 from app.services.research import resolve_version
 
-router = APIRouter(prefix="/api/v1/heatmaps", tags=["models"])
+router = APIRouter(prefix="/api/v1/heatmaps", tags=["models"], responses=AUTH_RESPONSES)
 
 
 def heatmaps_of(session: Session, version_id: int) -> list[HeatmapOut]:

@@ -7,12 +7,12 @@ from typing import Any
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 
-from app.api.auth import ReadAccess
+from app.api.auth import AUTH_RESPONSES, ReadAccess
 from app.api.deps import SessionDep, SettingsDep
 from app.schemas.research import KnowledgeGraphOut
 from app.services.knowledge_graph import knowledge_graph
 
-router = APIRouter(prefix="/api/v1", tags=["knowledge graph"])
+router = APIRouter(prefix="/api/v1", tags=["knowledge graph"], responses=AUTH_RESPONSES)
 
 JSON_LD = "application/ld+json"
 

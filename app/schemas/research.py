@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.schemas.errors import ErrorOut
 from app.schemas.models import HeatmapOut
 from planit.evaluation.learned import Aggregation
 from planit.planning.costmap import MAX_RESOLUTION_M, MIN_RESOLUTION_M
@@ -428,24 +429,6 @@ class KnowledgeGraphOut(BaseModel):
                 }
             ]
         },
-    )
-
-
-class FieldErrorOut(BaseModel):
-    field: str
-    message: str
-    type: str | None = None
-
-
-class ErrorOut(BaseModel):
-    """Every 4xx of this API (app/api/errors.py): ``detail`` says what to change."""
-
-    detail: str
-    field: str | None = Field(None, description="The offending field, when one is to blame.")
-    errors: list[FieldErrorOut] | None = Field(None, description="Per field (validation only).")
-
-    model_config = ConfigDict(
-        json_schema_extra={"examples": [{"detail": "environment 'nowhere' does not exist"}]}
     )
 
 

@@ -1,0 +1,125 @@
+"""``POST /api/v1/plan``: a PR2 base path planned on the learned cost (docs/api.md, "Planning").
+
+A plan is CPU work of up to ``time_limit_s``, so the route does not hold the
+request's database session while it runs: it looks the room and the model up in
+a short transaction (taking one of ``app.state.db_slots``, as every database
+request does), then plans in a worker thread under :data:`PLAN_SLOTS`, a
+per-process limit on plans at once (more wait their turn).
+"""
+
+from __future__ import annotations
+
+import os
+from functools import partial
+from typing import Annotated
+
+import anyio
+from fastapi import APIRouter, Depends, Request
+
+from app.api.auth import AUTH_RESPONSES, PlanAccess
+from app.api.costs import CacheDep
+from app.db import SessionFactory, transaction
+from app.schemas.plans import PlanIn, PlanOut
+from app.schemas.research import ERROR_RESPONSES
+from app.services.errors import Invalid, NotFound
+from app.services.learning import current_version
+from app.services.research import ResearchCache, resolve_version, stored_spec, version_params
+from planit.affordance.params import AffordanceParams
+from planit.planning.preference import EndpointNotFree, NoPathFound, PlanResult, plan
+from planit.world.spec import EnvironmentSpec
+
+router = APIRouter(prefix="/api/v1", tags=["planning"], responses=AUTH_RESPONSES)
+
+#: Plans one server process computes at once: planning is pure CPU, so more than the
+#: cores would only make each slower.
+PLAN_SLOTS = max(1, min(4, os.cpu_count() or 1))
+
+
+async def get_plan_slots(request: Request) -> anyio.CapacityLimiter:
+    """The app's planner limiter, made on first use (the event loop runs this, so once)."""
+    slots = getattr(request.app.state, "plan_slots", None)
+    if not isinstance(slots, anyio.CapacityLimiter):
+        slots = anyio.CapacityLimiter(PLAN_SLOTS)
+        request.app.state.plan_slots = slots
+    return slots
+
+
+PlanSlotsDep = Annotated[anyio.CapacityLimiter, Depends(get_plan_slots)]
+
+
+def _room_and_model(
+    factory: SessionFactory, cache: ResearchCache, body: PlanIn
+) -> tuple[EnvironmentSpec, int | None, AffordanceParams | None]:
+    """The room, and the model (none for ``shortest`` before any model is learned)."""
+    with transaction(factory) as session:
+        if body.environment is not None:
+            spec = body.environment
+        else:
+            assert body.environment_id is not None  # EnvironmentRef: exactly one
+            spec = stored_spec(session, cache, body.environment_id)
+        if body.model_version is None and body.planner == "shortest":
+            version = current_version(session)
+            if version is None:
+                return spec, None, None
+        else:
+            try:
+                version = resolve_version(session, body.model_version)
+            except NotFound as exc:
+                raise NotFound(f"{exc}; the 'shortest' planner needs no model") from None
+        return spec, version.id, version_params(cache, version)
+
+
+def _plan(body: PlanIn, spec: EnvironmentSpec, params: AffordanceParams | None) -> PlanResult:
+    try:
+        return plan(
+            spec,
+            params,
+            body.start,
+            body.goal,
+            planner=body.planner,
+            weight=body.weight,
+            time_limit_s=body.time_limit_s,
+            seed=body.seed,
+            resolution=body.resolution,
+        )
+    except EndpointNotFree as exc:
+        raise Invalid(str(exc), field=exc.which) from exc
+    except NoPathFound as exc:
+        raise Invalid(str(exc)) from exc
+    except ValueError as exc:
+        raise Invalid(str(exc)) from exc
+
+
+@router.post(
+    "/plan",
+    responses=ERROR_RESPONSES,
+    summary="Plan a PR2 base path with the learned cost",
+)
+async def post_plan(
+    body: PlanIn, request: Request, cache: CacheDep, planners: PlanSlotsDep, _caller: PlanAccess
+) -> PlanOut:
+    """A collision-free path from `start` to `goal` minimising J = ∫ (1 + weight · c) ds, with
+    c the learned planning cost per metre. `grid` is the optimum on the cost grid (scikit-image
+    `MCP_Geometric` on the free space eroded by the PR2 footprint), `rrtstar` is OMPL's RRT*
+    for `time_limit_s`, `shortest` ignores preferences. Every planner's path is scored by the
+    same evaluator, so their `cost`s compare. A start or goal where the PR2 does not fit is a
+    422 whose `field` says which. Needs an API key (or the /explore page's grant)."""
+    factory: SessionFactory = request.app.state.session_factory
+    db_slots: anyio.CapacityLimiter = request.app.state.db_slots
+    async with db_slots:
+        spec, version_id, params = await anyio.to_thread.run_sync(
+            partial(_room_and_model, factory, cache, body)
+        )
+    async with planners:
+        result = await anyio.to_thread.run_sync(partial(_plan, body, spec, params))
+    return PlanOut(
+        environment_id=spec.id if body.environment is not None else str(body.environment_id),
+        model_version=version_id,
+        planner=result.planner,
+        path=[(float(x), float(y), float(t)) for x, y, t in result.path],
+        length_m=result.length_m,
+        cost=result.cost,
+        preference_cost=result.preference_cost,
+        weight=body.weight,
+        stats=result.stats,
+    )
