@@ -82,7 +82,7 @@ def test_readme_api_examples_run_verbatim(settings: Settings, tmp_path: Path) ->
         )
         # The shell block exports PLANIT_KEY; print it at the end for the Python block.
         ran = subprocess.run(
-            ["bash", "-euo", "pipefail", "-c", shell + '\necho "KEY=$PLANIT_KEY"'],
+            ["bash", "-euo", "pipefail", "-c", shell + '\necho; echo "KEY=$PLANIT_KEY"'],
             cwd=tmp_path,
             env=env,
             capture_output=True,
@@ -108,4 +108,5 @@ def test_readme_api_examples_run_verbatim(settings: Settings, tmp_path: Path) ->
         )
         assert ran.returncode == 0, ran.stderr + ran.stdout
         assert "cells, highest cost" in ran.stdout
-        assert re.search(r"^rrtstar \d+\.\d+ m, cost \d+\.\d+$", ran.stdout, flags=re.M)
+        for planner in ("shortest", "rrtstar"):
+            assert re.search(rf"^{planner} \d+\.\d+ m, cost \d+\.\d+$", ran.stdout, flags=re.M)

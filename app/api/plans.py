@@ -116,7 +116,7 @@ async def post_plan(
         environment_id=spec.id if body.environment is not None else str(body.environment_id),
         model_version=version_id,
         planner=result.planner,
-        path=[(float(x), float(y), float(t)) for x, y, t in result.path],
+        path=result.path.tolist(),
         length_m=result.length_m,
         cost=result.cost,
         preference_cost=result.preference_cost,

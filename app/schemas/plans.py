@@ -11,7 +11,6 @@ from app.schemas.research import (
     EXAMPLE_SPEC,
     Coordinate,
     EnvironmentRef,
-    Resolution,
 )
 
 #: Longest a plan may search, seconds (the library allows 30; one request holds a
@@ -19,6 +18,9 @@ from app.schemas.research import (
 MAX_TIME_LIMIT_S = 10.0
 #: Largest weight of preference cost against length a request may ask for.
 MAX_WEIGHT = 1000.0
+#: Planning grids: no finer than the collision field's 2 cm, no coarser than 20 cm.
+MIN_PLAN_RESOLUTION_M = 0.02
+MAX_PLAN_RESOLUTION_M = 0.2
 #: Seeds are 31-bit (OMPL's generator takes a positive int).
 MAX_SEED = 2**31 - 2
 
@@ -47,7 +49,13 @@ class PlanIn(EnvironmentRef):
         1.0, gt=0, le=MAX_TIME_LIMIT_S, allow_inf_nan=False, description="rrtstar's budget."
     )
     seed: int = Field(0, ge=0, le=MAX_SEED, description="Seeds rrtstar's sampling.")
-    resolution: Resolution = DEFAULT_RESOLUTION_M
+    resolution: float = Field(
+        DEFAULT_RESOLUTION_M,
+        ge=MIN_PLAN_RESOLUTION_M,
+        le=MAX_PLAN_RESOLUTION_M,
+        allow_inf_nan=False,
+        description="The cost grid the planners work on, metres per cell.",
+    )
 
     model_config = ConfigDict(
         extra="forbid",
@@ -82,7 +90,7 @@ class PlanOut(BaseModel):
         "for shortest when no model has been learned yet."
     )
     planner: str
-    path: list[tuple[float, float, float]] = Field(
+    path: list[Annotated[list[float], Field(min_length=3, max_length=3)]] = Field(
         description="[x, y, theta] every 5 cm, start and goal included; every pose's PR2 "
         "footprint is collision-free."
     )
