@@ -22,8 +22,8 @@ from planit.affordance.em import (
     random_params,
     training_set,
 )
-from planit.affordance.features import Instances, pair_features
-from planit.affordance.model import cost_map, log_psi
+from planit.affordance.features import Instances, grid_features, pair_features
+from planit.affordance.model import cost_map, log_instance_priors, log_psi, point_log_terms
 from planit.affordance.params import (
     AT_A_DISTANCE,
     N_TYPES,
@@ -190,6 +190,34 @@ def test_cost_map_is_the_mixture() -> None:
         Instances(np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)),
         REFERENCE_PARAMS,
     ).any()
+
+
+def test_point_log_terms_are_the_pair_features_log_psi() -> None:
+    """The cost map's per-instance fast path against the pair-feature reference, with every
+    component (presence, the corridor term), a target on its human, and points on people."""
+    rng = np.random.default_rng(11)
+    arrays = {k: np.array(v, dtype=float) for k, v in REFERENCE_PARAMS.__dict__.items()}
+    arrays["mu_h"][PRESENCE], arrays["kappa_h"][PRESENCE] = 0.3, 1.5
+    arrays["g"][PRESENCE], arrays["s2"][PRESENCE] = 0.5, 0.09
+    arrays["eta"][PRESENCE] = 0.1
+    arrays["eta"] /= arrays["eta"].sum() + arrays["eta0"].sum()
+    arrays["s2_lat"] = np.where(AT_A_DISTANCE, 0.3, np.nan)
+    params = AffordanceParams(**arrays)
+    assert params.presence
+    assert params.corridor
+    inst = _room(rng, 7)
+    types = np.append(inst.type_index, [PRESENCE, 1])
+    human = np.vstack([inst.human, inst.human[:1], [[0.5, 0.5]]])
+    # a presence target ahead of its person, and a watching instance whose target is its human
+    target = np.vstack([inst.target, inst.human[:1] + np.array([0.5, 0.0]), [[0.5, 0.5]]])
+    inst = Instances(types, human, target, np.append(inst.facing, [0.2, 1.0]))
+    points = np.vstack([rng.uniform(-3, 3, (200, 2)), inst.human, inst.target])
+    reference = log_psi(grid_features(points, inst), params).reshape(len(points), len(inst))
+    reference += log_instance_priors(inst.type_index, params.eta)[None, :]
+    ours = point_log_terms(points, inst, params)
+    assert np.array_equal(np.isfinite(ours), np.isfinite(reference))
+    finite = np.isfinite(reference)
+    assert ours[finite] == pytest.approx(reference[finite], rel=1e-12, abs=1e-12)
 
 
 def _random_training_set(seed: int, n_rooms: int = 12, per_room: int = 60) -> TrainingSet:

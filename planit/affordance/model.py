@@ -11,8 +11,15 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from planit.affordance.densities import FloatArray, log_beta, log_gaussian, log_vonmises
-from planit.affordance.features import Instances, PairFeatures, grid_features
+from planit.affordance.densities import (
+    LOG_2PI,
+    FloatArray,
+    log_beta,
+    log_gaussian,
+    log_i0,
+    log_vonmises,
+)
+from planit.affordance.features import COINCIDENT_M, Instances, PairFeatures
 from planit.affordance.params import AT_A_DISTANCE, AffordanceParams
 
 
@@ -41,16 +48,69 @@ def log_instance_priors(type_index: NDArray[np.int64], eta: FloatArray) -> Float
     return np.asarray(np.log(weights) - np.log(weights.sum()), dtype=float)
 
 
+def _unit_rows(x: FloatArray, y: FloatArray, norm: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(x, y) / norm, and the axis direction (1, 0) where norm is ~0 (features._normalised)."""
+    ok = norm > COINCIDENT_M
+    safe = np.where(ok, norm, 1.0)
+    return np.where(ok, x / safe, 1.0), np.where(ok, y / safe, 0.0)
+
+
+def point_log_terms(points: FloatArray, instances: Instances, p: AffordanceParams) -> FloatArray:
+    """log p(z_i | E) + log Ψ_i(t) of every point with every instance, shape (N, I).
+
+    The same numbers as :func:`log_psi` on :func:`features.grid_features` (a test
+    holds them to it), computed one instance at a time on (N,) vectors instead of
+    on N x I pair arrays: the cost map's hot path.
+    """
+    xy = np.asarray(points, dtype=float)[:, :2]
+    out = np.empty((len(xy), len(instances)))
+    log_prior = log_instance_priors(instances.type_index, p.eta)
+    for i, t in enumerate(instances.type_index):
+        h, o = instances.human[i], instances.target[i]
+        axis = o - h
+        d_ho = float(np.hypot(axis[0], axis[1]))
+        apart = d_ho > COINCIDENT_M
+        facing = float(instances.facing[i])
+        ex = axis / d_ho if apart else np.array([np.cos(facing), np.sin(facing)])
+        hx, hy = xy[:, 0] - h[0], xy[:, 1] - h[1]
+        along = hx * ex[0] + hy * ex[1]
+        across = hx * -ex[1] + hy * ex[0]
+        r = np.hypot(hx, hy)
+        ux, uy = _unit_rows(along, across, np.hypot(along, across))
+        k = p.kappa_h[t]
+        term = k * (np.cos(p.mu_h[t]) * ux + np.sin(p.mu_h[t]) * uy) - LOG_2PI - log_i0(k)
+        if AT_A_DISTANCE[t]:
+            ox, oy = xy[:, 0] - o[0], xy[:, 1] - o[1]
+            # The target frame's axes are -e_x and -e_y.
+            o_along = -(ox * ex[0] + oy * ex[1])
+            o_across = -(ox * -ex[1] + oy * ex[0])
+            vx, vy = _unit_rows(o_along, o_across, np.hypot(o_along, o_across))
+            ko = p.kappa_o[t]
+            term = term + (
+                ko * (np.cos(p.mu_o[t]) * vx + np.sin(p.mu_o[t]) * vy) - LOG_2PI - log_i0(ko)
+            )
+            term = term + log_beta(along / (d_ho if apart else 1.0), p.alpha[t], p.beta[t])
+            if p.corridor:
+                term = term + log_gaussian(across, 0.0, p.s2_lat[t])
+        else:
+            term = term + log_gaussian(r, p.g[t], p.s2[t])
+        out[:, i] = term + log_prior[i]
+    return out
+
+
 def cost_map(points: FloatArray, instances: Instances, p: AffordanceParams) -> FloatArray:
     """c(t | E) at ``points`` (N, 2) of a room with ``instances``; shape (N,). 0 without any."""
     n, m = len(points), len(instances)
     if m == 0:
         return np.zeros(n)
+    check_components(instances, p)
+    return np.asarray(np.exp(point_log_terms(points, instances, p)).sum(axis=1), dtype=float)
+
+
+def check_components(instances: Instances, p: AffordanceParams) -> None:
+    """Refuse instances of a component the model does not have (ValueError)."""
     if not (p.eta[instances.type_index] > 0).all():
         raise ValueError(
             "the instances include a component the model does not have "
             "(presence instances for a model without presence?)"
         )
-    log_terms = log_psi(grid_features(points, instances), p).reshape(n, m)
-    log_terms += log_instance_priors(instances.type_index, p.eta)[None, :]
-    return np.asarray(np.exp(log_terms).sum(axis=1), dtype=float)

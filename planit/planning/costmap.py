@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planit.affordance.features import Instances, grid_features, instances_of
-from planit.affordance.model import log_instance_priors, log_psi
+from planit.affordance.features import Instances, instances_of
+from planit.affordance.model import check_components, point_log_terms
 from planit.affordance.params import AffordanceParams
 from planit.evaluation.learned import activity_to_background
 from planit.world import geometry
@@ -67,9 +67,8 @@ def waypoint_costs(
     n, m = len(xy), len(instances)
     if m == 0:
         return WaypointCosts(np.zeros(n), np.zeros(n), np.zeros((n, 0)))
-    log_terms = log_psi(grid_features(xy, instances), params).reshape(n, m)
-    log_terms += log_instance_priors(instances.type_index, params.eta)[None, :]
-    terms = np.exp(log_terms)
+    check_components(instances, params)
+    terms = np.exp(point_log_terms(xy, instances, params))
     cost = terms.sum(axis=1)
     shares = np.divide(terms, cost[:, None], out=np.zeros_like(terms), where=cost[:, None] > 0)
     area = geometry.polygon_area(spec.room.polygon)
