@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict
 from sqlalchemy.exc import SQLAlchemyError
 
 from app.api.deps import EngineDep
@@ -16,14 +16,42 @@ router = APIRouter(tags=["health"])
 
 
 class Health(BaseModel):
+    """The process answers; says nothing of the database."""
+
     status: Literal["ok"] = "ok"
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"status": "ok"}]})
+
+
+#: The body of a 503 from ``/readyz``: the database is behind the code's migrations.
+UNAVAILABLE_EXAMPLE: dict[str, Any] = {
+    "status": "unavailable",
+    "database": "postgresql",
+    "revision": "0002",
+    "detail": "database is at 0002 but this code needs revision 0003: run `planit db upgrade`",
+}
 
 
 class Readiness(BaseModel):
+    """Whether the database answers and is at the migration revision this code expects."""
+
     status: Literal["ready", "unavailable"]
     database: str
     revision: str | None
     detail: str
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "status": "ready",
+                    "database": "postgresql",
+                    "revision": "0003",
+                    "detail": "database is at revision 0003",
+                }
+            ]
+        }
+    )
 
 
 @router.get("/healthz", response_model=Health)
@@ -35,7 +63,13 @@ def healthz() -> Health:
 @router.get(
     "/readyz",
     response_model=Readiness,
-    responses={503: {"model": Readiness, "description": "database unreachable or not migrated"}},
+    responses={
+        503: {
+            "model": Readiness,
+            "description": "database unreachable or not migrated",
+            "content": {"application/json": {"example": UNAVAILABLE_EXAMPLE}},
+        }
+    },
 )
 def readyz(request: Request, engine: EngineDep) -> Readiness | JSONResponse:
     """The database answers and is at the revision this code expects."""

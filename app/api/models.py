@@ -9,7 +9,7 @@ from sqlalchemy.orm import Session
 from app.api.deps import SessionDep
 from app.api.params import RowIdPath
 from app.models import Artefact, ModelVersion
-from app.schemas.models import HeatmapOut, ModelSummaryOut, ModelVersionOut
+from app.schemas.models import EXAMPLE_SUMMARIES, HeatmapOut, ModelSummaryOut, ModelVersionOut
 from app.services.errors import NotFound
 from app.services.learning import current_version
 
@@ -49,7 +49,7 @@ def latest_model(session: SessionDep) -> ModelVersionOut:
     return version_out(session, version)
 
 
-@router.get("")
+@router.get("", responses={200: {"content": {"application/json": {"example": EXAMPLE_SUMMARIES}}}})
 def list_models(session: SessionDep) -> list[ModelSummaryOut]:
     """Every model version, newest first."""
     versions = session.scalars(select(ModelVersion).order_by(ModelVersion.id.desc()))
@@ -68,6 +68,7 @@ def list_models(session: SessionDep) -> list[ModelSummaryOut]:
 
 @router.get("/{version_id}")
 def get_model(version_id: RowIdPath, session: SessionDep) -> ModelVersionOut:
+    """One model version by id, current or not: its parameters, trace and heatmaps."""
     version = session.get(ModelVersion, version_id)
     if version is None:
         raise NotFound(f"model version {version_id} does not exist")

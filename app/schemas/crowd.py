@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, StringConstraints
 
@@ -23,12 +23,26 @@ class Closed(BaseModel):
 
 
 class SegmentIn(Closed):
+    """A stretch of the video and what the annotator says of it."""
+
     start_s: Seconds
     end_s: Seconds
     label: SegmentLabel
 
 
+#: The segments of one task's example submission (a 12 s video at 10 fps).
+EXAMPLE_SEGMENTS: list[Any] = [
+    {"start_s": 0.0, "end_s": 4.2, "label": "good"},
+    {"start_s": 4.2, "end_s": 7.5, "label": "bad"},
+    {"start_s": 7.5, "end_s": 12.0, "label": "neutral"},
+]
+EXAMPLE_TRAJECTORY_ID = "living-room-s0-000-t03"
+EXAMPLE_CLIENT_SUBMISSION_ID = "9f2c41d07a3b4e6f8c1d2e3f4a5b6c7d"
+
+
 class LabelSubmissionIn(Closed):
+    """The segments of one task, all stored or none."""
+
     client_submission_id: Annotated[
         str,
         Strict(),
@@ -39,6 +53,19 @@ class LabelSubmissionIn(Closed):
     trajectory_id: Annotated[str, Strict(), StringConstraints(min_length=1, max_length=64)]
     segments: Annotated[list[SegmentIn], Field(max_length=SEGMENTS_SCHEMA_MAX)]
 
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "client_submission_id": EXAMPLE_CLIENT_SUBMISSION_ID,
+                    "assignment_id": 317,
+                    "trajectory_id": EXAMPLE_TRAJECTORY_ID,
+                    "segments": EXAMPLE_SEGMENTS,
+                }
+            ]
+        },
+    )
+
 
 class SegmentOut(BaseModel):
     start_s: float
@@ -47,6 +74,8 @@ class SegmentOut(BaseModel):
 
 
 class LabelSubmissionOut(BaseModel):
+    """The submission as stored, times snapped to the video's frames."""
+
     id: int
     client_submission_id: str
     assignment_id: int | None
@@ -54,8 +83,25 @@ class LabelSubmissionOut(BaseModel):
     created_at: dt.datetime
     segments: list[SegmentOut]
 
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "id": 1204,
+                    "client_submission_id": EXAMPLE_CLIENT_SUBMISSION_ID,
+                    "assignment_id": 317,
+                    "trajectory_id": EXAMPLE_TRAJECTORY_ID,
+                    "created_at": "2026-05-04T10:22:41.318000Z",
+                    "segments": EXAMPLE_SEGMENTS,
+                }
+            ]
+        }
+    )
+
 
 class SessionStartIn(Closed):
+    """Consent, and the crowd platform's ids of the annotator when there are any."""
+
     consent: Annotated[bool, Strict(), Field(description="The annotator agreed to take part.")]
     PROLIFIC_PID: PlatformId | None = None
     STUDY_ID: PlatformId | None = None
@@ -63,11 +109,39 @@ class SessionStartIn(Closed):
     worker_id: PlatformId | None = None
     assignment_id: PlatformId | None = None
 
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "consent": True,
+                    "PROLIFIC_PID": "5f1c2a9e8b7d6c5a4b3e2f10",
+                    "STUDY_ID": "64a1b2c3d4e5f60718293a4b",
+                    "SESSION_ID": "6a7b8c9d0e1f2a3b4c5d6e7f",
+                },
+                {"consent": True},
+            ]
+        },
+    )
+
 
 class SessionOut(BaseModel):
+    """A started session and the token that identifies it."""
+
     session_id: int
     token: str = Field(description="Send as the planit_session cookie or a Bearer token.")
     n_tasks: int
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "session_id": 42,
+                    "token": "q3Vx8lTzR0b2mYc7Hn1KpW5sJd9fA4eG6uLiO-oN_Ek",
+                    "n_tasks": 5,
+                }
+            ]
+        }
+    )
 
 
 class EnvironmentOut(BaseModel):
@@ -99,10 +173,60 @@ class TaskOut(BaseModel):
     environment: EnvironmentOut
 
 
+#: A task as the example progress shows it.
+EXAMPLE_TASK: dict[str, Any] = {
+    "assignment_id": 317,
+    "trajectory_id": EXAMPLE_TRAJECTORY_ID,
+    "position": 2,
+    "n_tasks": 5,
+    "expires_at": "2026-05-04T10:40:00Z",
+    "video": {
+        "url": f"/media/videos/{EXAMPLE_TRAJECTORY_ID}.webm",
+        "poster_url": f"/media/videos/{EXAMPLE_TRAJECTORY_ID}.jpg",
+        "fps": 10.0,
+        "n_frames": 120,
+        "duration_s": 12.0,
+        "width": 480,
+        "height": 360,
+    },
+    "environment": {
+        "id": "living-room-s0-000",
+        "name": "Living room 1",
+        "category": "living_room",
+        "description": "Two people talk by the TV stand while two others talk by the plant.",
+    },
+}
+
+
 class ProgressOut(BaseModel):
+    """How far the session is, and its current task (null when there is none)."""
+
     n_done: int
     n_tasks: int
     completed: bool
     completion_code: str | None = Field(description="Shown once the session is complete.")
     completion_url: str | None
     task: TaskOut | None
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "n_done": 2,
+                    "n_tasks": 5,
+                    "completed": False,
+                    "completion_code": None,
+                    "completion_url": None,
+                    "task": EXAMPLE_TASK,
+                },
+                {
+                    "n_done": 5,
+                    "n_tasks": 5,
+                    "completed": True,
+                    "completion_code": "7C1E9A2F",
+                    "completion_url": "https://app.prolific.com/submissions/complete?cc=7C1E9A2F",
+                    "task": None,
+                },
+            ]
+        }
+    )
