@@ -4,8 +4,9 @@
 
 Builds a throwaway SQLite database holding a 6 m x 6 m living room with 4
 activities (the hand-made test room, squared; ``--rooms`` copies of it under
-different ids, so each copy's first cost map is a cold one) and the reference
-model, serves it with uvicorn in a child process, and prints p50/p95 of:
+different ids, so each copy's first cost map is a cold one) and a model learned
+as the service learns one (planit.planning.simulated_model, with presence),
+serves it with uvicorn in a child process, and prints p50/p95 of:
 
 * ``GET /api/v1/environments/{id}/costmap?resolution=0.05`` (JSON), cold (the
   first request for each copy: computed) and warm (repeated: from the cache);
@@ -58,13 +59,15 @@ def square_room(room_id: str) -> dict[str, object]:
     return spec
 
 
-def seed(database_url: str, var: Path, n_rooms: int) -> list[str]:
+def seed(database_url: str, var: Path, n_rooms: int) -> tuple[list[str], str]:
+    """The rooms' ids, and an API key whose rate limit the benchmark cannot reach."""
     from app import migrate
     from app.db import build_engine, build_session_factory, transaction
+    from app.services import api_keys
     from app.services.world import add_environments
     from app.settings import Settings
-    from planit.affordance.params import REFERENCE_PARAMS
     from planit.dataset import EnvironmentRecord
+    from planit.planning.simulated_model import learned_on_living_rooms
     from planit.world.spec import EnvironmentSpec
     from tests.research_fixtures import store_model
 
@@ -79,9 +82,12 @@ def seed(database_url: str, var: Path, n_rooms: int) -> list[str]:
     assert len(records[0].spec.activities) == 4
     with transaction(factory) as session:
         add_environments(session, records)
-    store_model(factory, REFERENCE_PARAMS)
+    # A model learned as the service learns one (with presence: one more instance per person).
+    store_model(factory, learned_on_living_rooms(8, seed=0))
+    with transaction(factory) as session:
+        key = api_keys.create(session, "bench", rate_limit_per_minute=10**6).plaintext
     engine.dispose()
-    return ids
+    return ids, key
 
 
 def percentiles(ms: list[float]) -> str:
@@ -113,7 +119,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="planit-bench-") as tmp:
         var = Path(tmp) / "var"
         database_url = f"sqlite:///{Path(tmp) / 'bench.db'}"
-        ids = seed(database_url, var, args.rooms)
+        ids, key = seed(database_url, var, args.rooms)
         port = free_port()
         env = {k: v for k, v in os.environ.items() if not k.startswith("PLANIT_")}
         env.update(
@@ -127,7 +133,8 @@ def main() -> None:
         )
         base = f"http://127.0.0.1:{port}"
         try:
-            with httpx.Client(base_url=base, timeout=30) as client:
+            auth = {"Authorization": f"Bearer {key}"}  # reads are open, but rate-limited
+            with httpx.Client(base_url=base, timeout=30, headers=auth) as client:
                 for _ in range(300):
                     try:
                         if client.get("/healthz").status_code == 200:
@@ -153,7 +160,10 @@ def run(client: httpx.Client, ids: list[str], repeats: int) -> None:
     client.post("/api/v1/cost", json=body)
     cost = [timed(lambda: client.post("/api/v1/cost", json=body)) for _ in range(repeats)]
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "?"
-    print(f"room: 6 m x 6 m, 4 activities; grid {first['width']} x {first['height']} at 5 cm")
+    print(
+        f"room: 6 m x 6 m, 4 activities, {len(first['instances'])} instances; "
+        f"grid {first['width']} x {first['height']} at 5 cm"
+    )
     print(f"cores visible: {cores}")
     print(f"costmap 5 cm json, cold: {percentiles(cold)}")
     print(f"costmap 5 cm json, warm: {percentiles(warm)}   target p50 <= {COSTMAP_TARGET_MS} ms")

@@ -199,14 +199,19 @@ EXAMPLE_TASK: dict[str, Any] = {
 
 
 class ProgressOut(BaseModel):
-    """How far the session is, and its current task (null when there is none)."""
+    """How far the session is, and its current task (null when there is none).
+
+    The nullable fields have a ``None`` default only so that the OpenAPI examples keep
+    validating: FastAPI drops nulls from examples (fastapi/fastapi#5559), and a
+    required key would go missing. Every response carries all six keys.
+    """
 
     n_done: int
     n_tasks: int
     completed: bool
-    completion_code: str | None = Field(description="Shown once the session is complete.")
-    completion_url: str | None
-    task: TaskOut | None
+    completion_code: str | None = Field(None, description="Shown once the session is complete.")
+    completion_url: str | None = None
+    task: TaskOut | None = None
 
     model_config = ConfigDict(
         json_schema_extra={

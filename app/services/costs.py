@@ -27,7 +27,7 @@ from app.schemas.research import (
 from app.services.errors import Invalid
 from app.services.research import ResearchCache
 from planit.affordance.params import AffordanceParams
-from planit.evaluation.learned import AGGREGATIONS, Aggregation, trajectory_cost
+from planit.evaluation.learned import AGGREGATIONS, Aggregation, aggregate
 from planit.planning.costmap import (
     check_resolution,
     grid_centres,
@@ -88,9 +88,8 @@ def score_waypoints(
     at = waypoint_costs(points, spec, params)
     instances = room_instances(spec, params)
     area = geometry.polygon_area(spec.room.polygon)
-    totals = {
-        how: trajectory_cost(points, instances, params, how, area=area) for how in AGGREGATIONS
-    }
+    # The same numbers as trajectory_cost(points, ...) for each aggregation, from one c.
+    totals = {how: aggregate(at.cost, instances, params, how, area=area) for how in AGGREGATIONS}
     return CostOut(
         environment_id=environment_id,
         model_version=version_id,

@@ -66,6 +66,18 @@ def trajectory_cost(
     ``area`` (m², the room's floor) is needed by ``product`` only.
     """
     c = cost_map(np.asarray(waypoints, dtype=float)[:, :2], instances, params)
+    return aggregate(c, instances, params, how, area=area)
+
+
+def aggregate(
+    c: FloatArray,
+    instances: Instances,
+    params: AffordanceParams,
+    how: Aggregation = "product",
+    *,
+    area: float | None = None,
+) -> float:
+    """A trajectory's cost from its waypoints' mixture costs ``c`` (T,) (the module docstring)."""
     if how == "product":
         if area is None:
             raise ValueError("the product aggregation needs the room's area")
