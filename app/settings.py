@@ -135,7 +135,10 @@ class Settings(BaseSettings):
         600, ge=1, le=1_000_000, description="Requests per minute of a key created without one."
     )
     api_anonymous_rate_limit: int = Field(
-        120, ge=1, le=1_000_000, description="Requests per minute per client address, keyless."
+        120,
+        ge=1,
+        le=1_000_000,
+        description="Requests per minute per client address: keyless reads and wrong keys.",
     )
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list,

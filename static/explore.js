@@ -263,9 +263,14 @@
   async function planBoth() {
     status.textContent = "Planning…";
     plansList.replaceChildren();
+    const asked = [state.start, state.goal, loading];
+    const stale = () => asked[0] !== state.start || asked[1] !== state.goal || asked[2] !== loading;
     try {
-      state.plans = await Promise.all([planOne("shortest"), planOne("learned")]);
+      const plans = await Promise.all([planOne("shortest"), planOne("learned")]);
+      if (stale()) return;
+      state.plans = plans;
     } catch (error) {
+      if (stale()) return;
       state.plans = [];
       status.textContent = error.status === 401
         ? "Planning needs an API key here: open “API key” below."
@@ -289,23 +294,29 @@
   }
 
   // -- loading ---------------------------------------------------------------------------
+  let loading = 0; // a later pick of room or model makes earlier answers stale
   async function loadRoom() {
     const id = roomSelect.value;
     if (!id) return;
+    const mine = ++loading;
     Object.assign(state, { start: null, goal: null, plans: [], map: null, costImage: null });
     plansList.replaceChildren();
     status.textContent = "Click a start, then a goal.";
     const room = await api(`/api/v1/environments/${encodeURIComponent(id)}`);
+    if (mine !== loading) return;
     state.spec = room.spec;
     layout();
     draw();
     const query = new URLSearchParams({ format: "json", resolution: String(config.resolution) });
     if (modelSelect.value) query.set("model_version", modelSelect.value);
     try {
-      state.map = await api(`/api/v1/environments/${encodeURIComponent(id)}/costmap?${query}`);
-      state.costImage = buildCostImage(state.map);
+      const map = await api(`/api/v1/environments/${encodeURIComponent(id)}/costmap?${query}`);
+      if (mine !== loading) return;
+      state.map = map;
+      state.costImage = buildCostImage(map);
       hover.textContent = `Highest cost in this room: ${state.map.max_cost.toFixed(3)}. Hover over the room.`;
     } catch (error) {
+      if (mine !== loading) return;
       hover.textContent = error.status === 404 ? "No model yet: the room is shown without a cost." : `No cost map: ${error.message}`;
     }
     canvas.dataset.ready = "true";

@@ -10,6 +10,7 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 from fastapi import FastAPI
@@ -361,3 +362,41 @@ def test_the_openapi_document_declares_the_bearer_scheme(client: TestClient) -> 
 def test_api_caller_keeps_its_interface() -> None:
     caller = ApiCaller(key_id=1, name="lab-a")
     assert (caller.key_id, caller.name, caller.rate_limit_per_minute) == (1, "lab-a", None)
+
+
+def _calls(dependant: Any) -> list[Any]:
+    """Every dependency callable of a route, depth first, in the order FastAPI solves them."""
+    out: list[Any] = []
+    for sub in dependant.dependencies:
+        out += _calls(sub)
+        out.append(sub.call)
+    return out
+
+
+def test_every_research_route_checks_its_caller_before_the_database(settings: Settings) -> None:
+    from fastapi.routing import APIRoute
+
+    from app.api.auth import key_required, plan_access, read_access
+    from app.api.deps import get_session
+
+    def api_routes(routes: list[Any]) -> Iterator[APIRoute]:
+        for route in routes:
+            if isinstance(route, APIRoute):
+                yield route
+            elif hasattr(route, "original_router"):  # an included router
+                yield from api_routes(route.original_router.routes)
+
+    checked = {read_access, key_required, plan_access}
+    routes = [
+        r
+        for r in api_routes(create_app(settings).routes)
+        if r.path.startswith("/api/v1/")
+        and not r.path.startswith(("/api/v1/crowd", "/api/v1/labels"))  # session tokens
+    ]
+    assert len(routes) >= 14
+    for route in routes:
+        calls = _calls(route.dependant)
+        guards = [i for i, call in enumerate(calls) if call in checked]
+        assert guards, f"{route.path} checks no key"
+        if get_session in calls:
+            assert guards[0] < calls.index(get_session), f"{route.path} opens a session first"

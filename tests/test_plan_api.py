@@ -3,6 +3,7 @@ grant, and errors that name what to change."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -12,10 +13,11 @@ from fastapi.testclient import TestClient
 
 from app.db import SessionFactory, transaction
 from app.main import create_app
-from app.services import api_keys
-from app.services.page_grants import GRANT_COOKIE
+from app.services import api_keys, world
+from app.services.page_grants import GRANT_COOKIE, GRANT_TTL_S, issue_grant, verify_grant
 from app.settings import Settings
 from planit.affordance.params import params_from_json, params_to_json
+from planit.dataset import EnvironmentRecord
 from planit.planning.preference import plan
 from tests.planning_fixtures import (
     GOAL,
@@ -68,8 +70,16 @@ def test_the_api_plans_what_the_library_plans(client: TestClient, key: str) -> N
     assert grid["cost"] < served["shortest"]["cost"]
 
 
-def test_planning_needs_a_key_or_the_explorers_grant(client: TestClient, key: str) -> None:
-    quick = body(planner="shortest")
+def test_planning_needs_a_key_or_the_explorers_grant(
+    client: TestClient, session_factory: SessionFactory, settings: Settings
+) -> None:
+    spec = watching_room()
+    with transaction(session_factory) as session:
+        world.add_environments(
+            session, [EnvironmentRecord(id=spec.id, description="", seed=None, spec=spec)]
+        )
+    stored = {"environment_id": spec.id, "start": list(START), "goal": list(GOAL)}
+    quick = {**stored, "planner": "shortest"}
     response = client.post("/api/v1/plan", json=quick)
     assert response.status_code == 401
     assert "planit keys create" in response.json()["detail"]
@@ -78,10 +88,44 @@ def test_planning_needs_a_key_or_the_explorers_grant(client: TestClient, key: st
     assert GRANT_COOKIE in page.cookies
     # The grant cookie is scoped to the plan route and sent back there.
     assert client.post("/api/v1/plan", json=quick).status_code == 200
+    assert client.post("/api/v1/plan", json={**stored, "planner": "grid"}).status_code == 200
+    # …for what the page asks, not as a free key.
+    for more in (
+        {**stored, "planner": "rrtstar"},
+        {**stored, "planner": "grid", "resolution": 0.02},
+        body(planner="shortest"),  # an inline room
+    ):
+        refused = client.post("/api/v1/plan", json=more)
+        assert refused.status_code == 403, more
+        assert "API key" in refused.json()["detail"]
     client.cookies.clear()
     assert client.post("/api/v1/plan", json=quick).status_code == 401
-    client.cookies.set(GRANT_COOKIE, "1765000000.abc.def")  # forged
-    assert client.post("/api/v1/plan", json=quick).status_code == 401
+    secret = settings.resolved_secret_key()
+    now = time.time()
+    genuine = issue_grant(secret, now)
+    forged = genuine[: -len("0000")] + ("0000" if not genuine.endswith("0000") else "1111")
+    expired = issue_grant(secret, now - GRANT_TTL_S - 60)
+    for token in (forged, expired, "x" * 500):
+        client.cookies.set(GRANT_COOKIE, token)
+        assert client.post("/api/v1/plan", json=quick).status_code == 401, token
+    client.cookies.clear()
+    for raw in ("1.a.\u00e9\u00e9", "\u00b2.a.b"):  # bytes a browser could send: 401, not 500
+        cookie = f"{GRANT_COOKIE}={raw}".encode()
+        response = client.post("/api/v1/plan", json=quick, headers={b"Cookie": cookie})
+        assert response.status_code == 401, raw
+    client.cookies.set(GRANT_COOKIE, genuine)
+    assert client.post("/api/v1/plan", json=quick).status_code == 200
+
+
+def test_the_grant_verifies_only_its_own_tokens() -> None:
+    now = 1_800_000_000.0
+    token = issue_grant("secret", now)
+    assert verify_grant("secret", token, now + 10) is not None
+    assert verify_grant("other secret", token, now + 10) is None
+    assert verify_grant("secret", token, now + GRANT_TTL_S + 1) is None
+    assert verify_grant("secret", token, now - 5) is None  # from the future
+    for junk in ("", "1.a.\u00e9", "\u00b2.a.b", "no dots", None):
+        assert verify_grant("secret", junk, now) is None
 
 
 @pytest.mark.parametrize(

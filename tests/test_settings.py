@@ -78,7 +78,10 @@ def test_every_setting_is_documented_in_the_readme_and_nothing_else_is() -> None
     from app.settings import Settings
     from tests.helpers import REPO_ROOT
 
-    documented = set(re.findall(r"`(PLANIT_[A-Z0-9_]+)`", (REPO_ROOT / "README.md").read_text()))
+    readme = (REPO_ROOT / "README.md").read_text()
+    start = readme.index("\n## Configuration")
+    table = readme[start : readme.index("\n## ", start + 1)]
+    documented = set(re.findall(r"`(PLANIT_[A-Z0-9_]+)`", table))
     fields = {f"PLANIT_{name.upper()}" for name in Settings.model_fields}
     assert fields - documented == set(), "settings missing from the README"
     assert documented - fields == set(), "README names settings that do not exist"

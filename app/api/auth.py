@@ -13,8 +13,9 @@ key). Both apply the caller's rate limit (429 with ``Retry-After``).
   (``PLANIT_API_ANONYMOUS_RATE_LIMIT``). See :mod:`app.ratelimit`.
 
 Planning (``PlanAccess``) takes a key, or the grant the ``/explore`` page hands
-its visitors in a cookie (:mod:`app.services.page_grants`); a grant's plans count
-against its client address like anonymous reads.
+its visitors in a cookie (:mod:`app.services.page_grants`). A grant's plans have
+a bucket of their own per client address (:data:`EXPLORER_PLANS_PER_MINUTE`),
+and :mod:`app.api.plans` allows them only what the page asks for.
 
 The crowd's routes read a ``Bearer`` header as a labeling-session token
 (:func:`app.api.deps.session_token`); the two never meet, because a route
@@ -48,6 +49,11 @@ from app.settings import Settings
 HOW_TO_GET_A_KEY = (
     "send `Authorization: Bearer KEY`; an operator creates keys with `planit keys create NAME`"
 )
+
+
+#: Plans per minute per client address under the ``/explore`` grant (the page makes two
+#: per click: shortest and learned).
+EXPLORER_PLANS_PER_MINUTE = 30
 
 
 #: Declares the scheme in OpenAPI (Swagger UI's "Authorize" button); the header is parsed below.
@@ -173,7 +179,8 @@ async def plan_access(request: Request, _scheme: _Documented) -> ApiCaller | Exp
     )
     if nonce is None:
         raise _unauthorized(f"planning needs an API key: {HOW_TO_GET_A_KEY}")
-    _limit_address(request)
+    address = request.client.host if request.client else "unknown"
+    _limit(request, f"explore:{address}", EXPLORER_PLANS_PER_MINUTE)
     return ExplorerGrant(nonce)
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query
+from fastapi import APIRouter, Depends, Path, Query
 
-from app.api.auth import AUTH_RESPONSES, ReadAccess
+from app.api.auth import AUTH_RESPONSES, ReadAccess, read_access
 from app.api.deps import SessionDep
 from app.models import Environment, EnvironmentCategory
 from app.schemas.research import (
@@ -18,7 +18,13 @@ from app.schemas.research import (
 from app.services.research import count_trajectories, environment_page, get_environment
 from planit.world.spec import EnvironmentSpec
 
-router = APIRouter(prefix="/api/v1/environments", tags=["environments"], responses=AUTH_RESPONSES)
+# The caller is checked (and rate-limited) before anything else, the database included.
+router = APIRouter(
+    prefix="/api/v1/environments",
+    tags=["environments"],
+    responses=AUTH_RESPONSES,
+    dependencies=[Depends(read_access)],
+)
 
 MAX_PAGE = 100
 #: Longest cursor accepted (ours are ~100 characters).

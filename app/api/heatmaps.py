@@ -4,18 +4,24 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Depends, Query
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.api.auth import AUTH_RESPONSES, ReadAccess
+from app.api.auth import AUTH_RESPONSES, ReadAccess, read_access
 from app.api.deps import SessionDep
 from app.models import Artefact
 from app.schemas.models import HeatmapOut
 from app.schemas.research import ERROR_RESPONSES, HeatmapsOut, ModelVersionId
 from app.services.research import resolve_version
 
-router = APIRouter(prefix="/api/v1/heatmaps", tags=["models"], responses=AUTH_RESPONSES)
+# The caller is checked (and rate-limited) before anything else, the database included.
+router = APIRouter(
+    prefix="/api/v1/heatmaps",
+    tags=["models"],
+    responses=AUTH_RESPONSES,
+    dependencies=[Depends(read_access)],
+)
 
 
 def heatmaps_of(session: Session, version_id: int) -> list[HeatmapOut]:

@@ -4,15 +4,21 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Depends
 from fastapi.responses import JSONResponse
 
-from app.api.auth import AUTH_RESPONSES, ReadAccess
+from app.api.auth import AUTH_RESPONSES, ReadAccess, read_access
 from app.api.deps import SessionDep, SettingsDep
 from app.schemas.research import KnowledgeGraphOut
 from app.services.knowledge_graph import knowledge_graph
 
-router = APIRouter(prefix="/api/v1", tags=["knowledge graph"], responses=AUTH_RESPONSES)
+# The caller is checked (and rate-limited) before anything else, the database included.
+router = APIRouter(
+    prefix="/api/v1",
+    tags=["knowledge graph"],
+    responses=AUTH_RESPONSES,
+    dependencies=[Depends(read_access)],
+)
 
 JSON_LD = "application/ld+json"
 

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Depends
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.api.auth import AUTH_RESPONSES, read_access
 from app.api.deps import SessionDep
 from app.api.params import RowIdPath
 from app.models import Artefact, ModelVersion
@@ -13,7 +14,13 @@ from app.schemas.models import EXAMPLE_SUMMARIES, HeatmapOut, ModelSummaryOut, M
 from app.services.errors import NotFound
 from app.services.learning import current_version
 
-router = APIRouter(prefix="/api/v1/models", tags=["models"])
+# The caller is checked (and rate-limited) before anything else, the database included.
+router = APIRouter(
+    prefix="/api/v1/models",
+    tags=["models"],
+    responses=AUTH_RESPONSES,
+    dependencies=[Depends(read_access)],
+)
 
 
 def version_out(session: Session, version: ModelVersion) -> ModelVersionOut:

@@ -16,12 +16,13 @@ from typing import Annotated
 import anyio
 from fastapi import APIRouter, Depends, Request
 
-from app.api.auth import AUTH_RESPONSES, PlanAccess
+from app.api.auth import AUTH_RESPONSES, ExplorerGrant, PlanAccess
 from app.api.costs import CacheDep
 from app.db import SessionFactory, transaction
+from app.schemas.errors import ErrorOut
 from app.schemas.plans import PlanIn, PlanOut
-from app.schemas.research import ERROR_RESPONSES
-from app.services.errors import Invalid, NotFound
+from app.schemas.research import DEFAULT_RESOLUTION_M, ERROR_RESPONSES
+from app.services.errors import Forbidden, Invalid, NotFound
 from app.services.learning import current_version
 from app.services.research import ResearchCache, resolve_version, stored_spec, version_params
 from planit.affordance.params import AffordanceParams
@@ -45,6 +46,23 @@ async def get_plan_slots(request: Request) -> anyio.CapacityLimiter:
 
 
 PlanSlotsDep = Annotated[anyio.CapacityLimiter, Depends(get_plan_slots)]
+
+#: What a visitor of ``/explore`` may plan without a key: what the page asks for.
+EXPLORER_PLANNERS = ("grid", "shortest")
+
+
+def check_explorer_request(body: PlanIn) -> None:
+    """Refuse (403) what the page never asks for: the grant is not a free API key."""
+    if (
+        body.environment is not None
+        or body.planner not in EXPLORER_PLANNERS
+        or body.resolution != DEFAULT_RESOLUTION_M
+    ):
+        raise Forbidden(
+            "the /explore page's grant plans stored rooms (environment_id) with the grid "
+            f"and shortest planners at {DEFAULT_RESOLUTION_M} m; for anything else use an "
+            "API key (`planit keys create NAME`)"
+        )
 
 
 def _room_and_model(
@@ -92,18 +110,24 @@ def _plan(body: PlanIn, spec: EnvironmentSpec, params: AffordanceParams | None) 
 
 @router.post(
     "/plan",
-    responses=ERROR_RESPONSES,
+    responses={
+        **ERROR_RESPONSES,
+        403: {"model": ErrorOut, "description": "More than the /explore grant allows."},
+    },
     summary="Plan a PR2 base path with the learned cost",
 )
 async def post_plan(
-    body: PlanIn, request: Request, cache: CacheDep, planners: PlanSlotsDep, _caller: PlanAccess
+    caller: PlanAccess, body: PlanIn, request: Request, cache: CacheDep, planners: PlanSlotsDep
 ) -> PlanOut:
     """A collision-free path from `start` to `goal` minimising J = ∫ (1 + weight · c) ds, with
     c the learned planning cost per metre. `grid` is the optimum on the cost grid (scikit-image
     `MCP_Geometric` on the free space eroded by the PR2 footprint), `rrtstar` is OMPL's RRT*
     for `time_limit_s`, `shortest` ignores preferences. Every planner's path is scored by the
     same evaluator, so their `cost`s compare. A start or goal where the PR2 does not fit is a
-    422 whose `field` says which. Needs an API key (or the /explore page's grant)."""
+    422 whose `field` says which. Needs an API key; the /explore page's visitors plan
+    under its grant, in stored rooms with `grid` and `shortest` at the default resolution."""
+    if isinstance(caller, ExplorerGrant):
+        check_explorer_request(body)
     factory: SessionFactory = request.app.state.session_factory
     db_slots: anyio.CapacityLimiter = request.app.state.db_slots
     async with db_slots:

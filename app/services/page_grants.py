@@ -35,7 +35,9 @@ def issue_grant(secret: str, now: float) -> str:
 
 def verify_grant(secret: str, token: str | None, now: float) -> str | None:
     """The grant's nonce if ``token`` is genuine and unexpired, else ``None``."""
-    if not token or len(token) > 128:
+    # A cookie is whatever the client sends: refuse non-ASCII before comparing MACs
+    # (compare_digest raises on it) or parsing digits ("²".isdigit() is true).
+    if not token or len(token) > 128 or not token.isascii():
         return None
     issued, _, rest = token.partition(".")
     nonce, _, mac = rest.partition(".")
