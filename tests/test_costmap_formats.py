@@ -24,7 +24,15 @@ from planit.planning.ros_map import (
     read_ros_map,
     to_ros_map,
 )
-from tests.research_fixtures import l_shaped_spec, research_app, seed_rooms, store_model
+from planit.world.geometry import points_in_polygon
+from planit.world.spec import EnvironmentSpec
+from tests.research_fixtures import (
+    l_shaped_spec,
+    research_app,
+    room_spec,
+    seed_rooms,
+    store_model,
+)
 
 
 @pytest.fixture
@@ -111,8 +119,13 @@ def test_ros_map_round_trips_to_the_json_grid(
     cols = np.floor((xs - ros.origin[0]) / ros.resolution).astype(int)
     read_back = ros.cost[np.ix_(rows, cols)]
     lethal = ros.lethal[np.ix_(rows, cols)]
-    outside = np.array(grid["responsible"]) == -1
-    assert (~lethal | outside).all()  # lethal only where nothing is inside the room
+    # Lethal exactly where a cell's centre is off the room's floor (or on a wall).
+    room = room_spec(name) if body is None else body["environment"]  # seed_rooms: room_spec
+    floor = EnvironmentSpec.model_validate(room).room.polygon
+    centres = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    inside = points_in_polygon(centres, floor).reshape(h, w)
+    assert not (lethal & inside).any()
+    np.testing.assert_array_equal(lethal, ~inside)
     one_level = grid["max_cost"] / MAX_LEVEL
     np.testing.assert_allclose(read_back[~lethal], cost[~lethal], atol=one_level, rtol=0)
     # Half a level from the quantisation, and the JSON's rounding to 1e-6.

@@ -6,7 +6,9 @@ from __future__ import annotations
 import base64
 import io
 import json
+import threading
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import cv2
@@ -15,11 +17,12 @@ import pytest
 from fastapi.testclient import TestClient
 from pydantic import BaseModel
 
-from app.db import SessionFactory
+from app.db import SessionFactory, transaction
 from app.schemas.errors import ErrorOut
 from app.schemas.research import (
     EXAMPLE_SPEC,
     CostIn,
+    CostMapFormat,
     CostMapIn,
     CostMapOut,
     CostOut,
@@ -28,7 +31,9 @@ from app.schemas.research import (
     HeatmapsOut,
     KnowledgeGraphOut,
 )
-from app.services.research import ResearchCache
+from app.services import api_keys
+from app.services.costs import compute_costmap, costmap_bytes, costmap_job, spec_key
+from app.services.research import KeyedLocks, ResearchCache
 from app.settings import Settings
 from planit.affordance.params import (
     REFERENCE_PARAMS,
@@ -37,7 +42,14 @@ from planit.affordance.params import (
     params_to_json,
 )
 from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
-from planit.planning.costmap import WaypointCosts, cost_grid, room_instances, waypoint_costs
+from planit.planning.costmap import (
+    CHUNK_VALUES,
+    WaypointCosts,
+    cells_per_chunk,
+    cost_grid,
+    room_instances,
+    waypoint_costs,
+)
 from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
 from tests.research_fixtures import (
@@ -432,6 +444,125 @@ def test_a_grid_with_too_many_cells_is_422(client: TestClient) -> None:
     assert response.status_code == 422, response.text
     assert "cells" in response.json()["detail"]
     assert response.json()["field"] == "resolution"
+
+
+def test_open_reads_may_ask_250k_cells_key_holders_1m(
+    client: TestClient, session_factory: SessionFactory
+) -> None:
+    url = "/api/v1/environments/room-a/costmap"
+    fine = {"resolution": 0.01, "format": "npy"}  # 600 x 500 = 300 000 cells
+    response = client.get(url, params=fine)
+    assert response.status_code == 422, response.text
+    out = response.json()
+    assert out["field"] == "resolution"
+    assert "300000 cells, more than the 250000" in out["detail"]
+    assert "coarser resolution" in out["detail"]
+    assert client.get(url, params={**fine, "resolution": 0.011}).status_code == 200  # 248 200
+    with transaction(session_factory) as session:
+        key = api_keys.create(session, "researcher").plaintext
+    keyed = client.get(url, params=fine, headers={"Authorization": f"Bearer {key}"})
+    assert keyed.status_code == 200, keyed.text
+    assert keyed.headers["x-model-version"]
+    array = np.load(io.BytesIO(keyed.content), allow_pickle=False)
+    grid = cost_grid(spec_of("room-a"), stored(REFERENCE_PARAMS), 0.01)
+    np.testing.assert_array_equal(array, grid.cost.astype(np.float32))
+    # The cap holds whatever the cache has: the key holder's map is not served anonymously.
+    assert client.get(url, params=fine).status_code == 422
+
+
+def test_resolutions_are_whole_millimetres(client: TestClient) -> None:
+    url = "/api/v1/environments/room-a/costmap"
+    first = client.get(url, params={"resolution": 0.05})
+    assert first.status_code == 200
+    cache = client.app.state.research_cache  # type: ignore[attr-defined]
+    entries, hits = len(cache.costmaps), cache.costmaps.hits
+    for below_a_millimetre in (0.0500001, 0.0504, 0.04951):
+        again = client.get(url, params={"resolution": below_a_millimetre})
+        assert again.status_code == 200
+        assert again.content == first.content
+        assert again.json()["resolution"] == 0.05
+    assert len(cache.costmaps) == entries
+    assert cache.costmaps.hits == hits + 3
+    other = client.get(url, params={"resolution": 0.0506})  # 0.051: another map
+    assert other.json()["resolution"] == 0.051
+    assert len(cache.costmaps) == entries + 2  # its grid and its JSON
+    inline = client.post(
+        "/api/v1/costmap", json={"environment": l_shaped_spec(), "resolution": 0.2500004}
+    )
+    assert inline.json()["resolution"] == 0.25
+
+
+def test_chunked_cost_maps_are_the_unchunked_ones() -> None:
+    spec = EnvironmentSpec.model_validate(l_shaped_spec())
+    params = stored(presence_params())
+    whole = compute_costmap(spec, "l-room", 1, params, 0.2)
+    assert whole.inside.sum() > 500
+    library = cost_grid(spec, params, 0.2)
+    floor = waypoint_costs(library.centres()[library.inside], spec, params)
+    np.testing.assert_array_equal(library.cost[library.inside], floor.cost)
+    np.testing.assert_array_equal(whole.cost, library.cost)
+    for chunk in (1, 7, 100):
+        pieces = compute_costmap(spec, "l-room", 1, params, 0.2, chunk_cells=chunk)
+        np.testing.assert_array_equal(pieces.cost, whole.cost)
+        np.testing.assert_array_equal(pieces.responsible, whole.responsible)
+        np.testing.assert_array_equal(pieces.inside, whole.inside)
+        grid = cost_grid(spec, params, 0.2, chunk_cells=chunk)
+        np.testing.assert_array_equal(grid.cost, library.cost)
+        np.testing.assert_array_equal(grid.planning_cost, library.planning_cost)
+    assert (whole.responsible >= 0).any()
+    assert cells_per_chunk(150) == CHUNK_VALUES // 150
+    assert cells_per_chunk(0) == CHUNK_VALUES
+    with pytest.raises(ValueError, match="chunk_cells"):
+        cost_grid(spec, params, 0.2, chunk_cells=0)
+
+
+def test_concurrent_misses_compute_a_map_once() -> None:
+    cache = ResearchCache()
+    spec = EnvironmentSpec.model_validate(l_shaped_spec())
+    job = costmap_job(
+        spec_key(spec), spec, spec.id, 1, stored(REFERENCE_PARAMS), 0.02, CostMapFormat.json
+    )
+    start = threading.Barrier(4)
+
+    def fetch() -> bytes:
+        start.wait()
+        return costmap_bytes(cache, job)
+
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda _: fetch(), range(4)))
+    assert len(set(results)) == 1
+    # One thread missed the encoding and the grid and computed; three found its encoding.
+    assert (cache.costmaps.misses, cache.costmaps.hits) == (2, 3)
+    assert len(cache.computing) == 0
+
+
+def test_keyed_locks_take_turns_per_key() -> None:
+    locks: KeyedLocks[str] = KeyedLocks()
+    inside, release = threading.Event(), threading.Event()
+    order: list[str] = []
+
+    def first() -> None:
+        with locks.hold("a"):
+            inside.set()
+            release.wait(5)
+            order.append("first")
+
+    def second() -> None:
+        inside.wait(5)
+        with locks.hold("a"):
+            order.append("second")
+
+    threads = [threading.Thread(target=first), threading.Thread(target=second)]
+    for thread in threads:
+        thread.start()
+    inside.wait(5)
+    with locks.hold("b"):  # another key does not wait
+        order.append("other key")
+    release.set()
+    for thread in threads:
+        thread.join(5)
+    assert order == ["other key", "first", "second"]
+    assert len(locks) == 0
 
 
 # --- heatmaps, no model, access -------------------------------------------------------------

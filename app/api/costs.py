@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import os
+from functools import partial
 from typing import Annotated, Any
 
+import anyio
 from fastapi import APIRouter, Depends, Query, Request, Response
 from sqlalchemy.orm import Session
 
-from app.api.auth import AUTH_RESPONSES, ReadAccess
+from app.api.auth import AUTH_RESPONSES, ApiCaller, ReadAccess
 from app.api.deps import SessionDep
 from app.api.environments import EnvironmentId
+from app.db import SessionFactory, transaction
 from app.schemas.research import (
     DEFAULT_RESOLUTION_M,
     ERROR_RESPONSES,
@@ -22,9 +26,19 @@ from app.schemas.research import (
     ModelVersionId,
     Resolution,
 )
-from app.services.costs import MEDIA_TYPES, costmap_bytes, score_waypoints, spec_key
+from app.services.costs import (
+    MAX_COSTMAP_CELLS,
+    MEDIA_TYPES,
+    CostMapJob,
+    cached_costmap_bytes,
+    costmap_bytes,
+    costmap_job,
+    score_waypoints,
+    spec_key,
+)
 from app.services.research import ResearchCache, resolve_version, stored_spec, version_params
 from planit.affordance.params import AffordanceParams
+from planit.planning.costmap import MAX_CELLS
 from planit.world.spec import EnvironmentSpec
 
 router = APIRouter(prefix="/api/v1", tags=["costs"], responses=AUTH_RESPONSES)
@@ -83,19 +97,64 @@ COSTMAP_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _costmap_response(
-    session: Session,
+#: Cost maps one server process computes at once: the work is pure CPU (and up to a
+#: few hundred MB while it runs), so more than the cores would only make each slower.
+COSTMAP_SLOTS = max(1, min(4, os.cpu_count() or 1))
+
+
+async def get_costmap_slots(request: Request) -> anyio.CapacityLimiter:
+    """The app's cost-map limiter, made on first use (the event loop runs this, so once)."""
+    slots = getattr(request.app.state, "costmap_slots", None)
+    if not isinstance(slots, anyio.CapacityLimiter):
+        slots = anyio.CapacityLimiter(COSTMAP_SLOTS)
+        request.app.state.costmap_slots = slots
+    return slots
+
+
+CostMapSlotsDep = Annotated[anyio.CapacityLimiter, Depends(get_costmap_slots)]
+
+
+def _costmap_job(
+    factory: SessionFactory,
     cache: ResearchCache,
     ref: EnvironmentRef,
     resolution: float,
     fmt: CostMapFormat,
+    max_cells: int,
+) -> CostMapJob:
+    with transaction(factory) as session:
+        room_key, environment_id, spec, version_id, params = _room_and_model(session, cache, ref)
+    return costmap_job(
+        room_key, spec, environment_id, version_id, params, resolution, fmt, max_cells=max_cells
+    )
+
+
+async def _costmap_response(
+    request: Request,
+    cache: ResearchCache,
+    slots: anyio.CapacityLimiter,
+    caller: ApiCaller | None,
+    ref: EnvironmentRef,
+    resolution: float,
+    fmt: CostMapFormat,
 ) -> Response:
-    room_key, environment_id, spec, version_id, params = _room_and_model(session, cache, ref)
-    data = costmap_bytes(cache, room_key, spec, environment_id, version_id, params, resolution, fmt)
-    headers = {"X-Model-Version": str(version_id)}
+    """Look the room and model up in a short transaction (one of ``app.state.db_slots``),
+    then compute, if the cache does not have it, in a worker thread without a session."""
+    factory: SessionFactory = request.app.state.session_factory
+    db_slots: anyio.CapacityLimiter = request.app.state.db_slots
+    max_cells = MAX_COSTMAP_CELLS if caller is None else MAX_CELLS
+    async with db_slots:
+        job = await anyio.to_thread.run_sync(
+            partial(_costmap_job, factory, cache, ref, resolution, fmt, max_cells)
+        )
+    data = cached_costmap_bytes(cache, job)
+    if data is None:
+        async with slots:
+            data = await anyio.to_thread.run_sync(partial(costmap_bytes, cache, job))
+    headers = {"X-Model-Version": str(job.version_id)}
     if fmt is not CostMapFormat.json:
         suffix = {"png": "png", "npy": "npy", "ros": "zip"}[fmt.value]
-        name = f"{environment_id}-v{version_id}-costmap.{suffix}"
+        name = f"{job.environment_id}-v{job.version_id}-costmap.{suffix}"
         headers["Content-Disposition"] = f'attachment; filename="{name}"'
     return Response(data, media_type=MEDIA_TYPES[fmt], headers=headers)
 
@@ -106,11 +165,12 @@ def _costmap_response(
     responses=COSTMAP_RESPONSES,
     summary="A stored room's cost map",
 )
-def get_costmap(
+async def get_costmap(
     environment_id: EnvironmentId,
-    session: SessionDep,
+    request: Request,
     cache: CacheDep,
-    _caller: ReadAccess,
+    slots: CostMapSlotsDep,
+    caller: ReadAccess,
     resolution: Annotated[Resolution, Query()] = DEFAULT_RESOLUTION_M,
     format: Annotated[CostMapFormat, Query(description="json, png, npy or ros.")] = (
         CostMapFormat.json
@@ -119,9 +179,11 @@ def get_costmap(
 ) -> Response:
     """The learned cost c(t | E) on a grid over the room's bounding box. Row 0 is the
     lowest y (the ROS convention); `origin` is the lower-left corner of cell [0][0].
+    The resolution is rounded to whole millimetres. Without an API key a map may have up
+    to 250 000 cells, with one up to 1 000 000 (more is a 422: use a coarser resolution).
     The same (room, model version, resolution) is computed once and then served from memory."""
     ref = EnvironmentRef(environment_id=environment_id, model_version=model_version)
-    return _costmap_response(session, cache, ref, resolution, format)
+    return await _costmap_response(request, cache, slots, caller, ref, resolution, format)
 
 
 @router.post(
@@ -130,9 +192,15 @@ def get_costmap(
     responses=COSTMAP_RESPONSES,
     summary="The cost map of a room given inline (or by id)",
 )
-def post_costmap(
-    body: CostMapIn, session: SessionDep, cache: CacheDep, _caller: ReadAccess
+async def post_costmap(
+    body: CostMapIn,
+    request: Request,
+    cache: CacheDep,
+    slots: CostMapSlotsDep,
+    caller: ReadAccess,
 ) -> Response:
     """As `GET /api/v1/environments/{id}/costmap`, for a room of your own (`environment`)
     or a stored one (`environment_id`)."""
-    return _costmap_response(session, cache, body, body.resolution, body.format)
+    return await _costmap_response(
+        request, cache, slots, caller, body, body.resolution, body.format
+    )

@@ -2,9 +2,9 @@
 
 Every number comes from :mod:`planit.planning.costmap` and
 :mod:`planit.evaluation.learned`, so the API says exactly what the library says.
-Cost maps are immutable for (room, model version, resolution) and are kept in
-the app's :class:`~app.services.research.ResearchCache`, the grid and each
-encoding once computed.
+Cost maps are immutable for (room, model version, resolution in whole mm) and are
+kept in the app's :class:`~app.services.research.ResearchCache`, the grid and each
+encoding once computed (concurrent requests for one map compute it once).
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ from app.services.research import ResearchCache
 from planit.affordance.params import AffordanceParams
 from planit.evaluation.learned import AGGREGATIONS, Aggregation, aggregate
 from planit.planning.costmap import (
+    MAX_CELLS,
+    cells_per_chunk,
     check_resolution,
     grid_centres,
     grid_shape,
@@ -44,6 +46,15 @@ NEGLIGIBLE_SHARE_OF_MAX = 1e-3
 #: Decimal places of the JSON cost map: far below any cost a person notices (the densities
 #: are O(0.1-1)); it keeps the document short.
 JSON_DECIMALS = 6
+#: Most cells of a cost map asked without an API key (the open reads): a 25 m x 25 m room
+#: at 5 cm, a 5 m x 5 m one at 1 cm. Key holders may ask the library's MAX_CELLS (1e6):
+#: they are known and rate-limited per key, and the map is computed in chunks, so its
+#: memory is bounded whatever the size; only its CPU time (seconds) grows.
+MAX_COSTMAP_CELLS = 250_000
+#: Resolutions are quantised to whole millimetres (3 decimals of a metre), for the cache
+#: key *and* the computation: a request for 0.0100001 m is the 0.01 m map (and says so
+#: in its `resolution`), so float noise neither misses the cache nor evicts others' maps.
+RESOLUTION_DECIMALS = 3
 #: Grey of cells outside the room in the PNG (BGR).
 OUTSIDE_BGR = (90, 90, 90)
 
@@ -131,27 +142,45 @@ def compute_costmap(
     version_id: int,
     params: AffordanceParams,
     resolution: float,
+    *,
+    chunk_cells: int | None = None,
 ) -> CostMap:
-    """The grid of :func:`planit.planning.costmap.cost_grid`, with each cell's responsible."""
+    """The grid of :func:`planit.planning.costmap.cost_grid`, with each cell's responsible.
+
+    The floor's cells are computed ``chunk_cells`` at a time (default
+    :func:`planit.planning.costmap.cells_per_chunk`), so the model's (cells x instances)
+    arrays stay a few tens of MB whatever the room; the result does not depend on it.
+    """
     try:
         check_resolution(spec, resolution)
     except ValueError as exc:
         raise Invalid(str(exc), field="resolution") from exc
+    if chunk_cells is not None and chunk_cells < 1:
+        raise ValueError(f"chunk_cells must be at least 1, got {chunk_cells}")
     x0, y0, _, _ = spec.room.bounds
     origin = np.array([x0, y0])
     shape = grid_shape(spec, resolution)
     centres = grid_centres(origin, resolution, shape).reshape(-1, 2)
     inside = geometry.points_in_polygon(centres, spec.room.polygon)
+    floor = centres[inside]
+    n_instances = len(room_instances(spec, params))
+    step = chunk_cells or cells_per_chunk(n_instances)
+    floor_cost = np.zeros(len(floor))
+    floor_who = np.full(len(floor), -1, dtype=np.int64)
+    for start in range(0, len(floor), step):
+        at = waypoint_costs(floor[start : start + step], spec, params)
+        floor_cost[start : start + step] = at.cost
+        if n_instances:
+            floor_who[start : start + step] = np.argmax(at.responsibilities, axis=1)
+    if n_instances and len(floor):
+        # "Negligible" is relative to the whole map's largest cost, known after the last chunk.
+        biggest = floor_cost.max()
+        blamed = floor_cost >= NEGLIGIBLE_SHARE_OF_MAX * biggest if biggest > 0 else floor_cost > 0
+        floor_who = np.where(blamed, floor_who, -1)
     cost = np.zeros(len(centres))
     responsible = np.full(len(centres), -1, dtype=np.int64)
-    if inside.any():
-        at = waypoint_costs(centres[inside], spec, params)
-        cost[inside] = at.cost
-        if at.responsibilities.shape[1]:
-            biggest = at.cost.max()
-            blamed = at.cost >= NEGLIGIBLE_SHARE_OF_MAX * biggest if biggest > 0 else at.cost > 0
-            who = np.argmax(at.responsibilities, axis=1)
-            responsible[inside] = np.where(blamed, who, -1)
+    cost[inside] = floor_cost
+    responsible[inside] = floor_who
     return CostMap(
         environment_id,
         version_id,
@@ -221,8 +250,31 @@ def spec_key(spec: EnvironmentSpec) -> str:
     return "sha256:" + hashlib.sha256(spec.model_dump_json().encode()).hexdigest()
 
 
-def costmap_bytes(
-    cache: ResearchCache,
+def quantised_resolution(resolution: float) -> float:
+    """``resolution`` (metres) rounded to whole millimetres: the grid computed and cached."""
+    if not math.isfinite(resolution):
+        raise Invalid("resolution must be a finite number", field="resolution")
+    return round(resolution, RESOLUTION_DECIMALS)
+
+
+@dataclass(frozen=True)
+class CostMapJob:
+    """One cost-map request, checked: everything needed to compute it without a database."""
+
+    room_key: str
+    spec: EnvironmentSpec
+    environment_id: str
+    version_id: int
+    params: AffordanceParams
+    resolution: float  # whole millimetres (quantised_resolution)
+    fmt: CostMapFormat
+
+    def key(self, what: str) -> tuple[str, int, float, str]:
+        """The cache key of this map's ``what``: ``"grid"`` or a format's value."""
+        return (self.room_key, self.version_id, self.resolution, what)
+
+
+def costmap_job(
     room_key: str,
     spec: EnvironmentSpec,
     environment_id: str,
@@ -230,18 +282,53 @@ def costmap_bytes(
     params: AffordanceParams,
     resolution: float,
     fmt: CostMapFormat,
+    *,
+    max_cells: int = MAX_COSTMAP_CELLS,
+) -> CostMapJob:
+    """The request at whole millimetres, or Invalid (422, ``field="resolution"``) when the
+    resolution is out of range or makes more than ``max_cells`` cells."""
+    resolution = quantised_resolution(resolution)
+    try:
+        check_resolution(spec, resolution)
+    except ValueError as exc:
+        raise Invalid(str(exc), field="resolution") from exc
+    h, w = grid_shape(spec, resolution)
+    if h * w > max_cells:
+        raise Invalid(
+            f"a {resolution} m grid over this room has {h * w} cells, more than the "
+            f"{max_cells} a request without an API key may ask: use a coarser resolution "
+            f"(or an API key, for up to {MAX_CELLS} cells)",
+            field="resolution",
+        )
+    return CostMapJob(room_key, spec, environment_id, version_id, params, resolution, fmt)
+
+
+def cached_costmap_bytes(cache: ResearchCache, job: CostMapJob) -> bytes | None:
+    """The encoded map if the cache has it (cheap: no computing)."""
+    encoded = cache.costmaps.get(job.key(job.fmt.value))
+    return encoded if isinstance(encoded, bytes) else None
+
+
+def costmap_bytes(
+    cache: ResearchCache, job: CostMapJob, *, chunk_cells: int | None = None
 ) -> bytes:
-    """The encoded cost map, from the cache when it was made before."""
-    if not math.isfinite(resolution):
-        raise Invalid("resolution must be a finite number", field="resolution")
-    key_base = (room_key, version_id, round(resolution, 9))
-    encoded = cache.costmaps.get((*key_base, fmt.value))
-    if isinstance(encoded, bytes):
+    """The encoded cost map, from the cache when it was made before (CPU work: call it in a
+    worker thread). Concurrent calls for one map compute it once: the others wait for it."""
+    with cache.computing.hold(job.key("")):
+        encoded = cached_costmap_bytes(cache, job)
+        if encoded is not None:
+            return encoded
+        cm = cache.costmaps.get(job.key("grid"))
+        if not isinstance(cm, CostMap):
+            cm = compute_costmap(
+                job.spec,
+                job.environment_id,
+                job.version_id,
+                job.params,
+                job.resolution,
+                chunk_cells=chunk_cells,
+            )
+            cache.costmaps.put(job.key("grid"), cm)
+        encoded = ENCODERS[job.fmt](cm)
+        cache.costmaps.put(job.key(job.fmt.value), encoded)
         return encoded
-    cm = cache.costmaps.get((*key_base, "grid"))
-    if not isinstance(cm, CostMap):
-        cm = compute_costmap(spec, environment_id, version_id, params, resolution)
-        cache.costmaps.put((*key_base, "grid"), cm)
-    encoded = ENCODERS[fmt](cm)
-    cache.costmaps.put((*key_base, fmt.value), encoded)
-    return encoded

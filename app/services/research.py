@@ -13,7 +13,8 @@ import binascii
 import json
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
@@ -77,6 +78,34 @@ class BoundedCache(Generic[K, V]):
         return len(self._items)
 
 
+class KeyedLocks(Generic[K]):
+    """One lock per key, kept while a thread holds or waits for it: single flight for
+    work that should be done once per key (threads that want the same key take turns)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._locks: dict[K, tuple[threading.Lock, int]] = {}
+
+    @contextmanager
+    def hold(self, key: K) -> Iterator[None]:
+        with self._lock:
+            lock, users = self._locks.get(key, (threading.Lock(), 0))
+            self._locks[key] = (lock, users + 1)
+        try:
+            with lock:
+                yield
+        finally:
+            with self._lock:
+                users = self._locks[key][1] - 1
+                if users:
+                    self._locks[key] = (lock, users)
+                else:
+                    del self._locks[key]
+
+    def __len__(self) -> int:
+        return len(self._locks)
+
+
 def _nbytes(value: Any) -> int:
     nbytes = getattr(value, "nbytes", None)
     if isinstance(nbytes, int):
@@ -98,6 +127,8 @@ class ResearchCache:
     costmaps: BoundedCache[tuple[str, int, float, str], Any] = field(
         default_factory=lambda: BoundedCache(COSTMAP_CACHE_BYTES, _nbytes)
     )
+    #: Single flight of the cost maps being computed, per (room key, version, resolution, "").
+    computing: KeyedLocks[tuple[str, int, float, str]] = field(default_factory=KeyedLocks)
 
 
 def get_environment(session: Session, environment_id: str) -> Environment:

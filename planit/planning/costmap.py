@@ -41,6 +41,10 @@ MIN_RESOLUTION_M = 0.01
 MAX_RESOLUTION_M = 0.5
 #: Most cells one grid may have (a 20 m x 20 m room at 1 cm is 4e6; this is 1e6).
 MAX_CELLS = 1_000_000
+#: Most (cell, instance) values a grid is computed with at once: the model's arrays are
+#: cells x instances, so a 1e6-cell map of a 150-instance room is computed in pieces of
+#: ~27 000 cells (a few arrays of 32 MB each) instead of at once (GBs).
+CHUNK_VALUES = 4_000_000
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,11 @@ class CostGrid:
         return grid_centres(self.origin, self.resolution, self.shape)
 
 
+def cells_per_chunk(n_instances: int, max_values: int = CHUNK_VALUES) -> int:
+    """How many cells to compute at once for a room of ``n_instances`` (>= 1)."""
+    return max(1, max_values // max(1, n_instances))
+
+
 def grid_centres(origin: FloatArray, resolution: float, shape: tuple[int, int]) -> FloatArray:
     """Cell centres of a grid, (H, W, 2): ``[i, j] = origin + ((j, i) + 0.5) · resolution``."""
     h, w = shape
@@ -126,9 +135,21 @@ def check_resolution(spec: EnvironmentSpec, resolution: float) -> None:
         )
 
 
-def cost_grid(spec: EnvironmentSpec, params: AffordanceParams, resolution: float) -> CostGrid:
-    """The room's cost map at ``resolution`` metres per cell, over its bounding box."""
+def cost_grid(
+    spec: EnvironmentSpec,
+    params: AffordanceParams,
+    resolution: float,
+    *,
+    chunk_cells: int | None = None,
+) -> CostGrid:
+    """The room's cost map at ``resolution`` metres per cell, over its bounding box.
+
+    The cells are computed ``chunk_cells`` at a time (default :func:`cells_per_chunk`);
+    every cell's numbers are its own, so the result does not depend on the chunk size.
+    """
     check_resolution(spec, resolution)
+    if chunk_cells is not None and chunk_cells < 1:
+        raise ValueError(f"chunk_cells must be at least 1, got {chunk_cells}")
     x0, y0, _, _ = spec.room.bounds
     origin = np.array([x0, y0])
     shape = grid_shape(spec, resolution)
@@ -136,10 +157,16 @@ def cost_grid(spec: EnvironmentSpec, params: AffordanceParams, resolution: float
     inside = geometry.points_in_polygon(centres, spec.room.polygon)
     cost = np.zeros(len(centres))
     planning = np.zeros(len(centres))
-    if inside.any():
-        at = waypoint_costs(centres[inside], spec, params)
-        cost[inside] = at.cost
-        planning[inside] = at.planning_cost
+    floor = centres[inside]
+    step = chunk_cells or cells_per_chunk(len(room_instances(spec, params)))
+    floor_cost = np.zeros(len(floor))
+    floor_planning = np.zeros(len(floor))
+    for start in range(0, len(floor), step):
+        at = waypoint_costs(floor[start : start + step], spec, params)
+        floor_cost[start : start + step] = at.cost
+        floor_planning[start : start + step] = at.planning_cost
+    cost[inside] = floor_cost
+    planning[inside] = floor_planning
     return CostGrid(
         origin, resolution, cost.reshape(shape), planning.reshape(shape), inside.reshape(shape)
     )
