@@ -450,14 +450,14 @@ def test_open_reads_may_ask_250k_cells_key_holders_1m(
     client: TestClient, session_factory: SessionFactory
 ) -> None:
     url = "/api/v1/environments/room-a/costmap"
-    fine = {"resolution": 0.01, "format": "npy"}  # 600 x 500 = 300 000 cells
+    fine: dict[str, float | str] = {"resolution": 0.01, "format": "npy"}  # 300 000 cells
     response = client.get(url, params=fine)
     assert response.status_code == 422, response.text
     out = response.json()
     assert out["field"] == "resolution"
     assert "300000 cells, more than the 250000" in out["detail"]
     assert "coarser resolution" in out["detail"]
-    assert client.get(url, params={**fine, "resolution": 0.011}).status_code == 200  # 248 200
+    assert client.get(url, params={**fine, "resolution": 0.011}).status_code == 200  # 248 430
     with transaction(session_factory) as session:
         key = api_keys.create(session, "researcher").plaintext
     keyed = client.get(url, params=fine, headers={"Authorization": f"Bearer {key}"})

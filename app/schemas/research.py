@@ -36,7 +36,10 @@ Resolution = Annotated[
         ge=MIN_RESOLUTION_M,
         le=MAX_RESOLUTION_M,
         allow_inf_nan=False,
-        description=f"Metres per cell, {MIN_RESOLUTION_M} to {MAX_RESOLUTION_M}.",
+        description=(
+            f"Metres per cell, {MIN_RESOLUTION_M} to {MAX_RESOLUTION_M}, rounded to whole "
+            "millimetres; at most 250 000 cells without an API key, 1 000 000 with one."
+        ),
     ),
 ]
 
