@@ -10,7 +10,7 @@ import anyio
 from fastapi import APIRouter, Depends, Query, Request, Response
 from sqlalchemy.orm import Session
 
-from app.api.auth import AUTH_RESPONSES, ApiCaller, ReadAccess
+from app.api.auth import AUTH_RESPONSES, ApiCaller, ReadAccess, read_access
 from app.api.deps import SessionDep
 from app.api.environments import EnvironmentId
 from app.db import SessionFactory, transaction
@@ -41,7 +41,13 @@ from planit.affordance.params import AffordanceParams
 from planit.planning.costmap import MAX_CELLS
 from planit.world.spec import EnvironmentSpec
 
-router = APIRouter(prefix="/api/v1", tags=["costs"], responses=AUTH_RESPONSES)
+# The caller is checked (and rate-limited) before anything else, the database included.
+router = APIRouter(
+    prefix="/api/v1",
+    tags=["costs"],
+    responses=AUTH_RESPONSES,
+    dependencies=[Depends(read_access)],
+)
 
 
 async def get_cache(request: Request) -> ResearchCache:
