@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,13 +18,18 @@ import pytest
 
 from planit.affordance.params import REFERENCE_PARAMS, AffordanceParams
 from planit.dataset import EnvironmentRecord, generate_rooms
+from planit.planning import preference
 from planit.planning.collision import CollisionWorld
 from planit.planning.objective import CostField, path_cost, pull_string
 from planit.planning.preference import (
+    MAX_PLAN_CELLS,
     MAX_TIME_LIMIT_S,
     EndpointNotFree,
     NoPathFound,
+    PlannerName,
+    PlanningTimeout,
     PlanResult,
+    check_plan_cells,
     plan,
 )
 from planit.planning.sampler import endpoint_candidates
@@ -193,6 +199,7 @@ def test_no_path_between_parts_of_a_room_is_its_own_error() -> None:
         ({"time_limit_s": math.nan}, "time_limit_s"),
         ({"planner": "dijkstra"}, "planner"),
         ({"resolution": 0.001}, "resolution"),
+        ({"resolution": 0.01}, "coarser resolution"),
         ({"max_iterations": 0}, "max_iterations"),
         ({"params": None}, "needs a model"),
     ],
@@ -228,3 +235,75 @@ def test_the_readme_example_room_is_the_tested_one() -> None:
     (line,) = path.read_text().splitlines()
     record = EnvironmentRecord.model_validate_json(line)
     assert record.spec == watching_room()
+
+
+#: At 20 cm the free space's cells are so coarse that the planners' first three margins
+#: give paths that fail the exact footprint check: rrtstar used to run four full solves
+#: here (4 x 0.5 s of solving, 2.1 s measured, ``stats["attempts"] == 4`` for seeds 0-2).
+COARSE_RESOLUTION_M = 0.2
+
+
+def plan_in_time(planner: PlannerName, **kwargs: float) -> tuple[PlanResult | None, str, float]:
+    """(the plan or None, the PlanningTimeout's message or "", seconds taken)."""
+    began = time.perf_counter()
+    try:
+        result = plan(
+            watching_room(),
+            REFERENCE_PARAMS,
+            START,
+            GOAL,
+            planner=planner,
+            weight=WEIGHT,
+            resolution=COARSE_RESOLUTION_M,
+            **kwargs,  # type: ignore[arg-type]
+        )
+    except PlanningTimeout as exc:
+        return None, str(exc), time.perf_counter() - began
+    return result, "", time.perf_counter() - began
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rrtstar_retries_share_one_time_limit(seed: int) -> None:
+    limit = 0.5
+    result, timeout, seconds = plan_in_time("rrtstar", time_limit_s=limit, seed=seed)
+    # Generous for a loaded 2-core machine, and still below the 4 x 0.5 s the retries took.
+    assert seconds <= 2 * limit + 0.5
+    if result is None:
+        assert "ran out" in timeout
+        assert "0.5 s (time_limit_s)" in timeout
+    else:
+        assert_collision_free(result, watching_room())
+        assert result.stats["budget_s"] == limit
+        assert float(result.stats["total_s"]) <= seconds
+
+
+def test_grid_gives_up_at_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    unbounded, _, _ = plan_in_time("grid")
+    assert unbounded is not None
+    assert unbounded.stats["attempts"] == 4  # four margins, with searches and free spaces
+    assert unbounded.stats["out_of_time"] == 0
+    monkeypatch.setattr(preference, "GRID_TIME_LIMIT_S", 0.02)
+    result, timeout, seconds = plan_in_time("grid")
+    assert seconds <= float(unbounded.stats["total_s"]) / 2 + 0.3
+    if result is None:
+        assert "GRID_TIME_LIMIT_S" in timeout
+        assert "ran out" in timeout
+    else:  # stopped between margins with a path that had already passed
+        assert result.stats["out_of_time"] == 1
+        assert int(result.stats["attempts"]) < 4
+        assert_collision_free(result, watching_room())
+
+
+def test_a_planning_grid_over_the_cap_is_refused_before_any_work() -> None:
+    spec = watching_room()  # 7 m x 5 m: 350,000 cells at 1 cm
+    with pytest.raises(ValueError, match="coarser resolution") as caught:
+        plan(spec, REFERENCE_PARAMS, START, GOAL, planner="grid", resolution=0.01)
+    assert not isinstance(caught.value, NoPathFound)
+    message = str(caught.value)
+    assert "350000 cells" in message
+    assert f"more than {MAX_PLAN_CELLS}" in message
+    assert "at least 0.012 m" in message
+    check_plan_cells(spec, 0.012)  # the suggested resolution passes
+    with pytest.raises(ValueError, match="coarser"):
+        check_plan_cells(spec, 0.011)
+    assert issubclass(PlanningTimeout, NoPathFound)  # the API maps both to 422

@@ -43,12 +43,36 @@ returned.
   its motion cost: the trapezoid rule on the cost grid along each motion, with
   the straight-line length as an admissible heuristic (``1 + weight·c ≥ 1``).
   OMPL is reseeded from ``seed`` before the query (as in
-  :mod:`planit.planning.ompl_planner`); the run stops at ``time_limit_s`` or,
-  when given, after ``max_iterations`` (a plan that depends only on the seed
-  needs the latter: wall-clock stops depend on the machine). The path is then
+  :mod:`planit.planning.ompl_planner`); the run stops at its share of
+  ``time_limit_s`` (below) or, when given, after ``max_iterations`` (a plan
+  that depends only on the seed needs the latter: wall-clock stops depend on
+  the machine). The path is then
   densified and string-pulled like the grid's, kept only if J does not rise.
 * ``shortest``: the grid planner with ``weight = 0``; ``params`` may be ``None``
   (then ``cost`` is the length and ``preference_cost`` 0).
+
+**One budget per plan.** :func:`plan` takes its deadline at entry, so the cost
+grid, every free space and every retry count against it:
+
+* ``rrtstar`` gets ``time_limit_s`` in all. RRT* is anytime (a timed solve runs
+  to its stop), so a solve that took all the time left would leave no retry any
+  time: each solve but the last margin's gets ``RRT_SOLVE_SHARE`` (half) of what
+  is left, or all of it when half would be under ``MIN_SOLVE_S``. No solve starts
+  with less than ``MIN_SOLVE_S`` left; then :class:`PlanningTimeout` (a
+  :class:`NoPathFound`) says the time ran out. Halving costs little: RRT*'s J
+  after 1 s and after 5 s differ by under 1 % at the median (docs/planning.md).
+* ``grid`` and ``shortest`` are deterministic, and a wall-clock stop would make
+  their result depend on the machine's load; ``time_limit_s`` does not apply to
+  them. They get a fixed cap, ``GRID_TIME_LIMIT_S`` (10 s; a query at
+  ``MAX_PLAN_CELLS`` took 0.75 s a margin on this loaded 2-core machine, so all
+  four margins fit about three times over), checked between margins and between
+  the candidate searches; past it, the lowest-J path that already passed the
+  footprint check is returned (``stats["out_of_time"] = 1``), or
+  :class:`PlanningTimeout` raised.
+
+A plan can overrun its budget by the one step that was running when the
+deadline passed (a search, a free space, the footprint check), not by a retry.
+``MAX_PLAN_CELLS`` bounds those steps: a finer grid is refused before any work.
 """
 
 from __future__ import annotations
@@ -64,7 +88,7 @@ from skimage.graph import MCP_Geometric
 from planit.affordance.params import AffordanceParams
 from planit.planning import paths
 from planit.planning.collision import CollisionWorld
-from planit.planning.costmap import check_resolution
+from planit.planning.costmap import check_resolution, grid_shape
 from planit.planning.errors import EndpointNotFree, NoPathFound
 from planit.planning.free_space import FreeSpace
 from planit.planning.objective import (
@@ -82,7 +106,16 @@ from planit.world.spec import EnvironmentSpec
 
 PlannerName = Literal["grid", "rrtstar", "shortest"]
 PLANNERS: tuple[str, ...] = get_args(PlannerName)
-__all__ = ["PLANNERS", "EndpointNotFree", "NoPathFound", "PlanResult", "PlannerName", "plan"]
+__all__ = [
+    "PLANNERS",
+    "EndpointNotFree",
+    "NoPathFound",
+    "PlanResult",
+    "PlannerName",
+    "PlanningTimeout",
+    "check_plan_cells",
+    "plan",
+]
 
 #: Bounds on the inputs: a weight must be finite and >= 0; a time limit in (0, 30] s.
 MAX_WEIGHT = 1e6
@@ -96,6 +129,46 @@ FOOTPRINT_MARGINS_M: tuple[float, ...] = (0.0, 0.03, 0.06, 0.12)
 RELAX_SPACING_M = 0.25
 #: Headings at which an endpoint's square may fit (a square repeats every 90°).
 ENDPOINT_HEADINGS_RAD = tuple(math.radians(d) for d in range(0, 90, 15))
+#: Most cells a planning grid may have: a 25 m x 25 m room at 5 cm, 10 m x 10 m at the
+#: API's finest 2 cm. A grid query on 248,000 cells took 0.75 s a margin on this 2-core
+#: machine, so four margins fit well inside GRID_TIME_LIMIT_S; the cost grid's own cap
+#: (costmap.MAX_CELLS, 1e6) let one plan run 4 free spaces and 8 searches on 1e6 cells.
+MAX_PLAN_CELLS = 250_000
+#: The wall-clock budget of ``grid`` and ``shortest`` (they ignore ``time_limit_s``:
+#: see the module docstring), seconds.
+GRID_TIME_LIMIT_S = 10.0
+#: Share of the time left that an ``rrtstar`` solve gets when a larger margin may follow.
+RRT_SOLVE_SHARE = 0.5
+#: No RRT* solve starts with less time left than this, seconds.
+MIN_SOLVE_S = 0.05
+
+
+class PlanningTimeout(NoPathFound):
+    """The plan's time budget ran out before a collision-free path passed the footprint check."""
+
+
+@dataclass(frozen=True)
+class _Deadline:
+    """When a plan must stop (a ``time.perf_counter`` instant) and why."""
+
+    at: float
+    budget_s: float
+    planner: str
+
+    def left(self) -> float:
+        return self.at - time.perf_counter()
+
+    def check(self, before: str) -> None:
+        """Raise :class:`PlanningTimeout` if the deadline has passed."""
+        if self.left() <= 0.0:
+            raise self.timeout(before)
+
+    def timeout(self, before: str) -> PlanningTimeout:
+        what = "time_limit_s" if self.planner == "rrtstar" else "GRID_TIME_LIMIT_S"
+        return PlanningTimeout(
+            f"no path found in time: the {self.planner!r} planner's budget of "
+            f"{self.budget_s:g} s ({what}) ran out before {before}"
+        )
 
 
 @dataclass(frozen=True)
@@ -128,30 +201,45 @@ def plan(
 ) -> PlanResult:
     """A collision-free base path from ``start`` to ``goal`` (x, y) minimising J.
 
+    ``rrtstar`` stops within ``time_limit_s``, ``grid`` and ``shortest`` within
+    ``GRID_TIME_LIMIT_S``, each counted from entry, give or take the one step
+    running at the deadline (module docstring).
+
     Raises :class:`EndpointNotFree` (``.which`` is ``"start"`` or ``"goal"``),
-    :class:`NoPathFound`, and ValueError for an unknown planner, a weight that
-    is negative or not finite, a time limit outside (0, 30] s, a bad
-    resolution (:func:`costmap.check_resolution`), ``max_iterations < 1``, or
-    ``params=None`` with a planner other than ``shortest``.
+    :class:`NoPathFound` (:class:`PlanningTimeout` when the budget ran out), and
+    ValueError for an unknown planner, a weight that is negative or not finite,
+    a time limit outside (0, 30] s, a bad resolution
+    (:func:`costmap.check_resolution`), a planning grid of more than
+    ``MAX_PLAN_CELLS`` cells (:func:`check_plan_cells`), ``max_iterations < 1``,
+    or ``params=None`` with a planner other than ``shortest``.
     """
+    began = time.perf_counter()
+    budget_s = time_limit_s if planner == "rrtstar" else GRID_TIME_LIMIT_S
+    deadline = _Deadline(began + budget_s, budget_s, planner)
     _check_arguments(params, planner, weight, time_limit_s, max_iterations)
     check_resolution(spec, resolution)
+    check_plan_cells(spec, resolution)
     a = _point(start, "start")
     b = _point(goal, "goal")
     world = CollisionWorld.from_spec(spec)
     _check_endpoint(world, a, "start")
     _check_endpoint(world, b, "goal")
-    began = time.perf_counter()
+    cost_began = time.perf_counter()
     cost = CostField.of(spec, params, resolution)
-    cost_s = time.perf_counter() - began
+    cost_s = time.perf_counter() - cost_began
     plan_weight = 0.0 if planner == "shortest" else weight
     attempts: list[str] = []
     best: PlanResult | None = None
     best_plan_j = math.inf
-    for margin in FOOTPRINT_MARGINS_M:
-        space = FreeSpace.of(world, cost.origin, cost.resolution, cost.values.shape, margin=margin)
-        space = space.with_cells_free(a, b)
+    out_of_time = False
+    for margin_index, margin in enumerate(FOOTPRINT_MARGINS_M):
+        last_margin = margin_index == len(FOOTPRINT_MARGINS_M) - 1
         try:
+            deadline.check(f"the free space at margin {margin:.2f} m")
+            space = FreeSpace.of(
+                world, cost.origin, cost.resolution, cost.values.shape, margin=margin
+            )
+            space = space.with_cells_free(a, b)
             if planner == "rrtstar":
                 found = plan_rrtstar(
                     space,
@@ -159,13 +247,20 @@ def plan(
                     a,
                     b,
                     weight=weight,
-                    time_limit_s=time_limit_s,
+                    time_limit_s=_solve_time(deadline, margin, last_margin),
                     seed=seed,
                     max_iterations=max_iterations,
                 )
                 candidates = [found]
             else:
-                candidates = grid_candidates(space, cost, a, b, weight=plan_weight)
+                candidates = grid_candidates(
+                    space, cost, a, b, weight=plan_weight, deadline=deadline
+                )
+        except PlanningTimeout:
+            if best is None:
+                raise
+            out_of_time = True
+            break  # return what passed before
         except NoPathFound:
             if best is None:
                 raise
@@ -192,10 +287,37 @@ def plan(
     best.stats.update(
         cost_grid_s=cost_s,
         total_s=time.perf_counter() - began,
+        budget_s=budget_s,
+        out_of_time=int(out_of_time),
         weight=weight,
         resolution_m=resolution,
     )
     return best
+
+
+def check_plan_cells(spec: EnvironmentSpec, resolution: float) -> None:
+    """Refuse a planning grid of more than ``MAX_PLAN_CELLS`` cells (ValueError naming
+    the coarsest-needed resolution)."""
+    h, w = grid_shape(spec, resolution)
+    if h * w <= MAX_PLAN_CELLS:
+        return
+    x0, y0, x1, y1 = spec.room.bounds
+    coarser = math.ceil(1000 * math.sqrt((x1 - x0) * (y1 - y0) / MAX_PLAN_CELLS)) / 1000
+    while math.prod(grid_shape(spec, coarser)) > MAX_PLAN_CELLS:
+        coarser += 0.001
+    raise ValueError(
+        f"a {resolution:g} m planning grid over this room has {h * w} cells, more than "
+        f"{MAX_PLAN_CELLS}: use a coarser resolution (at least {coarser:.3f} m here)"
+    )
+
+
+def _solve_time(deadline: _Deadline, margin: float, last_margin: bool) -> float:
+    """The seconds one RRT* solve may take (see the module docstring)."""
+    left = deadline.left()
+    if left < MIN_SOLVE_S:
+        raise deadline.timeout(f"the RRT* solve at margin {margin:.2f} m")
+    share = left * RRT_SOLVE_SHARE
+    return left if last_margin or share < MIN_SOLVE_S else share
 
 
 def footprint_checked(polyline: FloatArray, world: CollisionWorld) -> FloatArray | None:
@@ -263,8 +385,11 @@ def plan_grid(
     goal: FloatArray,
     *,
     weight: float,
+    deadline: _Deadline | None = None,
 ) -> tuple[FloatArray, dict[str, float | int | str]]:
-    """The MCP optimum over the free cells, string-pulled and relaxed -> ((K, 2), stats)."""
+    """The MCP optimum over the free cells, string-pulled and relaxed -> ((K, 2), stats).
+
+    Raises :class:`PlanningTimeout` if ``deadline`` passes during the search."""
     began = time.perf_counter()
     free = space.free
     s_cell, g_cell = space.cell(start), space.cell(goal)
@@ -278,6 +403,8 @@ def plan_grid(
     centres = cost.origin + (cells[:, ::-1] + 0.5) * cost.resolution
     raw = np.vstack([start, centres[1:-1], goal]) if len(centres) > 2 else np.stack([start, goal])
     mcp_s = time.perf_counter() - began
+    if deadline is not None:
+        deadline.check("refining the grid path")
     pulled = refine(raw, space, cost, weight)
     stats: dict[str, float | int | str] = {
         "grid_cells": int(free.size),
@@ -299,7 +426,13 @@ def refine(points: FloatArray, space: FreeSpace, cost: CostField, weight: float)
 
 
 def grid_candidates(
-    space: FreeSpace, cost: CostField, start: FloatArray, goal: FloatArray, *, weight: float
+    space: FreeSpace,
+    cost: CostField,
+    start: FloatArray,
+    goal: FloatArray,
+    *,
+    weight: float,
+    deadline: _Deadline | None = None,
 ) -> list[tuple[FloatArray, dict[str, float | int | str]]]:
     """The grid planner's paths, of which :func:`plan` returns the lowest J.
 
@@ -307,12 +440,19 @@ def grid_candidates(
     lengths and the evaluator's differ by up to 8 % (a 22.5° line), so it can
     miss the continuous optimum's route. The shortest path, and it refined under
     J, are tried too (a second start for the local refinement); that also makes
-    ``grid``'s J never above ``shortest``'s for the same query.
+    ``grid``'s J never above ``shortest``'s for the same query. Raises
+    :class:`PlanningTimeout` if ``deadline`` passes between the searches.
     """
-    optimum, stats = plan_grid(space, cost, start, goal, weight=weight)
+    optimum, stats = plan_grid(space, cost, start, goal, weight=weight, deadline=deadline)
     out = [(optimum, {**stats, "grid_start": "mcp"})]
     if weight > 0:
-        shortest, shortest_stats = plan_grid(space, cost, start, goal, weight=0.0)
+        if deadline is not None:
+            deadline.check("the shortest path's search")
+        shortest, shortest_stats = plan_grid(
+            space, cost, start, goal, weight=0.0, deadline=deadline
+        )
+        if deadline is not None:
+            deadline.check("refining the shortest path")
         refined = refine(shortest, space, cost, weight)
         out.append((refined, {**shortest_stats, "grid_start": "shortest, refined"}))
         out.append((shortest, {**shortest_stats, "grid_start": "shortest"}))

@@ -102,7 +102,11 @@ def plan_rrtstar(
     simplify: bool = True,
 ) -> tuple[FloatArray, dict[str, float | int | str]]:
     """RRT* for ``time_limit_s`` (or ``max_iterations``), then J-aware string pulling
-    (kept only if it does not raise J) -> ((K, 2) polyline, stats)."""
+    (kept only if it does not raise J) -> ((K, 2) polyline, stats).
+
+    ``time_limit_s`` is this one solve's share of the plan's budget
+    (:func:`planit.planning.preference.plan` passes the time left); the string
+    pulling after it is not bounded by it."""
     began = time.perf_counter()
     free = free_space.checker()
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
@@ -145,7 +149,7 @@ def plan_rrtstar(
     solve_s = time.perf_counter() - began
     if not setup.haveExactSolutionPath() or not bool(status):
         raise NoPathFound(
-            f"RRT* found no path from start to goal in {time_limit_s:g} s "
+            f"RRT* found no path from start to goal in {time_limit_s:.2f} s "
             f"({planner.numIterations()} iterations)"
         )
     tree_path = setup.getSolutionPath()
