@@ -56,11 +56,13 @@ grid, every free space and every retry count against it:
 
 * ``rrtstar`` gets ``time_limit_s`` in all. RRT* is anytime (a timed solve runs
   to its stop), so a solve that took all the time left would leave no retry any
-  time: each solve but the last margin's gets ``RRT_SOLVE_SHARE`` (half) of what
-  is left, or all of it when half would be under ``MIN_SOLVE_S``. No solve starts
-  with less than ``MIN_SOLVE_S`` left; then :class:`PlanningTimeout` (a
-  :class:`NoPathFound`) says the time ran out. Halving costs little: RRT*'s J
-  after 1 s and after 5 s differ by under 1 % at the median (docs/planning.md).
+  time: each solve but the last margin's gets ``RRT_SOLVE_SHARE`` (three
+  quarters) of what is left, or all of it when that share would be under
+  ``MIN_SOLVE_S``. No solve starts with less than ``MIN_SOLVE_S`` left; then
+  :class:`PlanningTimeout` (a :class:`NoPathFound`) says the time ran out. A query
+  that passes at the first margin (most do) loses a quarter of its solve time; one
+  that needs a retry gets a short second solve and a worse J than before, when it
+  took twice its time limit (measured in docs/planning.md, "One time budget").
 * ``grid`` and ``shortest`` are deterministic, and a wall-clock stop would make
   their result depend on the machine's load; ``time_limit_s`` does not apply to
   them. They get a fixed cap, ``GRID_TIME_LIMIT_S`` (10 s; a query at
@@ -137,8 +139,9 @@ MAX_PLAN_CELLS = 250_000
 #: The wall-clock budget of ``grid`` and ``shortest`` (they ignore ``time_limit_s``:
 #: see the module docstring), seconds.
 GRID_TIME_LIMIT_S = 10.0
-#: Share of the time left that an ``rrtstar`` solve gets when a larger margin may follow.
-RRT_SOLVE_SHARE = 0.5
+#: Share of the time left that an ``rrtstar`` solve gets when a larger margin may follow:
+#: most queries pass at the first margin, so it gets most; a retry still gets a solve.
+RRT_SOLVE_SHARE = 0.75
 #: No RRT* solve starts with less time left than this, seconds.
 MIN_SOLVE_S = 0.05
 
