@@ -67,6 +67,7 @@ def main() -> None:
     ratios: dict[float, list[float]] = {t: [] for t in args.times}
     iterations: dict[float, list[int]] = {t: [] for t in args.times}
     grid_s: list[float] = []
+    failed: dict[float, int] = dict.fromkeys(args.times, 0)
     for record in generate_rooms(0, args.rooms, seed=1):
         spec = record.spec
         for start, goal in queries(spec, args.queries):
@@ -80,16 +81,21 @@ def main() -> None:
             grid_s.append(time.perf_counter() - t0)
             line = f"{spec.id} {start.round(2)} -> {goal.round(2)}: grid J {grid.cost:.2f}"
             for limit in args.times:
-                rrt = plan(
-                    spec,
-                    params,
-                    start,
-                    goal,
-                    planner="rrtstar",
-                    weight=args.weight,
-                    time_limit_s=limit,
-                    seed=0,
-                )
+                try:
+                    rrt = plan(
+                        spec,
+                        params,
+                        start,
+                        goal,
+                        planner="rrtstar",
+                        weight=args.weight,
+                        time_limit_s=limit,
+                        seed=0,
+                    )
+                except NoPathFound as exc:  # out of time (PlanningTimeout) or not found
+                    failed[limit] += 1
+                    line += f", rrt* {limit:g} s: no path ({exc})"
+                    continue
                 ratios[limit].append(rrt.cost / grid.cost)
                 iterations[limit].append(int(rrt.stats["iterations"]))
                 line += f", rrt* {limit:g} s {rrt.cost / grid.cost:.3f}"
@@ -103,7 +109,8 @@ def main() -> None:
         print(
             f"rrt* after {limit:g} s: J / J_grid median {statistics.median(r):.3f}, "
             f"worst {max(r):.3f}, best {min(r):.3f}, "
-            f"median iterations {statistics.median(iterations[limit]):.0f}"
+            f"median iterations {statistics.median(iterations[limit]):.0f}, "
+            f"no path in {failed[limit]} of {len(r) + failed[limit]}"
         )
 
 

@@ -1,6 +1,7 @@
 """``POST /api/v1/plan``: a PR2 base path planned on the learned cost (docs/api.md, "Planning").
 
-A plan is CPU work of up to ``time_limit_s``, so the route does not hold the
+A plan is CPU work (``rrtstar``: ``time_limit_s`` in all; ``grid`` and ``shortest``:
+at most ``planit.planning.preference.GRID_TIME_LIMIT_S``), so the route does not hold the
 request's database session while it runs: it looks the room and the model up in
 a short transaction (taking one of ``app.state.db_slots``, as every database
 request does), then plans in a worker thread under :data:`PLAN_SLOTS`, a

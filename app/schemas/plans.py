@@ -12,6 +12,7 @@ from app.schemas.research import (
     Coordinate,
     EnvironmentRef,
 )
+from planit.planning.preference import GRID_TIME_LIMIT_S
 
 #: Longest a plan may search, seconds (the library allows 30; one request holds a
 #: planner thread this long, so the API keeps it shorter).
@@ -46,7 +47,12 @@ class PlanIn(EnvironmentRef):
         "of planning cost per metre is worth.",
     )
     time_limit_s: float = Field(
-        1.0, gt=0, le=MAX_TIME_LIMIT_S, allow_inf_nan=False, description="rrtstar's budget."
+        1.0,
+        gt=0,
+        le=MAX_TIME_LIMIT_S,
+        allow_inf_nan=False,
+        description="rrtstar's whole budget, retries included (grid and shortest are "
+        f"deterministic and stop at a fixed {GRID_TIME_LIMIT_S:g} s).",
     )
     seed: int = Field(0, ge=0, le=MAX_SEED, description="Seeds rrtstar's sampling.")
     resolution: float = Field(
