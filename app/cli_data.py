@@ -26,12 +26,28 @@ def envs() -> None:
 @click.option("--bedrooms", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option("--living-rooms", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
-def envs_generate(bedrooms: int, living_rooms: int, seed: int) -> None:
+@click.option(
+    "--free-standing-seats",
+    "free_standing_seats",
+    default=0.0,
+    show_default=True,
+    type=click.FloatRange(0.0, 1.0),
+    metavar="P",
+    help="Probability that a living room also gets an armchair or sofa standing free in "
+    "the floor, facing the TV, with someone watching from it (0: the default rooms).",
+)
+def envs_generate(bedrooms: int, living_rooms: int, seed: int, free_standing_seats: float) -> None:
     """Generate rooms with people busy in them and store them."""
     if bedrooms + living_rooms == 0:
         raise click.UsageError("nothing to generate: pass --bedrooms N and/or --living-rooms M")
     with click.progressbar(length=bedrooms + living_rooms, label="generating rooms") as bar:
-        rooms = generate_rooms(bedrooms, living_rooms, seed, progress=lambda _: bar.update(1))
+        rooms = generate_rooms(
+            bedrooms,
+            living_rooms,
+            seed,
+            progress=lambda _: bar.update(1),
+            free_standing_seat=free_standing_seats,
+        )
     try:
         with one_transaction() as session:
             world.add_environments(session, rooms)

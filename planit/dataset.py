@@ -141,15 +141,29 @@ def generate_rooms(
     n_living_rooms: int,
     seed: int,
     progress: Callable[[EnvironmentRecord], None] | None = None,
+    *,
+    free_standing_seat: float = 0.0,
 ) -> list[EnvironmentRecord]:
-    """Navigable rooms with descriptions; the same arguments give the same rooms."""
+    """Navigable rooms with descriptions; the same arguments give the same rooms.
+
+    ``free_standing_seat``: the probability that a living room also gets a seat
+    standing free in the floor with a TV watcher on it (see
+    :func:`planit.world.generator.generate_environment`); its draws come from
+    stream 2 of the room's :func:`stable_rng`, so at 0 the rooms are the default ones.
+    """
     rooms: list[EnvironmentRecord] = []
     for category, count in (("bedroom", n_bedrooms), ("living_room", n_living_rooms)):
         for index in range(count):
             env_id = environment_id(category, seed, index)
             title = f"{category.replace('_', ' ').capitalize()} {index + 1}"
             spec = generate_environment(
-                category, stable_rng(seed, env_id), env_id=env_id, name=title, accept=is_navigable
+                category,
+                stable_rng(seed, env_id),
+                env_id=env_id,
+                name=title,
+                accept=is_navigable,
+                free_standing_seat=free_standing_seat,
+                seat_rng=stable_rng(seed, env_id, stream=2) if free_standing_seat > 0 else None,
             )
             record = EnvironmentRecord(id=env_id, description=describe(spec), seed=seed, spec=spec)
             rooms.append(record)

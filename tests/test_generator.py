@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 
 import numpy as np
 import pytest
 
 from planit.dataset import generate_rooms
+from planit.planning.sampler import is_navigable
 from planit.world import geometry
 from planit.world.describe import describe
 from planit.world.generator import generate_environment
@@ -111,3 +114,70 @@ def test_description_reads_well() -> None:
 def test_unknown_category_is_refused() -> None:
     with pytest.raises(ValueError, match="unknown category 'kitchen'"):
         generate_environment("kitchen", np.random.default_rng(0), env_id="k")
+
+
+def _specs_digest(rooms: list[EnvironmentSpec]) -> str:
+    text = "".join(
+        json.dumps(spec.model_dump(mode="json"), separators=(",", ":")) + "\n" for spec in rooms
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+#: sha256 of the compact JSON specs, one a line, computed with the generator as it was
+#: before the free-standing seat option existed (seed, bedrooms, living rooms).
+DEFAULT_DIGESTS = {
+    (0, 0, 8): "37a17b07bad93f623fafacf6bc424a1b2edac6e88d503bef5ebc7bccebd10949",
+    (1, 3, 3): "a87a92ecef89d5da93aef4174f01f3bf785a67acb80ef1223f1ff883b6bbcac8",
+    (11, 2, 2): "fd98726a39154ac6c2bddb87fb6c7a84e016de2c5bb28bf9fcde292fd756f3fb",
+}
+
+
+@pytest.mark.parametrize(("seed", "bedrooms", "living_rooms"), list(DEFAULT_DIGESTS))
+def test_the_default_rooms_are_unchanged(seed: int, bedrooms: int, living_rooms: int) -> None:
+    """The evaluation reports and docs depend on these rooms staying byte-identical."""
+    default = [r.spec for r in generate_rooms(bedrooms, living_rooms, seed=seed)]
+    off = [r.spec for r in generate_rooms(bedrooms, living_rooms, seed=seed, free_standing_seat=0)]
+    assert off == default
+    assert _specs_digest(default) == DEFAULT_DIGESTS[(seed, bedrooms, living_rooms)]
+
+
+def _free_standing_watchers(spec: EnvironmentSpec) -> list[str]:
+    """Ids of the seats with a TV watcher on them and 0.9 m or more to every wall."""
+    width, depth = spec.room.outline[2]
+    seats = []
+    for activity in spec.activities:
+        seat_id = spec.humans_by_id[activity.human].seat
+        if activity.type is not ActivityType.watching or seat_id is None:
+            continue
+        corners = spec.objects_by_id[seat_id].corners()
+        x, y = corners[:, 0], corners[:, 1]
+        if min(x.min(), y.min(), width - x.max(), depth - y.max()) >= 0.9:
+            seats.append(seat_id)
+    return seats
+
+
+def test_free_standing_seats_have_a_watcher_and_room_around_them() -> None:
+    rooms = generate_rooms(2, 6, seed=0, free_standing_seat=1.0)
+    default = generate_rooms(2, 6, seed=0)
+    # Bedrooms never get one, and a living room that draws none is the default room.
+    for on, off in zip(rooms, default, strict=True):
+        if on.spec.category == "bedroom" or not _free_standing_watchers(on.spec):
+            assert on.spec == off.spec
+    with_seat = [r.spec for r in rooms if _free_standing_watchers(r.spec)]
+    assert len(with_seat) >= 3
+    for spec in with_seat:
+        assert is_navigable(spec)
+        for seat_id in _free_standing_watchers(spec):
+            seat = spec.objects_by_id[seat_id]
+            assert seat.type in (ObjectType.armchair, ObjectType.sofa)
+            tv = next(o for o in spec.objects if o.type is ObjectType.tv)
+            assert 2.0 - 0.01 <= float(np.linalg.norm(seat.pose.xy - tv.pose.xy)) <= 3.0 + 0.01
+            assert _facing_error(seat.pose.theta, seat.pose.xy, tv.pose.xy) < math.radians(1)
+
+
+@pytest.mark.parametrize("p", [-0.1, 1.5, math.nan])
+def test_a_free_standing_seat_probability_outside_0_1_is_refused(p: float) -> None:
+    with pytest.raises(ValueError, match="free_standing_seat"):
+        generate_environment(
+            "living_room", np.random.default_rng(0), env_id="l", free_standing_seat=p
+        )

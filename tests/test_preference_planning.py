@@ -27,6 +27,7 @@ from planit.planning.preference import (
     plan,
 )
 from planit.planning.sampler import endpoint_candidates
+from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
 from tests.planning_fixtures import (
     GOAL,
@@ -74,6 +75,74 @@ def test_learned_plans_keep_out_of_the_watchers_line_of_sight(model: AffordanceP
         assert results[name].length_m > shortest.length_m + 1.0
         assert results[name].cost < 0.9 * shortest.cost
         assert results[name].preference_cost < shortest.preference_cost
+
+
+def _free_standing_watch(spec: EnvironmentSpec) -> tuple[np.ndarray, np.ndarray] | None:
+    """(watcher xy, TV xy) of a watcher on a seat 0.9 m or more from every wall, if any."""
+    width, depth = spec.room.outline[2]
+    for activity in spec.activities:
+        human = spec.humans_by_id[activity.human]
+        if activity.type.value != "watching" or human.seat is None:
+            continue
+        corners = spec.objects_by_id[human.seat].corners()
+        x, y = corners[:, 0], corners[:, 1]
+        if min(x.min(), y.min(), width - x.max(), depth - y.max()) >= 0.9:
+            return human.pose.xy, spec.target_position(activity)
+    return None
+
+
+def _pair_across(
+    spec: EnvironmentSpec, watcher: np.ndarray, tv: np.ndarray
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The first pair of endpoint candidates whose straight line crosses the line of sight
+    in its watcher's half, each end 1 m or more from that line (so the crossing is no graze)."""
+    ends = endpoint_candidates(spec, CollisionWorld.from_spec(spec))
+    along = (tv - watcher) / np.linalg.norm(tv - watcher)
+    normal = np.array([-along[1], along[0]])
+    for i, a in enumerate(ends):
+        for b in ends[i + 1 :]:
+            if not geometry.segments_cross(a[None], b[None], watcher[None], tv[None]).any():
+                continue
+            if min(abs((a - watcher) @ normal), abs((b - watcher) @ normal)) < 1.0:
+                continue
+
+            # Where the line a-b meets the line of sight, as a fraction from the watcher.
+            def cross(u: np.ndarray, v: np.ndarray) -> float:
+                return float(u[0] * v[1] - u[1] * v[0])
+
+            fraction = cross(a - watcher, b - a) / cross(tv - watcher, b - a)
+            if fraction <= 0.5:
+                return (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
+    return None
+
+
+@pytest.mark.slow
+def test_learned_plans_keep_out_of_the_line_of_sight_in_a_generated_room(
+    model: AffordanceParams,
+) -> None:
+    """The same claim in a generated living room with a free-standing seat (seed 0)."""
+    chosen = None
+    for record in generate_rooms(0, 4, seed=0, free_standing_seat=1.0):
+        watch = _free_standing_watch(record.spec)
+        pair = _pair_across(record.spec, *watch) if watch else None
+        if pair:
+            chosen = record.spec, pair
+            break
+    assert chosen is not None
+    spec, (start, goal) = chosen
+    assert spec.id == "living-room-s0-001"  # the room docs/planning.md names
+    assert crosses_line_of_sight(np.array([start, goal]), spec)
+    results = {
+        name: plan(spec, model, start, goal, planner=name, weight=WEIGHT, time_limit_s=2.0, seed=3)
+        for name in ("shortest", "grid", "rrtstar")
+    }
+    assert crosses_line_of_sight(results["shortest"].path, spec)
+    assert not crosses_line_of_sight(results["grid"].path, spec)
+    assert not crosses_line_of_sight(results["rrtstar"].path, spec)
+    for result in results.values():
+        assert_collision_free(result, spec)
+        assert np.allclose(result.path[0, :2], start)
+        assert np.allclose(result.path[-1, :2], goal)
 
 
 @pytest.mark.slow

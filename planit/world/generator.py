@@ -1,7 +1,8 @@
 """A generator of plausible, varied bedrooms and living rooms with people busy in them.
 
 Rooms are rectangles with the origin at the south-west corner. Furniture is
-placed with its back against a wall, kept clear of doors and of each other;
+placed with its back against a wall (but for an opt-in free-standing seat,
+``free_standing_seat``), kept clear of doors and of each other;
 people are posed as their activity demands (a watcher faces the TV from a seat
 or standing, a worker sits at the desk facing the laptop, two people talking
 face each other 1-2 m apart, a walker heads for a door, a reacher stands at a
@@ -60,6 +61,14 @@ FURNITURE_GAP_M = 0.05
 #: Tries before a placement or a whole room is given up.
 PLACEMENT_TRIES = 60
 ROOM_TRIES = 30
+#: A free-standing seat (opt-in, ``free_standing_seat``): its distance from the TV, how far
+#: off the TV's axis it may stand, and the free floor kept behind and beside it, metres.
+#: 1.0 m passes the PR2's 0.77 m footprint (base plus margins) with room to spare.
+FREE_SEAT_DISTANCE_M = (2.0, 3.0)
+FREE_SEAT_OFF_AXIS = math.radians(45)
+FREE_SEAT_PASSAGE_M = 1.0
+#: The seat is an armchair this often, otherwise a sofa.
+FREE_SEAT_ARMCHAIR_P = 0.6
 
 
 class GenerationError(RuntimeError):
@@ -413,6 +422,73 @@ def _furnish_living_room(room: _Room) -> None:
         room.window()
 
 
+def _free_standing_watcher(room: _Room, rng: np.random.Generator) -> bool:
+    """Stand an armchair or sofa free in the floor facing the TV, and seat a watcher on it.
+
+    Every draw comes from ``rng``, not ``room.rng``, so that the furniture drawn
+    before is the default room's. The seat is 2-3 m from the TV, within 45° of
+    the TV's axis, with 1 m of free floor (inside the room, clear of every
+    obstacle) behind it and on both sides, and nothing but the TV's stand on
+    the line from it to the TV. Returns whether it found such a place.
+    """
+    tvs = room.of_type(ObjectType.tv)
+    if not tvs:
+        return False
+    tv = tvs[0]
+    kind = ObjectType.armchair if rng.random() < FREE_SEAT_ARMCHAIR_P else ObjectType.sofa
+    spec = OBJECT_KINDS[kind]
+    scale = float(rng.uniform(0.9, 1.1))
+    width, depth = round(spec.width * scale, 3), round(spec.depth * scale, 3)
+    for _ in range(PLACEMENT_TRIES):
+        distance = float(rng.uniform(*FREE_SEAT_DISTANCE_M))
+        angle = tv.pose.theta + float(rng.uniform(-FREE_SEAT_OFF_AXIS, FREE_SEAT_OFF_AXIS))
+        center = tv.pose.xy + distance * np.array([math.cos(angle), math.sin(angle)])
+        center = np.round(center, 3)
+        facing = round(float(geometry.wrap_angle(_face(center, tv.pose.xy))), 4)
+        seat = SceneObject(
+            id=f"{kind.value}-free",  # renamed below once it is kept
+            type=kind,
+            pose=Pose(x=float(center[0]), y=float(center[1]), theta=facing),
+            width=width,
+            depth=depth,
+            height=spec.height,
+            attributes=list(spec.attributes),
+        )
+        if not room.fits(seat):
+            continue
+        # Free floor behind and beside the seat: its footprint grown by the passage on the
+        # back and both sides must lie inside the room and touch no obstacle.
+        front = np.array([math.cos(facing), math.sin(facing)])
+        passage = geometry.rect_corners(
+            center - front * FREE_SEAT_PASSAGE_M / 2,
+            geometry.footprint_angle(facing),
+            width + 2 * FREE_SEAT_PASSAGE_M,
+            depth + FREE_SEAT_PASSAGE_M,
+        )
+        x, y = passage[0, :, 0], passage[0, :, 1]
+        if x.min() < 0 or y.min() < 0 or x.max() > room.width or y.max() > room.depth:
+            continue
+        obstacles = [o.corners() for o in room.objects if o.obstacle]
+        if obstacles and geometry.rects_overlap(passage, np.stack(obstacles)).any():
+            continue
+        # Nothing but the TV's own stand between the seat and the TV.
+        sight = center + np.linspace(0.0, 1.0, 20)[:, None] * (tv.pose.xy - center)
+        if any(
+            (object_distances(o, sight) < 0.05).any()
+            for o in room.objects
+            if o.obstacle and o.id != tv.on
+        ):
+            continue
+        placed = seat.model_copy(update={"id": room.new_id(kind.value.replace("_", "-"))})
+        room.objects.append(placed)
+        spots = room.seat_spots(placed)
+        spot = spots[int(rng.integers(len(spots)))]
+        human = room.add_human(spot, _face(spot, tv.pose.xy), Posture.sitting, placed)
+        room.add_activity(ActivityType.watching, human, tv.id)
+        return True
+    return False
+
+
 def _desk_corner(room: _Room) -> None:
     desk = room.against_wall(ObjectType.desk)
     if desk is None:
@@ -615,14 +691,31 @@ def generate_environment(
     env_id: str,
     name: str = "",
     accept: Callable[[EnvironmentSpec], bool] | None = None,
+    free_standing_seat: float = 0.0,
+    seat_rng: np.random.Generator | None = None,
 ) -> EnvironmentSpec:
     """One furnished, peopled room of ``category`` ("bedroom" or "living_room").
 
     ``accept`` may reject a valid room (for example one the robot cannot get
     around); the generator then draws another.
+
+    ``free_standing_seat`` is the probability (0-1) that a living room with a
+    TV also gets an armchair or sofa standing free in the floor, facing the TV
+    2-3 m away with 1 m to pass behind and beside it, and a person on it
+    watching the TV (one of the room's activities). The decision and the seat
+    are drawn from ``seat_rng`` (by default a stream spawned from ``rng``), never
+    from ``rng``: with the option at 0 (the default) the rooms are exactly
+    those of a generator without it, and with it on a room that draws no seat
+    is too.
     """
     if category not in ROOM_SIZES:
         raise ValueError(f"unknown category {category!r}; use bedroom or living_room")
+    if not 0.0 <= free_standing_seat <= 1.0:  # also rejects NaN
+        raise ValueError(
+            f"free_standing_seat must be a probability in [0, 1], not {free_standing_seat}"
+        )
+    if free_standing_seat > 0 and seat_rng is None:
+        seat_rng = rng.spawn(1)[0]  # spawning leaves rng's own stream where it was
     values, probs = ACTIVITY_COUNTS[category]
     last_error: Exception | None = None
     for _ in range(ROOM_TRIES):
@@ -636,6 +729,12 @@ def generate_environment(
         n_activities = int(rng.choice(values, p=probs))
         try:
             (_furnish_bedroom if category == "bedroom" else _furnish_living_room)(room)
+            if (
+                seat_rng is not None
+                and category == "living_room"
+                and seat_rng.random() < free_standing_seat
+            ):
+                _free_standing_watcher(room, seat_rng)
             _people(room, n_activities)
             if len(room.activities) < n_activities:
                 raise GenerationError(
