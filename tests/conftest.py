@@ -12,6 +12,7 @@ import os
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 from sqlalchemy import Engine, create_engine, text
@@ -20,6 +21,10 @@ from sqlalchemy.engine import make_url
 from app import migrate
 from app.db import SessionFactory, build_engine, build_session_factory
 from app.settings import Settings
+from tests.helpers import CHROMIUM, CHROMIUM_FLAGS
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser
 
 PG_ENV = "PLANIT_TEST_DATABASE_URL"
 
@@ -77,3 +82,22 @@ def engine(bare_engine: Engine) -> Engine:
 @pytest.fixture
 def session_factory(engine: Engine) -> SessionFactory:
     return build_session_factory(engine)
+
+
+@pytest.fixture
+def browser() -> Iterator[Browser]:
+    """Debian's Chromium driven by Playwright (never ``playwright install``)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        launched = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
+        yield launched
+        launched.close()
+
+
+@pytest.fixture
+def shots(tmp_path: Path) -> Path:
+    """Where screenshots go: ``$PLANIT_SCREENSHOT_DIR`` (how docs/img is made), else tmp."""
+    directory = Path(os.environ.get("PLANIT_SCREENSHOT_DIR") or tmp_path)
+    directory.mkdir(parents=True, exist_ok=True)
+    return directory

@@ -11,7 +11,6 @@ Screenshots go to ``$PLANIT_SCREENSHOT_DIR`` when it is set (that is how
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,7 +25,7 @@ from app.services import videos, world
 from app.settings import Settings
 from planit.dataset import generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
-from tests.helpers import CHROMIUM, CHROMIUM_FLAGS, serving
+from tests.helpers import CHROMIUM, serving
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser, Page
@@ -62,23 +61,6 @@ def rendered(crowd_settings: Settings, session_factory: SessionFactory) -> list[
 def base_url(crowd_settings: Settings, rendered: list[str]) -> Iterator[str]:
     with serving(crowd_settings) as base:
         yield base
-
-
-@pytest.fixture
-def browser() -> Iterator[Browser]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        launched = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
-        yield launched
-        launched.close()
-
-
-@pytest.fixture
-def shots(tmp_path: Path) -> Path:
-    directory = Path(os.environ.get("PLANIT_SCREENSHOT_DIR") or tmp_path)
-    directory.mkdir(parents=True, exist_ok=True)
-    return directory
 
 
 def _segments(page: Page) -> list[tuple[float, float, str]]:

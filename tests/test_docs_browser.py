@@ -16,7 +16,7 @@ from sqlalchemy import Engine
 
 from app.settings import Settings
 from tests.browser_fence import Fence
-from tests.helpers import CHROMIUM, CHROMIUM_FLAGS, serving
+from tests.helpers import CHROMIUM, serving
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser
@@ -33,16 +33,6 @@ def base_url(settings: Settings, engine: Engine) -> Iterator[str]:
         pytest.skip("the pages do not depend on the database; SQLite is enough")
     with serving(settings) as base:
         yield base
-
-
-@pytest.fixture
-def browser() -> Iterator[Browser]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        launched = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
-        yield launched
-        launched.close()
 
 
 def _operations(base_url: str) -> set[tuple[str, str]]:

@@ -10,7 +10,6 @@ with taps. Screenshots go to ``$PLANIT_SCREENSHOT_DIR`` when it is set (that is 
 
 from __future__ import annotations
 
-import os
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,7 +23,7 @@ from app.settings import Settings
 from planit.dataset import EnvironmentRecord
 from planit.world.describe import describe
 from tests.browser_fence import Fence
-from tests.helpers import CHROMIUM, CHROMIUM_FLAGS, serving
+from tests.helpers import CHROMIUM, serving
 from tests.planning_fixtures import GOAL, START, learned, watching_room
 from tests.research_fixtures import store_model
 
@@ -53,23 +52,6 @@ def base_url(settings: Settings, session_factory: SessionFactory) -> Iterator[st
     store_model(session_factory, learned())
     with serving(settings) as base:
         yield base
-
-
-@pytest.fixture
-def browser() -> Iterator[Browser]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        launched = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_FLAGS)
-        yield launched
-        launched.close()
-
-
-@pytest.fixture
-def shots(tmp_path: Path) -> Path:
-    directory = Path(os.environ.get("PLANIT_SCREENSHOT_DIR") or tmp_path)
-    directory.mkdir(parents=True, exist_ok=True)
-    return directory
 
 
 def page_point(page: Page, x: float, y: float) -> tuple[float, float]:

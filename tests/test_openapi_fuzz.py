@@ -23,13 +23,13 @@ from schemathesis import checks
 
 from app import migrate
 from app.db import build_engine, build_session_factory, transaction
-from app.models import ModelVersion
 from app.services import api_keys, world
 from app.settings import Settings
-from planit.affordance.params import REFERENCE_PARAMS, SCHEMA_VERSION, params_to_json
+from planit.affordance.params import REFERENCE_PARAMS
 from planit.dataset import generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
 from tests.helpers import serving
+from tests.research_fixtures import store_model
 
 pytestmark = pytest.mark.slow
 
@@ -49,26 +49,14 @@ def _seed_database(settings: Settings) -> str:
     try:
         migrate.upgrade(engine)
         rooms = generate_rooms(0, 1, seed=3)
-        with transaction(build_session_factory(engine)) as session:
+        factory = build_session_factory(engine)
+        with transaction(factory) as session:
             world.add_environments(session, rooms)
             world.add_trajectories(
                 session, sample_room(rooms[0].spec, 3, SamplerConfig(n_trajectories=2))
             )
-            session.add(
-                ModelVersion(
-                    schema_version=SCHEMA_VERSION,
-                    parameters=params_to_json(REFERENCE_PARAMS),
-                    log_likelihood_trace=[0.0],
-                    n_iter=1,
-                    converged=True,
-                    n_labels=0,
-                    n_waypoints=0,
-                    n_annotators=0,
-                    fit_seconds=0.0,
-                    is_current=True,
-                )
-            )
             key = api_keys.create(session, "fuzz", rate_limit_per_minute=100_000).plaintext
+        store_model(factory, REFERENCE_PARAMS)
     finally:
         engine.dispose()
     return key

@@ -19,12 +19,12 @@ import pytest
 
 from app import migrate
 from app.db import build_engine, build_session_factory, transaction
-from app.models import ModelVersion
 from app.services import world
 from app.settings import Settings
-from planit.affordance.params import REFERENCE_PARAMS, SCHEMA_VERSION, params_to_json
+from planit.affordance.params import REFERENCE_PARAMS
 from planit.dataset import generate_rooms
 from tests.helpers import REPO_ROOT, serving, settings_env
+from tests.research_fixtures import store_model
 
 pytestmark = pytest.mark.slow
 
@@ -44,22 +44,10 @@ def _seed(settings: Settings) -> None:
     engine = build_engine(settings, name="planit-readme")
     try:
         migrate.upgrade(engine)
-        with transaction(build_session_factory(engine)) as session:
+        factory = build_session_factory(engine)
+        with transaction(factory) as session:
             world.add_environments(session, generate_rooms(6, 6, 0))
-            session.add(
-                ModelVersion(
-                    schema_version=SCHEMA_VERSION,
-                    parameters=params_to_json(REFERENCE_PARAMS),
-                    log_likelihood_trace=[0.0],
-                    n_iter=1,
-                    converged=True,
-                    n_labels=0,
-                    n_waypoints=0,
-                    n_annotators=0,
-                    fit_seconds=0.0,
-                    is_current=True,
-                )
-            )
+        store_model(factory, REFERENCE_PARAMS)
     finally:
         engine.dispose()
 

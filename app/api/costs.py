@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from functools import partial
 from typing import Annotated, Any
 
@@ -11,7 +10,7 @@ from fastapi import APIRouter, Depends, Query, Request, Response
 from sqlalchemy.orm import Session
 
 from app.api.auth import AUTH_RESPONSES, ApiCaller, ReadAccess, read_access
-from app.api.deps import SessionDep
+from app.api.deps import SessionDep, cpu_slots
 from app.api.environments import EnvironmentId
 from app.db import SessionFactory, transaction
 from app.schemas.research import (
@@ -103,21 +102,8 @@ COSTMAP_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
-#: Cost maps one server process computes at once: the work is pure CPU (and up to a
-#: few hundred MB while it runs), so more than the cores would only make each slower.
-COSTMAP_SLOTS = max(1, min(4, os.cpu_count() or 1))
-
-
-async def get_costmap_slots(request: Request) -> anyio.CapacityLimiter:
-    """The app's cost-map limiter, made on first use (the event loop runs this, so once)."""
-    slots = getattr(request.app.state, "costmap_slots", None)
-    if not isinstance(slots, anyio.CapacityLimiter):
-        slots = anyio.CapacityLimiter(COSTMAP_SLOTS)
-        request.app.state.costmap_slots = slots
-    return slots
-
-
-CostMapSlotsDep = Annotated[anyio.CapacityLimiter, Depends(get_costmap_slots)]
+#: Cost maps computed at once per process (app.api.deps.CPU_SLOTS).
+CostMapSlotsDep = Annotated[anyio.CapacityLimiter, Depends(cpu_slots("costmap_slots"))]
 
 
 def _costmap_job(

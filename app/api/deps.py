@@ -19,7 +19,8 @@ finds a thread.
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator, Callable
+import os
+from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Annotated
 
 import anyio
@@ -73,6 +74,25 @@ async def session_token(request: Request) -> str | None:
     if scheme.lower() == "bearer" and credentials.strip():
         return credentials.strip()
     return request.cookies.get(SESSION_COOKIE) or None
+
+
+#: CPU-bound computations (plans, cost maps) one server process runs at once, per kind:
+#: the work is pure CPU, so more than the cores would only make each slower.
+CPU_SLOTS = max(1, min(4, os.cpu_count() or 1))
+
+
+def cpu_slots(name: str) -> Callable[[Request], Awaitable[anyio.CapacityLimiter]]:
+    """A dependency giving the app's limiter ``name`` of :data:`CPU_SLOTS`, made on first
+    use (the event loop runs it, so only once)."""
+
+    async def limiter(request: Request) -> anyio.CapacityLimiter:
+        slots = getattr(request.app.state, name, None)
+        if not isinstance(slots, anyio.CapacityLimiter):
+            slots = anyio.CapacityLimiter(CPU_SLOTS)
+            setattr(request.app.state, name, slots)
+        return slots
+
+    return limiter
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]

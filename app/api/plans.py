@@ -4,13 +4,12 @@ A plan is CPU work (``rrtstar``: ``time_limit_s`` in all; ``grid`` and ``shortes
 at most ``planit.planning.preference.GRID_TIME_LIMIT_S``), so the route does not hold the
 request's database session while it runs: it looks the room and the model up in
 a short transaction (taking one of ``app.state.db_slots``, as every database
-request does), then plans in a worker thread under :data:`PLAN_SLOTS`, a
+request does), then plans in a worker thread under ``PlanSlotsDep``, a
 per-process limit on plans at once (more wait their turn).
 """
 
 from __future__ import annotations
 
-import os
 from functools import partial
 from typing import Annotated
 
@@ -19,6 +18,7 @@ from fastapi import APIRouter, Depends, Request
 
 from app.api.auth import AUTH_RESPONSES, ExplorerGrant, PlanAccess
 from app.api.costs import CacheDep
+from app.api.deps import cpu_slots
 from app.db import SessionFactory, transaction
 from app.schemas.errors import ErrorOut
 from app.schemas.plans import PlanIn, PlanOut
@@ -32,21 +32,8 @@ from planit.world.spec import EnvironmentSpec
 
 router = APIRouter(prefix="/api/v1", tags=["planning"], responses=AUTH_RESPONSES)
 
-#: Plans one server process computes at once: planning is pure CPU, so more than the
-#: cores would only make each slower.
-PLAN_SLOTS = max(1, min(4, os.cpu_count() or 1))
-
-
-async def get_plan_slots(request: Request) -> anyio.CapacityLimiter:
-    """The app's planner limiter, made on first use (the event loop runs this, so once)."""
-    slots = getattr(request.app.state, "plan_slots", None)
-    if not isinstance(slots, anyio.CapacityLimiter):
-        slots = anyio.CapacityLimiter(PLAN_SLOTS)
-        request.app.state.plan_slots = slots
-    return slots
-
-
-PlanSlotsDep = Annotated[anyio.CapacityLimiter, Depends(get_plan_slots)]
+#: Plans computed at once per process (app.api.deps.CPU_SLOTS).
+PlanSlotsDep = Annotated[anyio.CapacityLimiter, Depends(cpu_slots("plan_slots"))]
 
 #: What a visitor of ``/explore`` may plan without a key: what the page asks for.
 EXPLORER_PLANNERS = ("grid", "shortest")
