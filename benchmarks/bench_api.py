@@ -11,7 +11,10 @@ serves it with uvicorn in a child process, and prints p50/p95 of:
 * ``GET /api/v1/environments/{id}/costmap?resolution=0.05`` (JSON), cold (the
   first request for each copy: computed) and warm (repeated: from the cache);
   target p50 <= 30 ms;
-* ``POST /api/v1/cost`` with 200 waypoints; target p50 <= 10 ms.
+* ``POST /api/v1/cost`` with 200 waypoints; target p50 <= 10 ms;
+* ``POST /api/v1/plan`` between the room's 4 farthest-apart endpoint pairs at weight 5:
+  the grid plan's latency, and RRT*'s J over the grid optimum's J after 1 s and after
+  5 s (targets <= 1.1 and <= 1.2).
 
 Times are wall-clock per request from an ``httpx`` client on the same machine
 (keep-alive), so they include HTTP, JSON and the database lookups.
@@ -38,6 +41,8 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 COSTMAP_TARGET_MS = 30.0
 COST_TARGET_MS = 10.0
 N_WAYPOINTS = 200
+#: Issue 12's targets for RRT*'s cost over the grid optimum, by time limit (s).
+RRT_TARGETS = {1.0: 1.1, 5.0: 1.2}
 
 
 def _serve(port: int) -> None:
@@ -147,6 +152,38 @@ def main() -> None:
             server.wait(timeout=30)
 
 
+def plan_ratios(client: httpx.Client, room: str, n_queries: int) -> None:
+    """``POST /api/v1/plan``: RRT*'s J against the grid optimum's, after 1 s and 5 s."""
+    from benchmarks.bench_planning import queries
+    from planit.world.spec import EnvironmentSpec
+
+    spec = EnvironmentSpec.model_validate(client.get(f"/api/v1/environments/{room}").json()["spec"])
+    ratios: dict[float, list[float]] = {1.0: [], 5.0: []}
+    grid_ms: list[float] = []
+    for start, goal in queries(spec, n_queries):
+        body = {"environment_id": room, "start": start.tolist(), "goal": goal.tolist(), "weight": 5}
+        began = time.perf_counter()
+        grid = client.post("/api/v1/plan", json={**body, "planner": "grid"})
+        grid_ms.append((time.perf_counter() - began) * 1000)
+        if grid.status_code != 200:
+            print(f"plan {start.round(2)} -> {goal.round(2)}: {grid.status_code}, skipped")
+            continue
+        for limit in ratios:
+            rrt = client.post(
+                "/api/v1/plan",
+                json={**body, "planner": "rrtstar", "time_limit_s": limit, "seed": 0},
+            )
+            if rrt.status_code == 200:
+                ratios[limit].append(rrt.json()["cost"] / grid.json()["cost"])
+    print(f"plan grid (weight 5), {len(grid_ms)} queries: {percentiles(grid_ms)}")
+    for limit, r in ratios.items():
+        if r:
+            print(
+                f"plan rrtstar {limit:g} s: J / J_grid median {statistics.median(r):.3f}, "
+                f"worst {max(r):.3f} (n={len(r)})   target <= {RRT_TARGETS[limit]}"
+            )
+
+
 def run(client: httpx.Client, ids: list[str], repeats: int) -> None:
     url = "/api/v1/environments/{}/costmap"
     params = {"resolution": 0.05}
@@ -174,6 +211,7 @@ def run(client: httpx.Client, ids: list[str], repeats: int) -> None:
         f"{statistics.median(warm) / COSTMAP_TARGET_MS:.2f}x; cost "
         f"{statistics.median(cost) / COST_TARGET_MS:.2f}x"
     )
+    plan_ratios(client, ids[0], n_queries=4)
 
 
 if __name__ == "__main__":
