@@ -30,9 +30,8 @@ from planit.affordance.params import AffordanceParams
 from planit.evaluation.learned import AGGREGATIONS, Aggregation, aggregate
 from planit.planning.costmap import (
     MAX_CELLS,
-    cells_per_chunk,
     check_resolution,
-    grid_centres,
+    cost_grid,
     grid_shape,
     room_instances,
     waypoint_costs,
@@ -155,40 +154,19 @@ def compute_costmap(
         check_resolution(spec, resolution)
     except ValueError as exc:
         raise Invalid(str(exc), field="resolution") from exc
-    if chunk_cells is not None and chunk_cells < 1:
-        raise ValueError(f"chunk_cells must be at least 1, got {chunk_cells}")
-    x0, y0, _, _ = spec.room.bounds
-    origin = np.array([x0, y0])
-    shape = grid_shape(spec, resolution)
-    centres = grid_centres(origin, resolution, shape).reshape(-1, 2)
-    inside = geometry.points_in_polygon(centres, spec.room.polygon)
-    floor = centres[inside]
-    n_instances = len(room_instances(spec, params))
-    step = chunk_cells or cells_per_chunk(n_instances)
-    floor_cost = np.zeros(len(floor))
-    floor_who = np.full(len(floor), -1, dtype=np.int64)
-    for start in range(0, len(floor), step):
-        at = waypoint_costs(floor[start : start + step], spec, params)
-        floor_cost[start : start + step] = at.cost
-        if n_instances:
-            floor_who[start : start + step] = np.argmax(at.responsibilities, axis=1)
-    if n_instances and len(floor):
-        # "Negligible" is relative to the whole map's largest cost, known after the last chunk.
-        biggest = floor_cost.max()
-        blamed = floor_cost >= NEGLIGIBLE_SHARE_OF_MAX * biggest if biggest > 0 else floor_cost > 0
-        floor_who = np.where(blamed, floor_who, -1)
-    cost = np.zeros(len(centres))
-    responsible = np.full(len(centres), -1, dtype=np.int64)
-    cost[inside] = floor_cost
-    responsible[inside] = floor_who
+    grid = cost_grid(spec, params, resolution, chunk_cells=chunk_cells)
+    # "Negligible" is relative to the whole map's largest cost.
+    biggest = float(grid.cost.max()) if grid.cost.size else 0.0
+    blamed = grid.cost >= NEGLIGIBLE_SHARE_OF_MAX * biggest if biggest > 0 else grid.cost > 0
+    responsible = np.where(blamed, grid.dominant, -1)
     return CostMap(
         environment_id,
         version_id,
-        origin,
+        grid.origin,
         resolution,
-        cost.reshape(shape),
-        inside.reshape(shape),
-        responsible.reshape(shape),
+        grid.cost,
+        grid.inside,
+        responsible,
         instances_out(spec, params),
     )
 

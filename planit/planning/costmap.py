@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planit.affordance.features import Instances, instances_of
 from planit.affordance.model import check_components, point_log_terms
@@ -89,6 +90,9 @@ class CostGrid:
     cost: FloatArray  # (H, W) c(t | E) at cell centres; 0 outside the room
     planning_cost: FloatArray  # (H, W) log(1 + c_act / c_bg) at cell centres; 0 outside
     inside: BoolArray  # (H, W) cell centre on the room's floor
+    #: (H, W) index (in :func:`room_instances` order) of the instance with the largest share
+    #: of the cell's cost; -1 outside the room and where the cost is 0.
+    dominant: NDArray[np.int64]
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -155,18 +159,30 @@ def cost_grid(
     shape = grid_shape(spec, resolution)
     centres = grid_centres(origin, resolution, shape).reshape(-1, 2)
     inside = geometry.points_in_polygon(centres, spec.room.polygon)
-    cost = np.zeros(len(centres))
-    planning = np.zeros(len(centres))
     floor = centres[inside]
-    step = chunk_cells or cells_per_chunk(len(room_instances(spec, params)))
+    n_instances = len(room_instances(spec, params))
+    step = chunk_cells or cells_per_chunk(n_instances)
     floor_cost = np.zeros(len(floor))
     floor_planning = np.zeros(len(floor))
+    floor_dominant = np.full(len(floor), -1, dtype=np.int64)
     for start in range(0, len(floor), step):
         at = waypoint_costs(floor[start : start + step], spec, params)
         floor_cost[start : start + step] = at.cost
         floor_planning[start : start + step] = at.planning_cost
-    cost[inside] = floor_cost
-    planning[inside] = floor_planning
+        if n_instances:
+            who = np.argmax(at.responsibilities, axis=1)
+            floor_dominant[start : start + step] = np.where(at.cost > 0, who, -1)
+
+    def on_grid(values: np.ndarray, fill: float) -> np.ndarray:
+        out = np.full(len(centres), fill, dtype=values.dtype)
+        out[inside] = values
+        return out.reshape(shape)
+
     return CostGrid(
-        origin, resolution, cost.reshape(shape), planning.reshape(shape), inside.reshape(shape)
+        origin,
+        resolution,
+        on_grid(floor_cost, 0.0),
+        on_grid(floor_planning, 0.0),
+        inside.reshape(shape),
+        on_grid(floor_dominant, -1),
     )
