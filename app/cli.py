@@ -19,6 +19,7 @@ import click
 from sqlalchemy import select
 
 from app import migrate
+from app.cli_admins import admins_group
 from app.cli_crowd import crowd_group, evaluate_command, gold_group, learn_command
 from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
 from app.cli_keys import keys_group
@@ -176,6 +177,7 @@ cli.add_command(learn_command)
 cli.add_command(evaluate_command)
 cli.add_command(keys_group)
 cli.add_command(plan_command)
+cli.add_command(admins_group)
 
 
 @cli.group("jobs")

@@ -1,5 +1,6 @@
 """Typed SQLAlchemy 2 models. Importing this package registers every table on ``Base.metadata``."""
 
+from app.models.admin import Admin
 from app.models.api_key import ApiKey
 from app.models.base import Base, utcnow
 from app.models.crowd import (
@@ -25,6 +26,7 @@ from app.models.media import Artefact, Video
 from app.models.world import Environment, Trajectory
 
 __all__ = [
+    "Admin",
     "Annotator",
     "AnnotatorSource",
     "ApiKey",

@@ -1,0 +1,180 @@
+"""``/admin/login`` and ``/admin/logout``: the admin dashboard's sessions (docs/admin.md).
+
+The login form is protected against CSRF (login CSRF: another site logging the
+browser in as the attacker) by a pre-session cookie: ``GET /admin/login`` sets a
+random nonce in an ``HttpOnly`` cookie scoped to ``/admin/login`` and puts an
+HMAC of it in the form; the post must carry both. A wrong name or password, or
+too many of them (:mod:`app.services.login_delay`), shows the form again.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Form, Query, Request, status
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from pydantic import BaseModel, Field
+
+from app.api.admin_auth import (
+    HOME_PATH,
+    LOGIN_PATH,
+    check_csrf,
+    env_admin_hash,
+    login_delay,
+    safe_next,
+)
+from app.api.deps import SessionDep, SettingsDep
+from app.services import admins
+from app.services.admin_sessions import (
+    LOGIN_COOKIE,
+    LOGIN_FORM_TTL_S,
+    SESSION_COOKIE,
+    SESSION_TTL_S,
+    issue_login_nonce,
+    issue_session,
+    login_csrf_token,
+    tokens_match,
+)
+from app.settings import Settings
+from app.web import templates
+
+router = APIRouter(include_in_schema=False)
+
+_NONCE = re.compile(r"[0-9a-f]{32}")
+
+
+class LoginForm(BaseModel):
+    """The login form's fields (bounded: the password is hashed, which is the cost)."""
+
+    name: str = Field(max_length=admins.MAX_NAME_CHARS, examples=["ada"])
+    password: str = Field(max_length=admins.MAX_PASSWORD_CHARS, examples=["a long passphrase"])
+    next: str = Field("", max_length=2000, examples=["/admin/jobs"])
+    csrf_token: str = Field("", max_length=200)
+
+
+def _secure(settings: Settings) -> bool:
+    return settings.public_base_url.startswith("https://")
+
+
+def _login_page(
+    request: Request,
+    settings: Settings,
+    *,
+    target: str,
+    name: str = "",
+    error: str | None = None,
+    status_code: int = status.HTTP_200_OK,
+) -> HTMLResponse:
+    nonce = request.cookies.get(LOGIN_COOKIE, "")
+    if not _NONCE.fullmatch(nonce):
+        nonce = issue_login_nonce()
+    response = templates.TemplateResponse(
+        request,
+        "admin/login.html",
+        {
+            "csrf_token": login_csrf_token(settings.resolved_secret_key(), nonce),
+            "next": safe_next(target),
+            "name": name,
+            "error": error,
+        },
+        status_code=status_code,
+        headers={"Cache-Control": "no-store"},
+    )
+    response.set_cookie(
+        LOGIN_COOKIE,
+        nonce,
+        max_age=LOGIN_FORM_TTL_S,
+        path=LOGIN_PATH,
+        httponly=True,
+        samesite="lax",
+        secure=_secure(settings),
+    )
+    return response
+
+
+@router.get("/admin/login", response_class=HTMLResponse)
+def login_page(
+    request: Request,
+    settings: SettingsDep,
+    next: Annotated[str, Query(max_length=2000)] = "",
+) -> HTMLResponse:
+    return _login_page(request, settings, target=next)
+
+
+@router.post("/admin/login", response_class=HTMLResponse)
+def login(
+    request: Request,
+    form: Annotated[LoginForm, Form()],
+    settings: SettingsDep,
+    session: SessionDep,
+) -> Response:
+    nonce = request.cookies.get(LOGIN_COOKIE, "")
+    secret = settings.resolved_secret_key()
+    if not _NONCE.fullmatch(nonce) or not tokens_match(
+        login_csrf_token(secret, nonce), form.csrf_token
+    ):
+        return _login_page(
+            request,
+            settings,
+            target=form.next,
+            name=form.name,
+            error="The form had expired. Please log in again.",
+            status_code=status.HTTP_403_FORBIDDEN,
+        )
+    name = form.name.strip()
+    client = request.client.host if request.client else "unknown"
+    keys = (f"address:{client}", f"name:{name}")
+    delay = login_delay(request)
+    wait = delay.retry_after(keys)
+    if wait > 0:
+        seconds = math.ceil(wait)
+        response = _login_page(
+            request,
+            settings,
+            target=form.next,
+            name=name,
+            error=f"Too many failed logins. Try again in {seconds} s.",
+            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+        )
+        response.headers["Retry-After"] = str(seconds)
+        return response
+    if name == admins.ENV_ADMIN_NAME:
+        password_hash = env_admin_hash(request)
+        ok = password_hash is not None and admins.password_matches(password_hash, form.password)
+    else:
+        ok = admins.verify(session, name, form.password) is not None
+    if not ok:
+        delay.failed(keys)
+        return _login_page(
+            request,
+            settings,
+            target=form.next,
+            name=name,
+            error="Wrong name or password.",
+            status_code=status.HTTP_401_UNAUTHORIZED,
+        )
+    delay.succeeded(keys)
+    redirect = RedirectResponse(safe_next(form.next), status_code=status.HTTP_303_SEE_OTHER)
+    redirect.set_cookie(
+        SESSION_COOKIE,
+        issue_session(secret, name, time.time()),
+        max_age=SESSION_TTL_S,
+        path=HOME_PATH,
+        httponly=True,
+        samesite="lax",
+        secure=_secure(settings),
+    )
+    redirect.delete_cookie(LOGIN_COOKIE, path=LOGIN_PATH)
+    return redirect
+
+
+@router.post("/admin/logout", dependencies=[Depends(check_csrf)])
+def logout(settings: SettingsDep) -> RedirectResponse:
+    response = RedirectResponse(LOGIN_PATH, status_code=status.HTTP_303_SEE_OTHER)
+    response.delete_cookie(
+        SESSION_COOKIE, path=HOME_PATH, httponly=True, samesite="lax", secure=_secure(settings)
+    )
+    return response
