@@ -49,8 +49,9 @@ _NONCE = re.compile(r"[0-9a-f]{32}")
 class LoginForm(BaseModel):
     """The login form's fields (bounded: the password is hashed, which is the cost)."""
 
-    name: str = Field(max_length=admins.MAX_NAME_CHARS, examples=["ada"])
-    password: str = Field(max_length=admins.MAX_PASSWORD_CHARS, examples=["a long passphrase"])
+    # Empty fields are a wrong login (the form again, 401), not a 422 page.
+    name: str = Field("", max_length=admins.MAX_NAME_CHARS, examples=["ada"])
+    password: str = Field("", max_length=admins.MAX_PASSWORD_CHARS, examples=["a long passphrase"])
     next: str = Field("", max_length=2000, examples=["/admin/jobs"])
     csrf_token: str = Field("", max_length=200)
 
