@@ -37,7 +37,7 @@ from app.services.admin_sessions import (
 from app.services.errors import Conflict, Invalid, NotFound
 from app.services.login_delay import FIRST_DELAY_S, MAX_DELAY_S, LoginDelay
 from app.settings import Settings, get_settings
-from tests.helpers import planit_command, run_planit, settings_env
+from tests.helpers import planit_command, settings_env
 
 ENV_PASSWORD = "correct horse battery staple"
 HTML = {"Accept": "text/html,application/xhtml+xml"}
@@ -137,7 +137,8 @@ def test_session_tokens_are_signed_and_expire() -> None:
     now = time.time()
     token = issue_session("k" * 32, "ada.lovelace ✓", now)
     session = verify_session("k" * 32, token, now + 10)
-    assert session is not None and session.name == "ada.lovelace ✓"
+    assert session is not None
+    assert session.name == "ada.lovelace ✓"
     assert verify_session("other key", token, now) is None
     assert verify_session("k" * 32, token, now + SESSION_TTL_S + 1) is None
     parts = token.split(".")
@@ -319,7 +320,7 @@ def test_every_admin_route_refuses_an_anonymous_request(
             if not route.path.startswith("/admin") or route.path == "/admin/login":
                 continue
             path = re.sub(r"\{[^}]+\}", "1", route.path)
-            for method in sorted(route.methods - {"HEAD"}):
+            for method in sorted((route.methods or set()) - {"HEAD"}):
                 walked.append(f"{method} {route.path}")
                 html = client.request(method, path, headers=HTML)
                 assert html.status_code == 303, f"{method} {route.path}: {html.status_code}"
@@ -384,13 +385,24 @@ def test_five_wrong_passwords_bring_a_growing_delay(client: TestClient, clock: F
 # --- the CLI -------------------------------------------------------------------------------
 
 
+@pytest.fixture
+def cli_settings(settings: Settings, monkeypatch: pytest.MonkeyPatch) -> Iterator[Settings]:
+    """``settings`` as the in-process CLI's environment (``get_settings`` re-read)."""
+    for key, value in settings_env(settings).items():
+        monkeypatch.setenv(key, value)
+    get_settings.cache_clear()
+    yield settings
+    get_settings.cache_clear()
+
+
 def test_the_cli_creates_lists_and_removes_admins(
-    settings: Settings, session_factory: SessionFactory
+    cli_settings: Settings, session_factory: SessionFactory
 ) -> None:
+    # The real entry point once (a script piping the password in), the rest in process.
     created = subprocess.run(
         planit_command("admins", "create", "ada", "--password-stdin"),
         input="a long enough password\n",
-        env=settings_env(settings),
+        env=settings_env(cli_settings),
         capture_output=True,
         text=True,
         timeout=60,
@@ -399,34 +411,29 @@ def test_the_cli_creates_lists_and_removes_admins(
     assert "created admin" in created.stdout
     with transaction(session_factory) as session:
         assert admins.verify(session, "ada", "a long enough password") is not None
-    listed = run_planit(settings, "admins", "list")
-    assert listed.returncode == 0 and "ada" in listed.stdout
-    assert "$argon2" not in listed.stdout
-    again = run_planit(settings, "admins", "remove", "ada")
-    assert again.returncode == 0, again.stderr
-    assert "no named admins" in run_planit(settings, "admins", "list").stdout
-    missing = run_planit(settings, "admins", "remove", "ada")
-    assert missing.returncode != 0 and "no admin named" in missing.stderr
+    runner = CliRunner()
+    listed = runner.invoke(admins_group, ["list"])
+    assert listed.exit_code == 0, listed.output
+    assert "ada" in listed.output
+    assert "$argon2" not in listed.output
+    removed = runner.invoke(admins_group, ["remove", "ada"])
+    assert removed.exit_code == 0, removed.output
+    assert "no named admins" in runner.invoke(admins_group, ["list"]).output
+    missing = runner.invoke(admins_group, ["remove", "ada"])
+    assert missing.exit_code != 0
+    assert "no admin named" in missing.output
 
 
 def test_the_cli_prompts_twice_for_a_hidden_password(
-    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+    cli_settings: Settings, session_factory: SessionFactory
 ) -> None:
-    for key, value in settings_env(settings).items():
-        monkeypatch.setenv(key, value)
-    get_settings.cache_clear()
-    try:
-        runner = CliRunner()
-        mismatch = runner.invoke(
-            admins_group, ["create", "bob"], input="a long enough password\nanother one\n" * 3
-        )
-        assert mismatch.exit_code != 0
-        result = runner.invoke(
-            admins_group, ["create", "bob"], input="a long enough password\n" * 2
-        )
-        assert result.exit_code == 0, result.output
-        assert "a long enough password" not in result.output
-    finally:
-        get_settings.cache_clear()
+    runner = CliRunner()
+    mismatch = runner.invoke(
+        admins_group, ["create", "bob"], input="a long enough password\nanother one\n" * 3
+    )
+    assert mismatch.exit_code != 0
+    result = runner.invoke(admins_group, ["create", "bob"], input="a long enough password\n" * 2)
+    assert result.exit_code == 0, result.output
+    assert "a long enough password" not in result.output
     with transaction(session_factory) as session:
         assert admins.verify(session, "bob", "a long enough password") is not None
