@@ -111,6 +111,8 @@ def login_required(request: Request) -> HTTPException:
 
 
 def _named_admin_current(factory: SessionFactory, session: AdminSession) -> bool:
+    # Its own short read, outside ``db_slots``: the route may hold a slot already
+    # (a task cannot take a second one), and admin traffic is a handful of requests.
     with factory() as db:
         admin = admins.find(db, session.name)
         return admin is not None and (
