@@ -28,6 +28,7 @@ from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
+from app.pages import admin as admin_pages
 from app.pages import crowd as crowd_pages
 from app.pages import explore as explore_pages
 from app.pages import models as model_pages
@@ -132,6 +133,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(crowd_pages.router)
     app.include_router(model_pages.router)
     app.include_router(explore_pages.router)
+    app.include_router(admin_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.
     app.mount("/static", StaticFiles(directory=asset_dir("static")), name="static")
     # Videos, posters and heatmaps; Starlette's FileResponse answers Range requests.

@@ -26,6 +26,7 @@ from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from app.models import Job, JobStatus, utcnow
+from app.services.errors import Conflict, NotFound
 
 LockKey = Callable[[Mapping[str, Any]], str | None]
 
@@ -302,3 +303,83 @@ def _finish(
         .execution_options(synchronize_session=False)
     )
     return bool(outcome.rowcount)  # type: ignore[attr-defined]
+
+
+# The admin dashboard's two actions (docs/admin-pages.md). There is no "cancelled"
+# status: adding one would change the jobs table's CHECK constraint (a migration) and
+# every reader of JobStatus, so a cancelled job is a failed one whose error says so.
+CANCELLED_PREFIX = "cancelled by "
+
+
+def retry(session: Session, job_id: int, *, now: dt.datetime | None = None) -> Job:
+    """Put a failed (or cancelled) job back in the queue, ready now, with its attempts reset.
+
+    Raises ``NotFound`` for an unknown id and ``Conflict`` for a job that is not
+    failed, or whose singleton lock key is already held by a queued or running
+    job (retrying it would be a second one). ``last_error`` is kept, so the jobs
+    page still shows why it had failed until the next attempt replaces it.
+    """
+    job = _get(session, job_id)
+    if job.status is not JobStatus.failed:
+        raise Conflict(
+            f"job {job_id} is {job.status.value}: only a failed or cancelled job can be retried"
+        )
+    if job.lock_key is not None:
+        holder = session.scalar(
+            select(Job.id).where(
+                Job.lock_key == job.lock_key,
+                Job.status.in_([JobStatus.queued, JobStatus.running]),
+                Job.id != job_id,
+            )
+        )
+        if holder is not None:
+            raise Conflict(
+                f"job {job_id} cannot be retried: job {holder} ({job.lock_key}) "
+                "is already queued or running"
+            )
+    now = now or utcnow()
+    job.status = JobStatus.queued
+    job.attempts = 0
+    job.run_after = now
+    job.lease_owner = None
+    job.lease_expires_at = None
+    job.finished_at = None
+    job.updated_at = now
+    session.flush()
+    return job
+
+
+def cancel(session: Session, job_id: int, *, by: str, now: dt.datetime | None = None) -> Job:
+    """Cancel a queued job: it becomes failed with the error ``cancelled by BY``.
+
+    Raises ``NotFound`` for an unknown id and ``Conflict`` for a job that is not
+    queued (a running one is a worker's until its lease ends). The update is
+    conditional on the job still being queued, so a worker claiming it at the
+    same moment wins cleanly and the admin is told.
+    """
+    job = _get(session, job_id)
+    now = now or utcnow()
+    outcome = session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.status == JobStatus.queued)
+        .values(
+            status=JobStatus.failed,
+            last_error=f"{CANCELLED_PREFIX}{by}",
+            lease_owner=None,
+            lease_expires_at=None,
+            finished_at=now,
+            updated_at=now,
+        )
+        .execution_options(synchronize_session=False)
+    )
+    session.refresh(job)
+    if not outcome.rowcount:  # type: ignore[attr-defined]
+        raise Conflict(f"job {job_id} is {job.status.value}: only a queued job can be cancelled")
+    return job
+
+
+def _get(session: Session, job_id: int) -> Job:
+    job = session.get(Job, job_id)
+    if job is None:
+        raise NotFound(f"no job {job_id}")
+    return job
