@@ -38,13 +38,13 @@
     });
     svg.appendChild(el("text", { class: "axis", x: 0, y: height - 3 }, "48 h ago"));
     svg.appendChild(el("text", { class: "axis", x: width, y: height - 3, "text-anchor": "end" }, "now"));
-    svg.appendChild(el("text", { class: "axis", x: 0, y: 10 }, `max ${max}/h`));
+    svg.appendChild(el("text", { class: "axis", x: 0, y: 11 }, `max ${max}/h`));
     return svg;
   }
 
   // One horizontal bar: rendered, pending (queued + running), failed, the rest not rendered.
   function drawRender(r) {
-    const width = 480, height = 44;
+    const width = 480, height = 48;
     const total = Math.max(1, r.trajectories, r.rendered + r.queued + r.running + r.failed);
     const parts = [
       ["rendered", r.rendered, "rendered"],
@@ -61,7 +61,7 @@
       x += w;
     }
     const text = `${r.rendered} of ${r.trajectories} rendered · ${r.queued + r.running} pending · ${r.failed} failed`;
-    svg.appendChild(el("text", { class: "axis", x: 0, y: 40 }, text));
+    svg.appendChild(el("text", { class: "axis", x: 0, y: 43 }, text));
     return svg;
   }
 
