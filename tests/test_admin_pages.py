@@ -29,6 +29,7 @@ from app.models import (
     JobStatus,
     LabelSource,
     LabelSubmission,
+    Trajectory,
     utcnow,
 )
 from app.pages import admin as admin_pages
@@ -123,13 +124,11 @@ def world(session_factory: SessionFactory) -> dict[str, int]:
     Returns the ids of the seeded jobs by role.
     """
     ids = seed_trajectories(session_factory, 3)
-    seed_trajectories_without_video = ids[0].replace("t00", "t99")
+    no_video = ids[0].replace("t00", "t99")
     with transaction(session_factory) as session:
-        from app.models import Trajectory
-
         session.add(
             Trajectory(
-                id=seed_trajectories_without_video,
+                id=no_video,
                 environment_id="test-room",
                 waypoints=[[1.0, 3.2, 0.0, 0.0], [1.5, 3.2, 0.0, 1.0]],
                 duration_s=1.0,
@@ -143,13 +142,18 @@ def world(session_factory: SessionFactory) -> dict[str, int]:
     _add_labels(session_factory, ids[1], {LabelSource.crowd: 1}, hours_ago=100)
     seeded = {
         "render_queued": _enqueue(session_factory, "render_video", {"trajectory_id": ids[0]}),
-        "render_failed": _enqueue(session_factory, "render_video", {"trajectory_id": ids[1]}),
+        "render_failed": _enqueue(session_factory, "render_video", {"trajectory_id": no_video}),
         "ping_queued": _enqueue(session_factory, "ping", {}),
         "ping_done": _enqueue(session_factory, "ping", {"n": 1}),
         "running": _enqueue(session_factory, "ping", {"n": 2}),
         "stale": _enqueue(session_factory, "ping", {"n": 3}),
+        # ids[2] has its video: this old failure was made good and is no failed render.
+        "render_failed_then_done": _enqueue(
+            session_factory, "render_video", {"trajectory_id": ids[2]}
+        ),
     }
     _fail(session_factory, seeded["render_failed"], "Traceback (most recent call last):\n  boom")
+    _fail(session_factory, seeded["render_failed_then_done"], "flaky")
     with transaction(session_factory) as session:
         for role, owner, lease_s, status in (
             ("ping_done", "worker-a", 60.0, JobStatus.done),
@@ -190,7 +194,7 @@ def test_overview_counts_what_was_seeded(client: TestClient, world: dict[str, in
         "workers_alive": 1,  # worker-dead's lease has expired
         "jobs.queued": 2,
         "jobs.running": 2,
-        "jobs.failed": 1,
+        "jobs.failed": 2,
         "model_versions": 1,
     }
     assert {name: _count(html, name) for name in expected} == expected
@@ -210,7 +214,7 @@ def test_overview_json_shape(client: TestClient, world: dict[str, int]) -> None:
     assert data["trajectories"] == 4
     assert data["labels"] == {"crowd": 4, "simulated": 5, "imported": 0}
     assert data["annotators"] == {"generic": 2, "simulated": 1}
-    assert data["jobs"] == {"queued": 2, "running": 2, "done": 1, "failed": 1}
+    assert data["jobs"] == {"queued": 2, "running": 2, "done": 1, "failed": 2}
     assert data["workers_alive"] == 1
     assert data["render"] == {
         "trajectories": 4,
@@ -252,12 +256,13 @@ def test_jobs_filters(client: TestClient, world: dict[str, int]) -> None:
     assert everything.status_code == 200
     assert _listed(everything.text) == sorted(world.values(), reverse=True)
     failed = client.get("/admin/jobs", params={"status": "failed"}).text
-    assert _listed(failed) == [world["render_failed"]]
+    assert _listed(failed) == [world["render_failed_then_done"], world["render_failed"]]
     assert "Traceback (most recent call last):\n  boom" in failed  # the error in full
     assert f'action="/admin/jobs/{world["render_failed"]}/retry?back=' in failed
     renders = client.get("/admin/jobs", params={"kind": "render_video"}).text
     assert _listed(renders) == sorted(
-        [world["render_queued"], world["render_failed"]], reverse=True
+        [world["render_queued"], world["render_failed"], world["render_failed_then_done"]],
+        reverse=True,
     )
     queued_pings = client.get("/admin/jobs", params={"status": "queued", "kind": "ping"}).text
     assert _listed(queued_pings) == [world["ping_queued"]]

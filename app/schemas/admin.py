@@ -23,7 +23,10 @@ class RenderProgress(BaseModel):
     rendered: int = Field(ge=0, description="Trajectories with a video row.")
     queued: int = Field(ge=0, description="render_video jobs queued.")
     running: int = Field(ge=0, description="render_video jobs running.")
-    failed: int = Field(ge=0, description="render_video jobs failed (cancelled ones included).")
+    failed: int = Field(
+        ge=0,
+        description="Trajectories without a video whose render_video job failed or was cancelled.",
+    )
 
 
 class OverviewOut(BaseModel):

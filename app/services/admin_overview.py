@@ -73,9 +73,26 @@ def overview(session: Session, *, now: dt.datetime | None = None) -> OverviewOut
             rendered=_count(session, select(func.count()).select_from(Video)),
             queued=render_counts.get(JobStatus.queued, 0),
             running=render_counts.get(JobStatus.running, 0),
-            failed=render_counts.get(JobStatus.failed, 0),
+            failed=renders_failed(session),
         ),
         labels_per_hour=labels_per_hour(session, now=now),
+    )
+
+
+def renders_failed(session: Session) -> int:
+    """Trajectories without a video whose ``render_video`` job failed (or was cancelled).
+
+    A failure that a later render made good does not count: only trajectories
+    still lacking their ``videos`` row do.
+    """
+    trajectory_id = Job.payload["trajectory_id"].as_string()
+    return _count(
+        session,
+        select(func.count(distinct(trajectory_id))).where(
+            Job.kind == RENDER_KIND,
+            Job.status == JobStatus.failed,
+            trajectory_id.not_in(select(Video.trajectory_id)),
+        ),
     )
 
 
