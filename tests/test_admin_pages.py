@@ -1,9 +1,7 @@
 """The admin overview and jobs pages over HTTP, on the real app and a real database.
 
-The login (app.api.admin_auth) is another helper's work, landing separately: the
-``client`` fixture stands in for it. THE LEAD REMOVES THESE OVERRIDES AT MERGE,
-logging in through the real ``/admin/login`` instead. No browser test here: a
-uvicorn subprocess cannot take dependency overrides (the lead adds that round).
+The ``client`` fixture logs in through the real ``/admin/login`` as the
+environment's admin, and ``csrf`` is that session's token, read off a page.
 """
 
 from __future__ import annotations
@@ -14,12 +12,11 @@ import re
 from collections.abc import Iterator
 
 import pytest
-from fastapi import Request
 from fastapi.routing import APIRoute
 from fastapi.testclient import TestClient
+from pydantic import SecretStr
 
-from app.api import admin_auth
-from app.api.admin_auth import AdminUser, check_csrf, require_admin
+from app.api.admin_auth import check_csrf, require_admin
 from app.db import SessionFactory, transaction
 from app.main import create_app
 from app.models import (
@@ -39,30 +36,32 @@ from app.settings import Settings
 from tests.crowd_fixtures import seed_trajectories
 from tests.research_fixtures import presence_params, store_heatmaps, store_model
 
-CSRF = "test-csrf-token"
+ADMIN_PASSWORD = "correct horse battery staple"
 
 
 @pytest.fixture
-def client(
-    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
-) -> Iterator[TestClient]:
-    """The app with an admin "test" logged in and every CSRF check passed.
-
-    Stand-ins until app.api.admin_auth is implemented; the lead removes them at merge.
-    """
-
-    async def no_csrf_check() -> None:
-        return None
-
-    def fixed_token(_request: Request) -> str:
-        return CSRF
-
-    app = create_app(settings)
-    app.dependency_overrides[require_admin] = lambda: AdminUser("test")
-    app.dependency_overrides[check_csrf] = no_csrf_check
-    monkeypatch.setattr(admin_auth, "csrf_token", fixed_token)
+def client(settings: Settings, session_factory: SessionFactory) -> Iterator[TestClient]:
+    """The app with the environment's admin logged in through the login form."""
+    app = create_app(settings.model_copy(update={"admin_password": SecretStr(ADMIN_PASSWORD)}))
     with TestClient(app, follow_redirects=False) as test_client:
+        form = test_client.get("/admin/login")
+        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', form.text)
+        assert token, form.text
+        login = test_client.post(
+            "/admin/login",
+            data={"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)},
+        )
+        assert login.status_code == 303, login.text
         yield test_client
+
+
+@pytest.fixture
+def csrf(client: TestClient) -> str:
+    """The logged-in session's CSRF token, as the pages' forms carry it."""
+    page = client.get("/admin/jobs")
+    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text)
+    assert token, page.text
+    return token.group(1)
 
 
 def _add_labels(
@@ -178,7 +177,9 @@ def _count(html: str, name: str) -> int:
     return int(match.group(1))
 
 
-def test_overview_counts_what_was_seeded(client: TestClient, world: dict[str, int]) -> None:
+def test_overview_counts_what_was_seeded(
+    client: TestClient, csrf: str, world: dict[str, int]
+) -> None:
     response = client.get("/admin")
     assert response.status_code == 200, response.text
     html = response.text
@@ -202,7 +203,7 @@ def test_overview_counts_what_was_seeded(client: TestClient, world: dict[str, in
     assert 'src="/media/heatmaps/v1/activity_heatmap-watching.png"' in html
     assert 'data-active="true"' in html
     assert re.search(r'<script src="/static/admin\.js\?v=\w+" defer>', html)
-    assert f'name="csrf_token" value="{CSRF}"' in html  # the logout form
+    assert f'name="csrf_token" value="{csrf}"' in html  # the logout form
     assert 'action="/admin/logout"' in html
 
 
@@ -306,12 +307,12 @@ def test_jobs_pagination(client: TestClient, session_factory: SessionFactory) ->
 
 
 def test_retry_a_failed_job_queues_it_for_a_worker(
-    client: TestClient, session_factory: SessionFactory, world: dict[str, int]
+    client: TestClient, csrf: str, session_factory: SessionFactory, world: dict[str, int]
 ) -> None:
     job_id = world["render_failed"]
     back = "/admin/jobs?status=failed"
     response = client.post(
-        f"/admin/jobs/{job_id}/retry", params={"back": back}, data={"csrf_token": CSRF}
+        f"/admin/jobs/{job_id}/retry", params={"back": back}, data={"csrf_token": csrf}
     )
     assert response.status_code == 303, response.text
     assert response.headers["location"] == back
@@ -321,7 +322,7 @@ def test_retry_a_failed_job_queues_it_for_a_worker(
     assert job.finished_at is None
     assert job.run_after <= utcnow()
     listing = client.get(back)
-    assert f"Job {job_id} (render_video) queued again by test." in listing.text
+    assert f"Job {job_id} (render_video) queued again by admin." in listing.text
     assert FLASH_COOKIE not in client.cookies  # shown once
     # The other queued render is older, so it goes first; the retried one is next.
     claimed = []
@@ -336,15 +337,15 @@ def test_retry_a_failed_job_queues_it_for_a_worker(
 
 
 def test_cancel_a_queued_job_then_retry_it(
-    client: TestClient, session_factory: SessionFactory, world: dict[str, int]
+    client: TestClient, csrf: str, session_factory: SessionFactory, world: dict[str, int]
 ) -> None:
     job_id = world["ping_queued"]
-    response = client.post(f"/admin/jobs/{job_id}/cancel", data={"csrf_token": CSRF})
+    response = client.post(f"/admin/jobs/{job_id}/cancel", data={"csrf_token": csrf})
     assert response.status_code == 303
     assert response.headers["location"] == "/admin/jobs"
     job = _job(session_factory, job_id)
     assert job.status is JobStatus.failed
-    assert job.last_error == "cancelled by test"
+    assert job.last_error == "cancelled by admin"
     page = client.get("/admin/jobs", params={"status": "failed", "kind": "ping"}).text
     assert f"Job {job_id} (ping) cancelled." in page
     assert '<span class="job-status">cancelled</span>' in page
@@ -354,10 +355,10 @@ def test_cancel_a_queued_job_then_retry_it(
         assert claimed is not None
         assert claimed.id == world["stale"]
         assert jobs.claim_next(session, owner="w", lease_s=10, kinds=["ping"]) is None
-    again = client.post(f"/admin/jobs/{job_id}/cancel", data={"csrf_token": CSRF})
+    again = client.post(f"/admin/jobs/{job_id}/cancel", data={"csrf_token": csrf})
     assert again.status_code == 409
     assert "only a queued job" in again.json()["detail"]
-    retried = client.post(f"/admin/jobs/{job_id}/retry", data={"csrf_token": CSRF})
+    retried = client.post(f"/admin/jobs/{job_id}/retry", data={"csrf_token": csrf})
     assert retried.status_code == 303
     assert _job(session_factory, job_id).status is JobStatus.queued
 
@@ -373,6 +374,7 @@ def test_cancel_a_queued_job_then_retry_it(
 )
 def test_actions_on_a_job_in_the_wrong_state_conflict(
     client: TestClient,
+    csrf: str,
     session_factory: SessionFactory,
     world: dict[str, int],
     role: str,
@@ -381,19 +383,19 @@ def test_actions_on_a_job_in_the_wrong_state_conflict(
 ) -> None:
     job_id = world[role]
     before = _job(session_factory, job_id).status
-    response = client.post(f"/admin/jobs/{job_id}/{action}", data={"csrf_token": CSRF})
+    response = client.post(f"/admin/jobs/{job_id}/{action}", data={"csrf_token": csrf})
     assert response.status_code == 409, response.text
     assert fragment.format(id=job_id) in response.json()["detail"]
     assert _job(session_factory, job_id).status is before
 
 
 def test_retry_refused_while_its_singleton_is_active(
-    client: TestClient, session_factory: SessionFactory, world: dict[str, int]
+    client: TestClient, csrf: str, session_factory: SessionFactory, world: dict[str, int]
 ) -> None:
     failed = world["render_failed"]
     trajectory = _job(session_factory, failed).payload["trajectory_id"]
     holder = _enqueue(session_factory, "render_video", {"trajectory_id": trajectory})
-    response = client.post(f"/admin/jobs/{failed}/retry", data={"csrf_token": CSRF})
+    response = client.post(f"/admin/jobs/{failed}/retry", data={"csrf_token": csrf})
     assert response.status_code == 409
     assert (
         f"job {holder} (render_video:{trajectory}) is already queued" in response.json()["detail"]
@@ -402,18 +404,21 @@ def test_retry_refused_while_its_singleton_is_active(
 
 
 @pytest.mark.parametrize("action", ["retry", "cancel"])
-def test_unknown_job_is_404(client: TestClient, action: str) -> None:
-    response = client.post(f"/admin/jobs/999/{action}", data={"csrf_token": CSRF})
+def test_unknown_job_is_404(client: TestClient, csrf: str, action: str) -> None:
+    response = client.post(f"/admin/jobs/999/{action}", data={"csrf_token": csrf})
     assert response.status_code == 404
     assert response.json()["detail"] == "no job 999"
-    assert client.post(f"/admin/jobs/0/{action}").status_code == 422
+    zero = client.post(f"/admin/jobs/0/{action}", data={"csrf_token": csrf})
+    assert zero.status_code == 422
 
 
-def test_back_never_leaves_the_jobs_list(client: TestClient, world: dict[str, int]) -> None:
+def test_back_never_leaves_the_jobs_list(
+    client: TestClient, csrf: str, world: dict[str, int]
+) -> None:
     for back in ("https://evil.example/", "//evil.example/admin/jobs", "/crowd"):
         job_id = _enqueue_ping(client)
         response = client.post(
-            f"/admin/jobs/{job_id}/cancel", params={"back": back}, data={"csrf_token": CSRF}
+            f"/admin/jobs/{job_id}/cancel", params={"back": back}, data={"csrf_token": csrf}
         )
         assert response.headers["location"] == "/admin/jobs", back
 
