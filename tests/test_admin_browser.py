@@ -1,5 +1,6 @@
 """The admin's round so far in real Chromium against a real server, outside requests blocked:
-log in, read the counts, see a failed job's error, retry it, log out.
+log in, read the counts, see a failed job's error, retry it, issue an API key and revoke
+it, log out.
 
 Screenshots go to ``$PLANIT_SCREENSHOT_DIR`` when it is set (``docs/img/admin-*.png``).
 """
@@ -73,6 +74,15 @@ def test_the_admin_logs_in_reads_the_counts_and_retries_a_job(
     page.wait_for_load_state()
     assert "queued again by admin" in page.content()
     page.screenshot(path=str(shots / "admin-jobs.png"), full_page=True)
+    page.click("text=API keys")
+    page.fill("#new-key-form input[name=name]", "lab-from-the-browser")
+    page.click("#new-key-form button[type=submit]")
+    key = page.locator("#new-key").inner_text()
+    assert key.startswith("planit_")
+    page.click("#key-1 button[type=submit]")  # Revoke
+    page.wait_for_load_state()
+    assert page.locator("#key-1").get_attribute("data-status") == "revoked"
+    assert key not in page.content()
     page.click("text=Log out")
     page.wait_for_load_state()
     assert "/admin/login" in page.url

@@ -443,3 +443,42 @@ def test_every_route_needs_an_admin_and_posts_check_csrf() -> None:
         assert require_admin in calls, route.path
         if "POST" in (route.methods or set()):
             assert check_csrf in calls, route.path
+
+
+# --- API keys ------------------------------------------------------------------------------
+
+
+def test_an_admin_makes_a_key_shown_once_and_revokes_it(client: TestClient, csrf: str) -> None:
+    made = client.post("/admin/keys", data={"csrf_token": csrf, "name": "lab-a"})
+    assert made.status_code == 201, made.text
+    plaintext = re.search(r'<code class="plaintext" id="new-key">(planit_[^<]+)</code>', made.text)
+    assert plaintext
+    key = plaintext.group(1)
+    auth = {"Authorization": f"Bearer {key}"}
+    assert client.get("/api/v1/export/environments.jsonl", headers=auth).status_code == 200
+    listing = client.get("/admin/keys")
+    assert "lab-a" in listing.text
+    assert key not in listing.text  # shown once, never again
+    key_id = re.search(r'<tr id="key-(\d+)" data-status="active">', listing.text)
+    assert key_id
+    revoked = client.post(f"/admin/keys/{key_id.group(1)}/revoke", data={"csrf_token": csrf})
+    assert revoked.status_code == 303
+    assert revoked.headers["location"] == f"/admin/keys?revoked={key_id.group(1)}"
+    assert client.get("/api/v1/export/environments.jsonl", headers=auth).status_code == 401
+    after = client.get(revoked.headers["location"])
+    assert f'<tr id="key-{key_id.group(1)}" data-status="revoked">' in after.text
+
+
+def test_a_key_form_says_what_is_wrong(client: TestClient, csrf: str) -> None:
+    assert client.post("/admin/keys", data={"csrf_token": csrf, "name": "lab-b"}).status_code == 201
+    taken = client.post("/admin/keys", data={"csrf_token": csrf, "name": "lab-b"})
+    assert taken.status_code == 409
+    assert "already exists" in taken.text
+    for limit in ("0", "ten", "99999999"):
+        bad = client.post(
+            "/admin/keys", data={"csrf_token": csrf, "name": "x", "rate_limit": limit}
+        )
+        assert bad.status_code == 422, limit
+        assert "rate limit" in bad.text
+    forged = client.post("/admin/keys", data={"csrf_token": "nope", "name": "lab-c"})
+    assert forged.status_code == 403
