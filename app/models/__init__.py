@@ -21,7 +21,7 @@ from app.models.enums import (
     SessionStatus,
 )
 from app.models.job import Job
-from app.models.learning import ModelVersion
+from app.models.learning import ModelVersion, ModelVersionAnnotator
 from app.models.media import Artefact, Video
 from app.models.world import Environment, Trajectory
 
@@ -44,6 +44,7 @@ __all__ = [
     "LabelSubmission",
     "LabelingSession",
     "ModelVersion",
+    "ModelVersionAnnotator",
     "SegmentLabel",
     "SessionStatus",
     "Trajectory",

@@ -42,6 +42,10 @@ class Annotator(CreatedAt, Base):
     reliability: Mapped[float | None] = mapped_column(doc="Agreement with gold tasks, 0..1.")
     n_gold_scored: Mapped[int] = mapped_column(default=0)
     last_seen_at: Mapped[dt.datetime | None]
+    banned_at: Mapped[dt.datetime | None] = mapped_column(
+        doc="Set by an admin: no new tasks, labels left out of learning (never deleted)."
+    )
+    banned_by: Mapped[str | None] = mapped_column(String(100), doc="The admin who banned them.")
 
 
 class LabelingSession(CreatedAt, Base):
@@ -113,6 +117,9 @@ class GoldSegment(CreatedAt, Base):
     start_s: Mapped[float]
     end_s: Mapped[float]
     label: Mapped[SegmentLabel] = mapped_column(enum_column(SegmentLabel, "gold_label"))
+    created_by: Mapped[str | None] = mapped_column(
+        String(100), doc="The admin who labelled it (None: the CLI or an import)."
+    )
 
 
 class LabelSubmission(CreatedAt, Base):

@@ -63,6 +63,8 @@ class Job(CreatedAt, Base):
     lease_expires_at: Mapped[dt.datetime | None]
     last_error: Mapped[str | None] = mapped_column(Text)
     result: Mapped[dict[str, Any] | None] = mapped_column(JSONDoc)
+    progress_done: Mapped[int | None] = mapped_column(doc="Steps done, as the handler reports.")
+    progress_total: Mapped[int | None] = mapped_column(doc="Steps in all, when known.")
     started_at: Mapped[dt.datetime | None]
     finished_at: Mapped[dt.datetime | None]
     updated_at: Mapped[dt.datetime] = mapped_column(default=utcnow, onupdate=utcnow)

@@ -48,3 +48,30 @@ class ModelVersion(CreatedAt, Base):
     fit_seconds: Mapped[float]
     is_current: Mapped[bool] = mapped_column(default=False)
     published_at: Mapped[dt.datetime | None]
+    learn_settings: Mapped[dict[str, Any] | None] = mapped_column(
+        JSONDoc, doc="The learning settings this fit ran with (PLANIT_LEARN_*)."
+    )
+    evaluation: Mapped[dict[str, Any] | None] = mapped_column(
+        JSONDoc, doc="Metrics of this version, once an evaluate_model job has run."
+    )
+    evaluated_at: Mapped[dt.datetime | None]
+
+
+class ModelVersionAnnotator(Base):
+    """One annotator whose labels a model version learned from, and how many.
+
+    Bans and exclusions change later; this records what the fit actually used.
+    """
+
+    __tablename__ = "model_version_annotators"
+
+    model_version_id: Mapped[int] = mapped_column(
+        ForeignKey("model_versions.id", ondelete="CASCADE"), primary_key=True
+    )
+    annotator_id: Mapped[int] = mapped_column(
+        ForeignKey("annotators.id", ondelete="CASCADE"), primary_key=True, index=True
+    )
+    n_labels: Mapped[int] = mapped_column(doc="Label submissions of theirs in the fit.")
+    weight: Mapped[float] = mapped_column(
+        default=1.0, doc="Weight of their waypoints in the fit (1 unless reliability-weighted)."
+    )

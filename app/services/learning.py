@@ -18,21 +18,23 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import ColumnElement, delete, func, select, update
 from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
 from app.models import (
+    Annotator,
     Artefact,
     Environment,
     LabelSegment,
     LabelSubmission,
     ModelVersion,
+    ModelVersionAnnotator,
     SegmentLabel,
     Trajectory,
     utcnow,
@@ -74,7 +76,8 @@ def new_labels_since_current(session: Session) -> int:
         session.scalar(
             select(func.count())
             .select_from(LabelSubmission)
-            .where(LabelSubmission.id > since, LabelSubmission.excluded.is_(False))
+            .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+            .where(LabelSubmission.id > since, *learnable_submissions())
         )
         or 0
     )
@@ -88,6 +91,12 @@ def request_relearn(session: Session, settings: Settings) -> int | None:
     return jobs.enqueue(session, "learn", {}, run_after=run_after)
 
 
+def learnable_submissions() -> list[ColumnElement[bool]]:
+    """The filter on ``LabelSubmission`` (joined to ``Annotator``) of what learning uses:
+    submissions no admin excluded, from annotators no admin banned."""
+    return [LabelSubmission.excluded.is_(False), Annotator.banned_at.is_(None)]
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """What one fit learns from."""
@@ -98,22 +107,37 @@ class Snapshot:
     n_labels: int
     n_annotators: int
     last_submission_id: int | None
+    #: Annotator id -> how many of their label submissions the fit uses.
+    labels_by_annotator: dict[int, int] = field(default_factory=dict)
 
 
 def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
-    """Every bad segment not excluded, as up to ``k`` waypoints each, grouped by room
-    (with each person's presence instance too when ``presence``)."""
-    stats = session.execute(
-        select(
-            func.count(LabelSubmission.id),
-            func.count(func.distinct(LabelSubmission.annotator_id)),
-            func.max(LabelSubmission.id),
-        ).where(LabelSubmission.excluded.is_(False))
-    ).one()
+    """Every bad segment learning may use, as up to ``k`` waypoints each, grouped by room
+    (with each person's presence instance too when ``presence``).
+
+    Excluded submissions and banned annotators' labels stay in the database and
+    are left out here (:func:`learnable_submissions`).
+    """
+    learnable = learnable_submissions()
+    by_annotator = {
+        int(annotator_id): int(n)
+        for annotator_id, n in session.execute(
+            select(LabelSubmission.annotator_id, func.count(LabelSubmission.id))
+            .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+            .where(*learnable)
+            .group_by(LabelSubmission.annotator_id)
+        )
+    }
+    last_submission_id = session.scalar(
+        select(func.max(LabelSubmission.id))
+        .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+        .where(*learnable)
+    )
     rows = session.execute(
         select(LabelSubmission.trajectory_id, LabelSegment.start_s, LabelSegment.end_s)
         .join(LabelSegment, LabelSegment.submission_id == LabelSubmission.id)
-        .where(LabelSubmission.excluded.is_(False), LabelSegment.label == SegmentLabel.bad)
+        .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+        .where(*learnable, LabelSegment.label == SegmentLabel.bad)
     ).all()
     trajectory_ids = {r.trajectory_id for r in rows}
     trajectories = {
@@ -138,7 +162,23 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         for env_id, parts in ordered
     ]
     areas = [polygon_area(specs[env_id].room.polygon) for env_id, _ in ordered]
-    return Snapshot(rooms, areas, int(stats[0]), int(stats[1]), stats[2])
+    return Snapshot(
+        rooms,
+        areas,
+        sum(by_annotator.values()),
+        len(by_annotator),
+        last_submission_id,
+        by_annotator,
+    )
+
+
+def learn_settings(settings: Settings) -> dict[str, Any]:
+    """The PLANIT_LEARN_* settings a fit runs with, as recorded on its model version."""
+    return {
+        name: getattr(settings, name)
+        for name in type(settings).model_fields
+        if name.startswith("learn_")
+    }
 
 
 def _write_png(image: np.ndarray, path: Path) -> tuple[int, str]:
@@ -232,8 +272,16 @@ def learn(
                 n_annotators=data.n_annotators,
                 last_submission_id=data.last_submission_id,
                 fit_seconds=result.seconds,
+                learn_settings=learn_settings(settings),
             )
             session.add(version)
+            session.flush()
+            session.add_all(
+                ModelVersionAnnotator(
+                    model_version_id=version.id, annotator_id=annotator_id, n_labels=n
+                )
+                for annotator_id, n in sorted(data.labels_by_annotator.items())
+            )
             session.flush()
         log.info(
             "model version %d: %d waypoints from %d labels, %d iterations, %.2fs",
