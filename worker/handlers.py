@@ -12,7 +12,8 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-from app.services import learning, videos
+from app.services import learning, model_evaluation, videos
+from app.services.errors import Invalid, NotFound
 from worker.runner import FollowUp, Handler, JobContext
 
 
@@ -62,10 +63,25 @@ def learn(ctx: JobContext) -> Mapping[str, Any]:
         return {"skipped": str(exc)}
 
 
+def evaluate_model(ctx: JobContext) -> Mapping[str, Any]:
+    """Score ``payload["model_version_id"]`` on the labels and store it on the version."""
+    version_id = int(ctx.payload["model_version_id"])
+    try:
+        result = model_evaluation.evaluate_version(ctx.session_factory, version_id)
+    except (NotFound, Invalid) as exc:  # a retry would fail the same way
+        return {"skipped": str(exc)}
+    splits = result["splits"]
+    return {
+        "model_version": version_id,
+        **{f"{s}_trajectories": splits[s]["n_trajectories"] for s in splits},
+    }
+
+
 HANDLERS: dict[str, Handler] = {
     "ping": ping,
     "render_video": render_video,
     "learn": learn,
+    "evaluate_model": evaluate_model,
 }
 
 #: After a learn, labels that arrived while it ran ask for the next one.

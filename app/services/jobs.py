@@ -66,6 +66,13 @@ JOB_SPECS: dict[str, JobSpec] = {
     "render_video": JobSpec(
         "render_video", max_attempts=3, lock_key=_per_trajectory("render_video")
     ),
+    # Score one model version on the labelled trajectories: {"model_version_id": ID}; one at a
+    # time per version (a second click while one is queued asks for nothing new).
+    "evaluate_model": JobSpec(
+        "evaluate_model",
+        max_attempts=2,
+        lock_key=lambda payload: f"evaluate_model:{payload['model_version_id']}",
+    ),
 }
 
 
