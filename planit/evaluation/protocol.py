@@ -38,6 +38,7 @@ from planit.evaluation.gbm import GBMModel, train_gbm
 from planit.evaluation.learned import AGGREGATIONS, trajectory_cost
 from planit.evaluation.metrics import Summary, evaluate
 from planit.evaluation.scores import Aggregate, aggregate_scores, annotator_score
+from planit.reliability import DEFAULT_WEIGHT, agreement_with_others, learning_weights
 from planit.segments import Segment
 from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
@@ -116,23 +117,23 @@ class Settings:
 
 
 def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
-    """Each annotator's agreement with the others, in [0, 1].
+    """Each annotator's agreement with the others, in [0, 1]
+    (:func:`planit.reliability.agreement_with_others` over ``rooms``' labels).
 
     For every trajectory an annotator labelled alongside others: 1 - |their
     score - the others' aggregate| / 4 (scores run 1 to 5), averaged. Annotators
-    who never labelled alongside anyone get 0.5. (A stand-in for gold-task
-    reliability, which simulated crowds do not have.)
+    who never labelled alongside anyone are absent (weighted
+    :data:`planit.reliability.DEFAULT_WEIGHT`). A simulated crowd has no gold, so
+    these are its :func:`planit.reliability.learning_weights`, as in the service.
     """
-    agreement: dict[str, list[float]] = {}
-    for room in rooms:
-        for t in room.trajectories:
-            scores = [(a, annotator_score(segs)) for a, segs in t.labels]
-            for i, (annotator, score) in enumerate(scores):
-                others = [s for j, (_, s) in enumerate(scores) if j != i]
-                if others:
-                    gap = abs(score - aggregate_scores(others, how)) / 4.0
-                    agreement.setdefault(annotator, []).append(1.0 - gap)
-    return {a: float(np.mean(v)) for a, v in agreement.items()}
+    return agreement_with_others(
+        (
+            [(a, annotator_score(segs)) for a, segs in t.labels]
+            for r in rooms
+            for t in r.trajectories
+        ),
+        how,
+    )
 
 
 def fit_rooms(
@@ -140,7 +141,9 @@ def fit_rooms(
 ) -> AffordanceParams:
     """EM on the bad segments of ``rooms`` (only the first ``annotators`` labels of each)."""
     reliability = (
-        annotator_reliability(rooms, settings.aggregate) if settings.reliability_weights else {}
+        learning_weights({}, annotator_reliability(rooms, settings.aggregate))
+        if settings.reliability_weights
+        else {}
     )
     data, areas, weights = [], [], []
     for room in rooms:
@@ -151,7 +154,9 @@ def fit_rooms(
                     if s.label == "bad":
                         points = segment_waypoints(t.waypoints, s.start_s, s.end_s, settings.k)
                         parts.append(points)
-                        part_weights.append(np.full(len(points), reliability.get(annotator, 0.5)))
+                        part_weights.append(
+                            np.full(len(points), reliability.get(annotator, DEFAULT_WEIGHT))
+                        )
         if parts:
             data.append(
                 (np.concatenate(parts), instances_of(room.spec, presence=settings.presence))
