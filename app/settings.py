@@ -125,6 +125,12 @@ class Settings(BaseSettings):
         description="MAP-EM: weight of the weak priors in pseudo-waypoints per activity type "
         "(0: the paper's maximum likelihood; docs/learning.md).",
     )
+    learn_reliability_weights: bool = Field(
+        False,
+        description="Weight each annotator's waypoints by their reliability: gold agreement "
+        "where they have gold scores, agreement with the others otherwise, 0.5 if neither "
+        "(docs/learning.md).",
+    )
 
     api_reads_open: bool = Field(
         True,

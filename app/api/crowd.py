@@ -127,5 +127,7 @@ def get_progress(token: SessionTokenDep, session: SessionDep, settings: Settings
     """The session's progress and its current task (reserved now if it holds none).
 
     ``task`` is null when the session is complete or no video is available yet.
+    A 403 (with a ``detail`` saying so) when an admin banned the annotator: they get no
+    new task.
     """
     return progress(session, annotators.authenticate(session, token), settings)

@@ -24,6 +24,7 @@ from app.api.deps import (
 )
 from app.models import SessionStatus, Video, utcnow
 from app.services import annotators
+from app.services.assignment import AnnotatorBanned
 from app.services.errors import Invalid
 from app.settings import Settings
 from app.web import templates
@@ -147,7 +148,12 @@ def task_page(
     labeling = annotators.optional_session(session, token)
     if labeling is None:
         return _redirect("/crowd")
-    state = progress(session, labeling, settings)
+    try:
+        state = progress(session, labeling, settings)
+    except AnnotatorBanned:
+        return templates.TemplateResponse(
+            request, "crowd/no_tasks.html", {}, status_code=status.HTTP_403_FORBIDDEN
+        )
     if state.completed:
         return _redirect("/crowd/done")
     if state.task is None:

@@ -17,6 +17,9 @@ The policy (see docs/crowd.md):
 - Gold trajectories (those with expert segments) form a pool of their own, not
   capped by K; a session's tasks are gold at ``gold_rate`` exactly, on positions
   spread by a per-session offset so annotators cannot count their way to them.
+- A banned annotator (``Annotator.banned_at``) gets no new task:
+  :func:`next_assignment` raises :class:`AnnotatorBanned`. Banning expired their
+  live reservations (``annotator_stats.ban``, under the same lock).
 - A reservation lasts ``reservation_s``; an expired one returns its trajectory
   to the pool. Its annotator may still submit it late (the label is kept).
 
@@ -38,6 +41,7 @@ from sqlalchemy import exists, func, select, text, update
 from sqlalchemy.orm import Session
 
 from app.models import (
+    Annotator,
     Assignment,
     AssignmentStatus,
     GoldSegment,
@@ -48,6 +52,12 @@ from app.models import (
     Video,
 )
 from app.services.annotators import tasks_done
+from app.services.errors import Forbidden
+
+
+class AnnotatorBanned(Forbidden):
+    """The annotator was banned by an admin: they get no new task."""
+
 
 #: pg_advisory_xact_lock key of the assignment decision ("PLAN" in ASCII).
 ASSIGNMENT_LOCK_KEY = 0x504C414E
@@ -159,7 +169,9 @@ def candidates(session: Session, annotator_id: int) -> list[Candidate]:
     return [Candidate(tid, int(load), bool(gold)) for tid, load, gold in rows]
 
 
-def _serialise(session: Session) -> None:
+def serialise(session: Session) -> None:
+    """Hold the assignment decision's lock until the transaction ends (PostgreSQL; SQLite
+    transactions are writers already), so no task is handed out meanwhile."""
     if session.get_bind().dialect.name == "postgresql":
         session.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": ASSIGNMENT_LOCK_KEY})
 
@@ -169,9 +181,18 @@ def next_assignment(
 ) -> Assignment | None:
     """The session's current task, reserving a new one if it holds none.
 
-    None when the session has all its tasks or no trajectory is available now.
+    None when the session has all its tasks or no trajectory is available now;
+    :class:`AnnotatorBanned` (a 403) when an admin banned its annotator.
     """
-    _serialise(session)
+    serialise(session)
+    banned_at = session.scalar(
+        select(Annotator.banned_at).where(Annotator.id == labeling.annotator_id)
+    )
+    if banned_at is not None:
+        raise AnnotatorBanned(
+            "an administrator has stopped handing tasks to this annotator: "
+            "there are no more tasks for you"
+        )
     expire_reservations(session, now)
     held = current_assignment(session, labeling)
     if held is not None:

@@ -39,7 +39,7 @@ from app.models import (
     Trajectory,
     utcnow,
 )
-from app.services import jobs
+from app.services import annotator_stats, jobs
 from app.settings import Settings
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.em import NothingToLearn as NothingToLearn  # raised by learn()
@@ -52,6 +52,7 @@ from planit.affordance.params import (
 )
 from planit.affordance.priors import Prior
 from planit.affordance.training import segment_waypoints
+from planit.reliability import DEFAULT_WEIGHT
 from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
 
@@ -109,6 +110,8 @@ class Snapshot:
     last_submission_id: int | None
     #: Annotator id -> how many of their label submissions the fit uses.
     labels_by_annotator: dict[int, int] = field(default_factory=dict)
+    #: Per room (as ``rooms``), the annotator id of each waypoint (N_r,).
+    waypoint_annotators: list[np.ndarray] = field(default_factory=list)
 
 
 def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
@@ -134,7 +137,12 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         .where(*learnable)
     )
     rows = session.execute(
-        select(LabelSubmission.trajectory_id, LabelSegment.start_s, LabelSegment.end_s)
+        select(
+            LabelSubmission.trajectory_id,
+            LabelSegment.start_s,
+            LabelSegment.end_s,
+            LabelSubmission.annotator_id,
+        )
         .join(LabelSegment, LabelSegment.submission_id == LabelSubmission.id)
         .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
         .where(*learnable, LabelSegment.label == SegmentLabel.bad)
@@ -150,12 +158,13 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         for e in session.scalars(select(Environment).where(Environment.id.in_(env_ids)))
     }
     points: dict[str, list[np.ndarray]] = {}
-    for trajectory_id, start_s, end_s in rows:
+    owners: dict[str, list[np.ndarray]] = {}
+    for trajectory_id, start_s, end_s, annotator_id in rows:
         traj = trajectories[trajectory_id]
         waypoints = np.asarray(traj.waypoints, dtype=float)
-        points.setdefault(traj.environment_id, []).append(
-            segment_waypoints(waypoints, start_s, end_s, k)
-        )
+        part = segment_waypoints(waypoints, start_s, end_s, k)
+        points.setdefault(traj.environment_id, []).append(part)
+        owners.setdefault(traj.environment_id, []).append(np.full(len(part), annotator_id))
     ordered = sorted(points.items())
     rooms = [
         (np.concatenate(parts), instances_of(specs[env_id], presence=presence))
@@ -169,7 +178,27 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         len(by_annotator),
         last_submission_id,
         by_annotator,
+        [np.concatenate(owners[env_id]) for env_id, _ in ordered],
     )
+
+
+def annotator_weights(session: Session, settings: Settings) -> dict[int, float] | None:
+    """With ``learn_reliability_weights``, each learnable annotator's weight
+    (:func:`app.services.annotator_stats.learning_weights` over the learnable
+    submissions: gold agreement, else agreement with the others, else 0.5); else None."""
+    if not settings.learn_reliability_weights:
+        return None
+    return annotator_stats.learning_weights(session, learnable_submissions())
+
+
+def waypoint_weights(data: Snapshot, weights: dict[int, float] | None) -> list[np.ndarray] | None:
+    """Per room of ``data``, each waypoint's annotator's weight (None: unweighted)."""
+    if weights is None:
+        return None
+    return [
+        np.array([weights.get(int(a), DEFAULT_WEIGHT) for a in owners], dtype=float)
+        for owners in data.waypoint_annotators
+    ]
 
 
 def learn_settings(settings: Settings) -> dict[str, Any]:
@@ -247,6 +276,7 @@ def learn(
             session, settings.learn_waypoints_per_segment, presence=settings.learn_presence
         )
         warm = current_params(session)
+        weights = annotator_weights(session, settings)
     if version is None:
         if not data.rooms:
             raise NothingToLearn("no bad-labelled segments yet: label some videos first")
@@ -257,7 +287,9 @@ def learn(
             corridor=settings.learn_corridor,
             prior=Prior(settings.learn_prior_strength),
         )
-        training = training_set(data.rooms, areas=data.areas)
+        training = training_set(
+            data.rooms, areas=data.areas, weights=waypoint_weights(data, weights)
+        )
         result = fit(training, np.random.default_rng(seed), config, init=warm)
         with transaction(session_factory) as session:
             version = ModelVersion(
@@ -278,7 +310,10 @@ def learn(
             session.flush()
             session.add_all(
                 ModelVersionAnnotator(
-                    model_version_id=version.id, annotator_id=annotator_id, n_labels=n
+                    model_version_id=version.id,
+                    annotator_id=annotator_id,
+                    n_labels=n,
+                    weight=1.0 if weights is None else weights.get(annotator_id, DEFAULT_WEIGHT),
                 )
                 for annotator_id, n in sorted(data.labels_by_annotator.items())
             )
