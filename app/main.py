@@ -29,6 +29,7 @@ from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import admin as admin_pages
+from app.pages import admin_annotators as admin_annotator_pages
 from app.pages import admin_auth as admin_auth_pages
 from app.pages import admin_keys as admin_key_pages
 from app.pages import crowd as crowd_pages
@@ -136,6 +137,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(model_pages.router)
     app.include_router(explore_pages.router)
     app.include_router(admin_pages.router)
+    app.include_router(admin_annotator_pages.router)
     app.include_router(admin_key_pages.router)
     app.include_router(admin_auth_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.

@@ -12,139 +12,38 @@ from contextlib import contextmanager
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import Engine, event, func, select
-from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
 from app.main import create_app
 from app.models import (
     Annotator,
-    AnnotatorSource,
     Assignment,
     AssignmentStatus,
-    LabelingSession,
-    LabelSegment,
     LabelSource,
     LabelSubmission,
     ModelVersion,
     ModelVersionAnnotator,
-    SegmentLabel,
 )
 from app.services import annotator_stats, learning, simulation
 from app.services.annotator_stats import BanFilter, SortKey
 from app.services.errors import Conflict, NotFound
 from app.settings import Settings
 from planit.reliability import DEFAULT_WEIGHT
+from tests.annotator_fixtures import (
+    BAD,
+    T0,
+    add_annotator,
+    add_label,
+    add_labeling_session,
+    seed_crowd,
+)
 from tests.crowd_fixtures import open_session, seed_sampled_rooms, seed_trajectories
-
-T0 = dt.datetime(2026, 3, 1, 12, 0, tzinfo=dt.UTC)
-
-
-def _annotator(session: Session, name: str, **values: object) -> Annotator:
-    annotator = Annotator(source=AnnotatorSource.generic, external_id=name, created_at=T0, **values)
-    session.add(annotator)
-    session.flush()
-    return annotator
-
-
-def _labelling(
-    session: Session, annotator: Annotator, *, study: str | None = None, platform: str | None = None
-) -> LabelingSession:
-    labeling = LabelingSession(
-        annotator_id=annotator.id,
-        n_tasks=5,
-        study_id=study,
-        platform_session_id=platform,
-        consented_at=T0,
-    )
-    session.add(labeling)
-    session.flush()
-    return labeling
-
-
-def _label(
-    session: Session,
-    labeling: LabelingSession,
-    trajectory_id: str,
-    labels: list[SegmentLabel],
-    *,
-    seconds: float = 10.0,
-    excluded: bool = False,
-    minutes: int = 0,
-) -> LabelSubmission:
-    """A submitted task: the assignment reserved at T0 + minutes, submitted ``seconds`` later."""
-    reserved = T0 + dt.timedelta(minutes=minutes)
-    task = Assignment(
-        session_id=labeling.id,
-        annotator_id=labeling.annotator_id,
-        trajectory_id=trajectory_id,
-        position=0,
-        status=AssignmentStatus.submitted,
-        reserved_at=reserved,
-        expires_at=reserved + dt.timedelta(hours=1),
-        submitted_at=reserved + dt.timedelta(seconds=seconds),
-    )
-    session.add(task)
-    session.flush()
-    submission = LabelSubmission(
-        client_submission_id=f"s-{task.id}",
-        assignment_id=task.id,
-        annotator_id=labeling.annotator_id,
-        trajectory_id=trajectory_id,
-        excluded=excluded,
-        created_at=reserved + dt.timedelta(seconds=seconds),
-        segments=[
-            LabelSegment(start_s=0.5 * i, end_s=0.5 * (i + 1), label=label)
-            for i, label in enumerate(labels)
-        ],
-    )
-    session.add(submission)
-    session.flush()
-    return submission
-
-
-BAD, NEUTRAL, GOOD = SegmentLabel.bad, SegmentLabel.neutral, SegmentLabel.good
 
 
 @pytest.fixture
 def crowd(session_factory: SessionFactory) -> dict[str, int]:
-    """Five annotators on three trajectories; returns their ids by name.
-
-    t0: ann bad, bob bad+good (score 1), cat bad, dan good -> ann, bob, cat agree fully
-    (the others' median 1), dan 4 points off (0). t1: ann good, bob neutral -> 0.5 each.
-    t2: dan's excluded label and eve's: excluded labels do not count, so eve shares nothing.
-    """
-    t0, t1, t2 = seed_trajectories(session_factory, 3)
-    with transaction(session_factory) as session:
-        ann = _annotator(session, "ann", reliability=0.8, n_gold_scored=2)
-        bob = _annotator(session, "bob", last_seen_at=T0 + dt.timedelta(days=2))
-        cat = _annotator(session, "cat")
-        dan = _annotator(session, "dan", reliability=None, n_gold_scored=0)
-        eve = _annotator(session, "eve")
-        ann_s1 = _labelling(session, ann, study="study-1", platform="ps-1")
-        ann_s2 = _labelling(session, ann, study="study-1", platform="ps-2")
-        _label(session, ann_s1, t0, [BAD], seconds=10)
-        _label(session, ann_s2, t1, [GOOD], seconds=30, minutes=5)
-        # A reservation never submitted: not a video's time.
-        session.add(
-            Assignment(
-                session_id=ann_s2.id,
-                annotator_id=ann.id,
-                trajectory_id=t2,
-                position=1,
-                status=AssignmentStatus.reserved,
-                reserved_at=T0,
-                expires_at=T0 + dt.timedelta(hours=1),
-            )
-        )
-        bob_s = _labelling(session, bob)
-        _label(session, bob_s, t0, [BAD, GOOD], seconds=4)
-        _label(session, bob_s, t1, [NEUTRAL], seconds=6)
-        _label(session, _labelling(session, cat), t0, [BAD])
-        dan_s = _labelling(session, dan)
-        _label(session, dan_s, t0, [GOOD])
-        _label(session, dan_s, t2, [BAD], excluded=True)
-        _label(session, _labelling(session, eve), t2, [GOOD], minutes=60)
-        return {a.external_id: a.id for a in (ann, bob, cat, dan, eve)}
+    """The hand-made crowd of :func:`tests.annotator_fixtures.seed_crowd`."""
+    return seed_crowd(session_factory)
 
 
 def test_stats_worked_by_hand(session_factory: SessionFactory, crowd: dict[str, int]) -> None:
@@ -235,8 +134,10 @@ def test_a_page_costs_the_same_few_queries_however_many_annotators(
     def add(n: int, start: int) -> None:
         with transaction(session_factory) as session:
             for i in range(start, start + n):
-                annotator = _annotator(session, f"a{i}")
-                _label(session, _labelling(session, annotator, study=f"s{i}"), t0, [BAD])
+                annotator = add_annotator(session, f"a{i}")
+                add_label(
+                    session, add_labeling_session(session, annotator, study=f"s{i}"), t0, [BAD]
+                )
 
     add(2, 0)
     few = page_queries()
@@ -381,11 +282,11 @@ def test_reliability_weights_weigh_gold_then_agreement(
         assert gold_one is not None
         session.get_one(Annotator, gold_one).reliability = 0.25
         session.get_one(Annotator, gold_one).n_gold_scored = 3
-        loner = _annotator(session, "loner")
+        loner = add_annotator(session, "loner")
         alone = session.scalars(select(LabelSubmission.trajectory_id)).first()
         assert alone is not None
         # Their only label is excluded: nothing of theirs is learnt, so no weight either.
-        _label(session, _labelling(session, loner), alone, [BAD], excluded=True)
+        add_label(session, add_labeling_session(session, loner), alone, [BAD], excluded=True)
     weighted = learn_settings.model_copy(update={"learn_reliability_weights": True})
     learning.learn(session_factory, weighted)
     ((version, used),) = _versions(session_factory)
