@@ -112,7 +112,8 @@ def _count_queries(engine: Engine) -> Iterator[list[str]]:
     statements: list[str] = []
 
     def count(*args: object) -> None:
-        statements.append(str(args[2]))
+        if str(args[2]).lstrip().upper().startswith("SELECT"):  # not SQLite's BEGIN IMMEDIATE
+            statements.append(str(args[2]))
 
     event.listen(engine, "before_cursor_execute", count)
     try:
@@ -143,7 +144,7 @@ def test_a_page_costs_the_same_few_queries_however_many_annotators(
     few = page_queries()
     add(20, 2)
     many = page_queries()
-    assert few == many <= 7
+    assert few == many == 6  # docs/admin-pages.md says six
 
 
 def test_ban_expires_reservations_keeps_labels_and_unban_lifts_it(

@@ -11,6 +11,8 @@ excluded, fit EM warm-started from the current model, insert the model version
 (once per job), write its heatmaps under ``heatmaps/v<id>/``, and only then, in
 one transaction, record the heatmaps and make the version current. The current
 heatmaps are those of the current version, so they switch with it, atomically.
+With ``learn_reliability_weights`` each waypoint weighs its annotator's
+reliability (:func:`annotator_weights`), recorded in ``ModelVersionAnnotator.weight``.
 """
 
 from __future__ import annotations
