@@ -31,6 +31,7 @@ from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import admin as admin_pages
 from app.pages import admin_auth as admin_auth_pages
 from app.pages import admin_keys as admin_key_pages
+from app.pages import admin_trajectories as admin_trajectory_pages
 from app.pages import crowd as crowd_pages
 from app.pages import explore as explore_pages
 from app.pages import models as model_pages
@@ -137,6 +138,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(explore_pages.router)
     app.include_router(admin_pages.router)
     app.include_router(admin_key_pages.router)
+    app.include_router(admin_trajectory_pages.router)
     app.include_router(admin_auth_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.
     app.mount("/static", StaticFiles(directory=asset_dir("static")), name="static")

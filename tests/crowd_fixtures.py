@@ -1,16 +1,31 @@
 """Rooms, trajectories and video rows for crowd tests, and sessions to label them with.
 
-The video rows describe files that are not there: the assignment and label
-services only read a video's fps and frame count. Tests that play videos
-render real ones (``tests/test_crowd_browser.py``).
+``add_annotator`` and ``add_submission`` store labels directly (no assignment), for
+tests of what is shown and scored. The video rows describe files that are not
+there: the assignment and label services only read a video's fps and frame count.
+Tests that play videos render real ones (``tests/test_crowd_browser.py``).
 """
 
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Sequence
+
+from sqlalchemy import func, select
 
 from app.db import SessionFactory, transaction
-from app.models import AnnotatorSource, GoldSegment, LabelingSession, SegmentLabel, Video
+from app.models import (
+    Annotator,
+    AnnotatorSource,
+    GoldSegment,
+    LabelingSession,
+    LabelSegment,
+    LabelSource,
+    LabelSubmission,
+    SegmentLabel,
+    Video,
+    utcnow,
+)
 from app.services import annotators, world
 from planit.dataset import EnvironmentRecord, TrajectoryRecord, generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
@@ -133,3 +148,47 @@ def seed_sampled_rooms(
                 for r in records
             )
     return ids
+
+
+def add_annotator(session_factory: SessionFactory, external_id: str) -> int:
+    """A new generic annotator; returns its id."""
+    with transaction(session_factory) as session:
+        annotator = Annotator(source=AnnotatorSource.generic, external_id=external_id)
+        session.add(annotator)
+        session.flush()
+        return annotator.id
+
+
+def add_submission(
+    session_factory: SessionFactory,
+    annotator_id: int,
+    trajectory_id: str,
+    segments: Sequence[tuple[float, float, str]],
+    *,
+    gold_agreement: float | None = None,
+    excluded: bool = False,
+    source: LabelSource = LabelSource.crowd,
+) -> int:
+    """A stored submission (as the labels service stores one), without the gold scoring."""
+    with transaction(session_factory) as session:
+        n = session.scalar(select(func.count()).select_from(LabelSubmission))
+        sub = LabelSubmission(
+            client_submission_id=f"sub-{n}-{annotator_id}",
+            annotator_id=annotator_id,
+            trajectory_id=trajectory_id,
+            source=source,
+            excluded=excluded,
+            gold_agreement=gold_agreement,
+            created_at=utcnow(),
+            segments=[
+                LabelSegment(start_s=a, end_s=b, label=SegmentLabel(lab)) for a, b, lab in segments
+            ],
+        )
+        session.add(sub)
+        session.flush()
+        if gold_agreement is not None:  # what labels._score_gold keeps: a running mean
+            annotator = session.get_one(Annotator, annotator_id)
+            total = (annotator.reliability or 0.0) * annotator.n_gold_scored + gold_agreement
+            annotator.n_gold_scored += 1
+            annotator.reliability = total / annotator.n_gold_scored
+        return sub.id

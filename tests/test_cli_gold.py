@@ -9,9 +9,9 @@ import pytest
 from sqlalchemy import select
 
 from app.db import SessionFactory
-from app.models import GoldSegment
+from app.models import Annotator, GoldSegment, LabelSubmission
 from app.settings import Settings
-from tests.crowd_fixtures import seed_trajectories
+from tests.crowd_fixtures import add_annotator, add_submission, seed_trajectories
 from tests.helpers import run_planit
 
 pytestmark = pytest.mark.slow
@@ -71,3 +71,35 @@ def test_gold_add_unknown_trajectory(
     result = run_planit(settings, "gold", "add", "nope-t00", "--segments", str(path))
     assert result.returncode == 1
     assert "'nope-t00' does not exist" in result.stderr
+
+
+def test_gold_add_and_remove_rescore_the_annotators(
+    settings: Settings, session_factory: SessionFactory, tmp_path: Path
+) -> None:
+    """The CLI goes through the same service as the admin page: scores follow the gold."""
+    tid, _ = seed_trajectories(session_factory, 2)
+    right = add_annotator(session_factory, "right")
+    wrong = add_annotator(session_factory, "wrong")
+    add_submission(session_factory, right, tid, [(0.5, 1.5, "bad")])
+    add_submission(session_factory, wrong, tid, [(0.0, 2.0, "good")])
+
+    def scores() -> dict[int, tuple[float | None, int]]:
+        with session_factory() as session:
+            return {
+                a.id: (a.reliability, a.n_gold_scored) for a in session.scalars(select(Annotator))
+            }
+
+    path = tmp_path / "gold.json"
+    path.write_text(json.dumps([{"start_s": 0.5, "end_s": 1.5, "label": "bad"}]))
+    added = run_planit(settings, "gold", "add", tid, "--segments", str(path))
+    assert added.returncode == 0, added.stderr
+    assert scores() == {right: (1.0, 1), wrong: (0.0, 1)}
+    with session_factory() as session:
+        assert {g.created_by for g in session.scalars(select(GoldSegment))} == {None}
+
+    removed = run_planit(settings, "gold", "remove", tid)
+    assert removed.returncode == 0, removed.stderr
+    assert scores() == {right: (None, 0), wrong: (None, 0)}
+    with session_factory() as session:
+        agreements = session.scalars(select(LabelSubmission.gold_agreement)).all()
+        assert agreements == [None, None]

@@ -12,3 +12,13 @@ MAX_ROW_ID = 2**31 - 1
 
 #: A row id in a path.
 RowIdPath = Annotated[int, Path(ge=1, le=MAX_ROW_ID)]
+
+#: The shape of a dataset id (a room's or a trajectory's, ``bedroom-0007-t03``), as
+#: planit.world.spec.Identifier checks it on import and ``DATASET_ID`` stores it.
+DATASET_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+DATASET_ID_MAX = 64
+
+#: A dataset id in a path.
+DatasetIdPath = Annotated[
+    str, Path(min_length=1, max_length=DATASET_ID_MAX, pattern=DATASET_ID_PATTERN)
+]

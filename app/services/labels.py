@@ -197,8 +197,9 @@ def submit_labels(
 
     assignment.status = AssignmentStatus.submitted
     assignment.submitted_at = now
-    if assignment.is_gold:
-        _score_gold(session, submission, snapped, fps)
+    # Scored whenever the trajectory is gold now, also on a task handed out before an
+    # admin made it gold (assignment.is_gold then says False): rescoring scores those too.
+    _score_gold(session, submission, snapped, fps)
     task_session = session.get(LabelingSession, assignment.session_id)
     if task_session is not None and tasks_done(session, task_session) >= task_session.n_tasks:
         complete_session(session, task_session, now)
