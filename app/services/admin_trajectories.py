@@ -72,6 +72,7 @@ class TrajectoryPage:
 
     @property
     def n_pages(self) -> int:
+        """How many pages the matches fill (at least one)."""
         return max(1, -(-self.total // self.per_page))
 
 
@@ -204,10 +205,12 @@ class TrajectoryDetail:
 
     @property
     def gold_segments(self) -> list[Segment]:
+        """The gold as segments (empty: not gold)."""
         return [Segment(g.start_s, g.end_s, g.label.value) for g in self.gold]
 
     @property
     def gold_by(self) -> str | None:
+        """The admin who labelled the gold (None: the CLI, an import, or not gold)."""
         return next((g.created_by for g in self.gold if g.created_by), None)
 
 
