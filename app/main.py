@@ -33,6 +33,7 @@ from app.pages import admin_annotators as admin_annotator_pages
 from app.pages import admin_auth as admin_auth_pages
 from app.pages import admin_keys as admin_key_pages
 from app.pages import admin_models as admin_model_pages
+from app.pages import admin_trajectories as admin_trajectory_pages
 from app.pages import crowd as crowd_pages
 from app.pages import explore as explore_pages
 from app.pages import models as model_pages
@@ -141,6 +142,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(admin_model_pages.router)
     app.include_router(admin_annotator_pages.router)
     app.include_router(admin_key_pages.router)
+    app.include_router(admin_trajectory_pages.router)
     app.include_router(admin_auth_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.
     app.mount("/static", StaticFiles(directory=asset_dir("static")), name="static")
