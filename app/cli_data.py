@@ -10,7 +10,7 @@ from sqlalchemy import func, select
 from app.cli_support import one_transaction, session_factory
 from app.db import transaction
 from app.models import Environment, Trajectory
-from app.services import datasets, jobs, simulation, videos, world
+from app.services import data_jobs, datasets, jobs, simulation, videos, world
 from app.settings import get_settings
 from planit.dataset import DatasetError, EnvironmentRecord, generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
@@ -40,17 +40,19 @@ def envs_generate(bedrooms: int, living_rooms: int, seed: int, free_standing_sea
     """Generate rooms with people busy in them and store them."""
     if bedrooms + living_rooms == 0:
         raise click.UsageError("nothing to generate: pass --bedrooms N and/or --living-rooms M")
-    with click.progressbar(length=bedrooms + living_rooms, label="generating rooms") as bar:
-        rooms = generate_rooms(
-            bedrooms,
-            living_rooms,
-            seed,
-            progress=lambda _: bar.update(1),
-            free_standing_seat=free_standing_seats,
-        )
     try:
-        with one_transaction() as session:
-            world.add_environments(session, rooms)
+        with (
+            click.progressbar(length=bedrooms + living_rooms, label="generating rooms") as bar,
+            session_factory() as factory,
+        ):
+            rooms = data_jobs.generate_rooms(
+                factory,
+                bedrooms,
+                living_rooms,
+                seed,
+                free_standing_seat=free_standing_seats,
+                progress=lambda _done, _total: bar.update(1),
+            ).stored
     except world.AlreadyExists as exc:
         raise click.ClickException(str(exc)) from None
     click.echo(f"stored {len(rooms)} rooms")
@@ -119,34 +121,21 @@ def trajectories_group() -> None:
 )
 def trajectories_sample(per_env: int, seed: int, speed: float) -> None:
     """Sample diverse trajectories for every room that has none yet."""
-    config = SamplerConfig(n_trajectories=per_env, speed_mps=speed)
-    short: list[str] = []
-    total = 0
     with session_factory() as factory:
         with transaction(factory) as session:
-            pending = [
-                (e.id, world.environment_spec(e))
-                for e in world.environments_without_trajectories(session)
-            ]
+            pending = len(world.environments_without_trajectories(session))
         if not pending:
             click.echo("every room already has trajectories")
             return
-        with click.progressbar(
-            pending,
-            label="sampling trajectories",
-            item_show_func=lambda item: item[0] if item else None,
-        ) as bar:
-            for _env_id, spec in bar:
-                records = sample_room(spec, seed, config)
-                with transaction(factory) as session:  # one room per transaction: progress is kept
-                    world.add_trajectories(session, records)
-                total += len(records)
-                if len(records) < per_env:
-                    short.append(f"{spec.id} ({len(records)})")
-    click.echo(f"stored {total} trajectories in {len(pending)} rooms")
-    if short:
+        with click.progressbar(length=pending, label="sampling trajectories") as bar:
+            sampled = data_jobs.sample_trajectories(
+                factory, per_env, seed, speed_mps=speed, progress=lambda _d, _t: bar.update(1)
+            )
+    click.echo(f"stored {sampled.trajectories} trajectories in {sampled.rooms} rooms")
+    if sampled.short:
         click.echo(
-            f"{len(short)} room(s) allowed fewer than {per_env} diverse paths: {', '.join(short)}"
+            f"{len(sampled.short)} room(s) allowed fewer than {per_env} diverse paths: "
+            f"{', '.join(sampled.short)}"
         )
 
 

@@ -30,6 +30,8 @@ from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import admin as admin_pages
 from app.pages import admin_auth as admin_auth_pages
+from app.pages import admin_data as admin_data_pages
+from app.pages import admin_envs as admin_env_pages
 from app.pages import admin_keys as admin_key_pages
 from app.pages import crowd as crowd_pages
 from app.pages import explore as explore_pages
@@ -136,6 +138,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(model_pages.router)
     app.include_router(explore_pages.router)
     app.include_router(admin_pages.router)
+    app.include_router(admin_env_pages.router)
+    app.include_router(admin_data_pages.router)
     app.include_router(admin_key_pages.router)
     app.include_router(admin_auth_pages.router)
     # The pages' CSS and JS: served by us, so no request leaves the origin.

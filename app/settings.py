@@ -45,6 +45,11 @@ class Settings(BaseSettings):
         description="SQLAlchemy URL: sqlite:///FILE or postgresql+psycopg://USER@HOST/DB.",
     )
     media_root: Path = Field(Path("var/media"), description="Videos, posters and heatmaps.")
+    datasets_dir: Path = Field(
+        Path("var/datasets"),
+        description="The only folder (and its subfolders) the admin's data page imports "
+        "datasets from and exports them to.",
+    )
     secret_key: SecretStr | None = Field(
         None, description="Signs cookies. Generated into var/secret_key when unset."
     )

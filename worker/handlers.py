@@ -12,7 +12,7 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-from app.services import learning, videos
+from app.services import data_jobs, learning, videos
 from worker.runner import FollowUp, Handler, JobContext
 
 
@@ -62,10 +62,54 @@ def learn(ctx: JobContext) -> Mapping[str, Any]:
         return {"skipped": str(exc)}
 
 
+def generate_rooms(ctx: JobContext) -> Mapping[str, Any]:
+    """Generate and store rooms: ``{"bedrooms": N, "living_rooms": M, "seed": S}``.
+
+    Progress is rooms generated; a rerun stores only the rooms not yet stored.
+    """
+    p = ctx.payload
+    outcome = data_jobs.generate_rooms(
+        ctx.session_factory,
+        int(p.get("bedrooms", 0)),
+        int(p.get("living_rooms", 0)),
+        int(p.get("seed", 0)),
+        progress=ctx.progress,
+        skip_existing=True,
+    )
+    return {"stored": len(outcome.stored), "already_there": len(outcome.already_there)}
+
+
+def sample_trajectories(ctx: JobContext) -> Mapping[str, Any]:
+    """Sample ``per_env`` trajectories (``seed``) in every room without any; progress is rooms."""
+    p = ctx.payload
+    outcome = data_jobs.sample_trajectories(
+        ctx.session_factory, int(p["per_env"]), int(p.get("seed", 0)), progress=ctx.progress
+    )
+    return {"rooms": outcome.rooms, "trajectories": outcome.trajectories, "short": outcome.short}
+
+
+def import_dataset(ctx: JobContext) -> Mapping[str, Any]:
+    """Import the dataset folder ``path`` (under PLANIT_DATASETS_DIR): all of it or nothing."""
+    return data_jobs.import_from(
+        ctx.session_factory, ctx.settings, str(ctx.payload["path"]), progress=ctx.progress
+    )
+
+
+def export_dataset(ctx: JobContext) -> Mapping[str, Any]:
+    """Export the whole dataset into the folder ``path`` (under PLANIT_DATASETS_DIR)."""
+    return data_jobs.export_to(
+        ctx.session_factory, ctx.settings, str(ctx.payload["path"]), progress=ctx.progress
+    )
+
+
 HANDLERS: dict[str, Handler] = {
     "ping": ping,
     "render_video": render_video,
     "learn": learn,
+    "generate_rooms": generate_rooms,
+    "sample_trajectories": sample_trajectories,
+    "import_dataset": import_dataset,
+    "export_dataset": export_dataset,
 }
 
 #: After a learn, labels that arrived while it ran ask for the next one.

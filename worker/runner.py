@@ -16,7 +16,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import FrameType
 from typing import Any
 
@@ -35,6 +35,17 @@ log = logging.getLogger("planit.worker")
 MAX_ERROR_CHARS = 8000
 
 
+#: Shortest time between two progress writes of one job (the last step is always written).
+PROGRESS_INTERVAL_S = 0.5
+
+
+class _ProgressThrottle:
+    """When a job's progress was last written, so that a tight loop writes twice a second."""
+
+    def __init__(self) -> None:
+        self.last_write: float | None = None
+
+
 @dataclass(frozen=True)
 class JobContext:
     """What a handler gets: the job's plain values and the means to open its own sessions."""
@@ -44,10 +55,38 @@ class JobContext:
     session_factory: SessionFactory
     worker_id: str
     lease_lost: threading.Event
+    _throttle: _ProgressThrottle = field(default_factory=_ProgressThrottle, repr=False)
 
     @property
     def payload(self) -> dict[str, Any]:
         return self.job.payload
+
+    def progress(self, done: int, total: int | None = None) -> bool:
+        """Report ``done`` of ``total`` steps on the job's row (the jobs and data pages show it).
+
+        Written in its own short transaction, and only while this worker holds the
+        lease; at most once per :data:`PROGRESS_INTERVAL_S`, except the first report
+        and the last step (``done >= total``), which are always written. Returns
+        ``False`` once the lease is known lost (``lease_lost`` is set then too).
+        """
+        if self.lease_lost.is_set():
+            return False
+        now = time.monotonic()
+        last = self._throttle.last_write
+        final = total is not None and done >= total
+        if not final and last is not None and now - last < PROGRESS_INTERVAL_S:
+            return True
+        self._throttle.last_write = now
+        try:
+            with transaction(self.session_factory) as session:
+                ours = jobs.report_progress(session, self.job, done, total)
+        except SQLAlchemyError:
+            # Progress is for people watching; a busy database must not fail the work.
+            log.warning("could not record the progress of job %d", self.job.id, exc_info=True)
+            return True
+        if not ours:
+            self.lease_lost.set()
+        return ours
 
 
 Handler = Callable[[JobContext], Mapping[str, Any] | None]

@@ -37,11 +37,6 @@ def overview(session: Session, *, now: dt.datetime | None = None) -> OverviewOut
     """Counts of rooms, trajectories, videos, labels, annotators, jobs, workers, models."""
     now = now or utcnow()
     job_counts = jobs.count_by_status(session)
-    render_counts = dict(
-        session.execute(
-            select(Job.status, func.count()).where(Job.kind == RENDER_KIND).group_by(Job.status)
-        ).all()
-    )
     label_counts = dict.fromkeys((s.value for s in LabelSource), 0)
     for source, n in session.execute(
         select(LabelSubmission.source, func.count()).group_by(LabelSubmission.source)
@@ -68,14 +63,26 @@ def overview(session: Session, *, now: dt.datetime | None = None) -> OverviewOut
         model_versions=_count(session, select(func.count()).select_from(ModelVersion)),
         current_model_id=current,
         active=job_counts[JobStatus.queued] + job_counts[JobStatus.running] > 0,
-        render=RenderProgress(
-            trajectories=n_trajectories,
-            rendered=_count(session, select(func.count()).select_from(Video)),
-            queued=render_counts.get(JobStatus.queued, 0),
-            running=render_counts.get(JobStatus.running, 0),
-            failed=renders_failed(session),
-        ),
+        render=render_progress(session, n_trajectories),
         labels_per_hour=labels_per_hour(session, now=now),
+    )
+
+
+def render_progress(session: Session, n_trajectories: int | None = None) -> RenderProgress:
+    """Videos rendered against trajectories, and the ``render_video`` jobs by status."""
+    render_counts = dict(
+        session.execute(
+            select(Job.status, func.count()).where(Job.kind == RENDER_KIND).group_by(Job.status)
+        ).all()
+    )
+    if n_trajectories is None:
+        n_trajectories = _count(session, select(func.count()).select_from(Trajectory))
+    return RenderProgress(
+        trajectories=n_trajectories,
+        rendered=_count(session, select(func.count()).select_from(Video)),
+        queued=render_counts.get(JobStatus.queued, 0),
+        running=render_counts.get(JobStatus.running, 0),
+        failed=renders_failed(session),
     )
 
 

@@ -55,6 +55,10 @@ def _per_trajectory(kind: str) -> LockKey:
     return lambda payload: f"{kind}:{payload['trajectory_id']}"
 
 
+def _single(key: str) -> LockKey:
+    return lambda _payload: key
+
+
 #: Every kind the service may enqueue. Workers register a handler per kind.
 JOB_SPECS: dict[str, JobSpec] = {
     # Diagnostic: proves the loop end to end. ``{"exclusive": K}`` makes it a singleton per K.
@@ -65,6 +69,20 @@ JOB_SPECS: dict[str, JobSpec] = {
     # Render one trajectory's video: {"trajectory_id": ID}; never two at once for one trajectory.
     "render_video": JobSpec(
         "render_video", max_attempts=3, lock_key=_per_trajectory("render_video")
+    ),
+    # The admin's data page (docs/admin-pages.md, "Data"). Generating or sampling twice at
+    # once would race for the same ids, and two imports for the same rows: one at a time.
+    # {"bedrooms": N, "living_rooms": M, "seed": S}
+    "generate_rooms": JobSpec("generate_rooms", max_attempts=2, lock_key=_single("generate_rooms")),
+    # {"per_env": N, "seed": S}: every room that has no trajectory yet.
+    "sample_trajectories": JobSpec(
+        "sample_trajectories", max_attempts=2, lock_key=_single("sample_trajectories")
+    ),
+    # {"path": P}: P relative to PLANIT_DATASETS_DIR; all of it or nothing.
+    "import_dataset": JobSpec("import_dataset", max_attempts=2, lock_key=_single("import_dataset")),
+    # {"path": P}: one export into one folder at a time.
+    "export_dataset": JobSpec(
+        "export_dataset", max_attempts=2, lock_key=lambda p: f"export_dataset:{p['path']}"
     ),
 }
 
@@ -168,6 +186,9 @@ def claim_next(
                 lease_expires_at=now + dt.timedelta(seconds=lease_s),
                 started_at=now,
                 updated_at=now,
+                # A new attempt starts from nothing; the handler reports afresh.
+                progress_done=None,
+                progress_total=None,
             )
             .returning(Job.id, Job.kind, Job.payload, Job.attempts, Job.max_attempts)
             .execution_options(synchronize_session=False)
@@ -202,6 +223,18 @@ def renew_lease(session: Session, job: ClaimedJob, lease_s: float) -> bool:
         update(Job)
         .where(*_owned(job))
         .values(lease_expires_at=now + dt.timedelta(seconds=lease_s), updated_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    return bool(result.rowcount)  # type: ignore[attr-defined]
+
+
+def report_progress(session: Session, job: ClaimedJob, done: int, total: int | None) -> bool:
+    """Record how far the handler is (``done`` of ``total`` steps); ``False`` if the job is
+    no longer ours, in which case nothing is written."""
+    result = session.execute(
+        update(Job)
+        .where(*_owned(job))
+        .values(progress_done=done, progress_total=total, updated_at=utcnow())
         .execution_options(synchronize_session=False)
     )
     return bool(result.rowcount)  # type: ignore[attr-defined]

@@ -290,12 +290,18 @@ def _draw_trajectory(canvas: _Canvas, path: np.ndarray, colour: BGR) -> None:
         )
 
 
-def write_png(image: np.ndarray, path: Path) -> None:
-    """Write ``image`` atomically (temporary file, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+def encode_png(image: np.ndarray) -> bytes:
+    """``image`` (H, W, 3) BGR uint8 as the bytes of a PNG file."""
     ok, data = cv2.imencode(".png", image)
     if not ok:
         raise RuntimeError("PNG encoding failed")
+    return bytes(data.tobytes())
+
+
+def write_png(image: np.ndarray, path: Path) -> None:
+    """Write ``image`` atomically (temporary file, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = encode_png(image)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data.tobytes())
+    tmp.write_bytes(data)
     tmp.replace(path)
