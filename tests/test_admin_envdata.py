@@ -19,14 +19,16 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from pydantic import SecretStr
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 
 from app.db import SessionFactory, transaction
 from app.main import create_app
 from app.models import Environment, Job, JobStatus, Trajectory, Video
 from app.services import jobs
+from app.services.world import environment_spec
 from app.settings import Settings
 from planit.dataset import Dataset, generate_rooms, write_dataset
+from planit.world.draw import draw_environment
 from tests.research_fixtures import presence_params, seed_rooms, store_heatmaps, store_model
 from worker import runner
 from worker.handlers import HANDLERS
@@ -120,7 +122,8 @@ def test_environments_list(client: TestClient, rooms: None) -> None:
     cells = dict(re.findall(r'data-col="(\w+)">(\d+)<', row.group(1)))
     assert cells == {"activities": "4", "trajectories": "2", "videos": "1"}
     other = re.search(r'<tr id="env-room-b">(.*?)</tr>', html, re.S)
-    assert other and "bedroom" in other.group(1)
+    assert other
+    assert "bedroom" in other.group(1)
     assert dict(re.findall(r'data-col="(\w+)">(\d+)<', other.group(1)))["trajectories"] == "0"
 
 
@@ -134,7 +137,8 @@ def test_environment_page_with_drawing_and_cost_map(
     assert f'src="/media/heatmaps/v{version}/cost_map-room-a.png"' in html
     assert 'href="/admin/trajectories/room-a-t0"' in html
     assert 'href="/admin/trajectories/room-a-t1"' in html
-    assert "rendered" in html and "no video yet" in html
+    assert "rendered" in html
+    assert "no video yet" in html
     # The hand-made room's activities: who does what with what (an object or a person).
     assert "<td>watching</td><td>watcher</td><td>sitting</td><td>tv tv-1</td>" in html
     assert "<td>interacting</td><td>talker-a</td><td>standing</td><td>person talker-b</td>" in html
@@ -142,23 +146,25 @@ def test_environment_page_with_drawing_and_cost_map(
     assert "has no cost map of this room" in client.get("/admin/environments/room-b").text
 
 
-def test_drawing_is_the_rooms_top_down_picture(client: TestClient, rooms: None) -> None:
-    from planit.world.draw import draw_environment
-
+def test_drawing_is_the_rooms_top_down_picture(
+    client: TestClient, session_factory: SessionFactory, rooms: None
+) -> None:
     response = client.get("/admin/environments/room-a/drawing.png")
     assert response.status_code == 200
     assert response.headers["content-type"] == "image/png"
     image = cv2.imdecode(np.frombuffer(response.content, np.uint8), cv2.IMREAD_COLOR)
-    from app.services.admin_envs import drawing_png
-
     assert image is not None
-    with client.app.state.session_factory() as session:  # type: ignore[attr-defined]
-        spec = session.get_one(Environment, "room-a")
-        from app.services.world import environment_spec
-
-        expected = draw_environment(environment_spec(spec))
-        assert image.shape == expected.shape
-        assert response.content == drawing_png(session, "room-a")  # trajectories drawn over
+    with session_factory() as session:
+        env = session.get_one(Environment, "room-a")
+        spec = environment_spec(env)
+        paths = [
+            np.asarray(t.waypoints, dtype=float)
+            for t in sorted(env.trajectories, key=lambda t: t.id)
+        ]
+    assert len(paths) == 2
+    # The room with its two trajectories over it, exactly as `planit envs draw` makes it.
+    assert np.array_equal(image, draw_environment(spec, paths))
+    assert not np.array_equal(image, draw_environment(spec))
 
 
 def test_environment_without_a_model(client: TestClient, rooms: None) -> None:
@@ -217,7 +223,9 @@ def test_each_action_queues_its_job(
 def test_sample_and_render_queue_for_what_is_missing(
     client: TestClient, csrf: str, session_factory: SessionFactory, rooms: None
 ) -> None:
-    response = client.post("/admin/data/sample", data={"per_env": "2", "seed": "3", "csrf_token": csrf})
+    response = client.post(
+        "/admin/data/sample", data={"per_env": "2", "seed": "3", "csrf_token": csrf}
+    )
     assert response.status_code == 303, response.text
     response = client.post("/admin/data/render", data={"csrf_token": csrf})
     assert response.status_code == 303
@@ -316,13 +324,9 @@ def test_generating_rooms_already_stored_or_twice_at_once_conflicts(
     assert "a generate_rooms job is already queued or running (job 1)" in twice.text
     with transaction(session_factory) as session:
         session.add(
-            Environment(
-                id="bedroom-s6-000", category="bedroom", name="b", spec={"activities": []}
-            )
+            Environment(id="bedroom-s6-000", category="bedroom", name="b", spec={"activities": []})
         )
-        session.execute(
-            Job.__table__.update().values(status=JobStatus.done)  # type: ignore[attr-defined]
-        )
+        session.execute(update(Job).values(status=JobStatus.done))
     clash = client.post("/admin/data/generate", data=other_seed)
     assert clash.status_code == 409
     assert "1 of these rooms are already stored (bedroom-s6-000" in clash.text
@@ -362,8 +366,11 @@ def test_posts_without_the_csrf_token_are_refused(
 
 
 def _job(factory: SessionFactory, kind: str) -> Job:
+    """The newest job of ``kind``."""
     with factory() as session:
-        return session.scalars(select(Job).where(Job.kind == kind).order_by(Job.id.desc())).first()  # type: ignore[return-value]
+        job = session.scalars(select(Job).where(Job.kind == kind).order_by(Job.id.desc())).first()
+    assert job is not None, f"no {kind} job"
+    return job
 
 
 def test_generate_sample_export_import_run_with_progress(
@@ -386,7 +393,8 @@ def test_generate_sample_export_import_run_with_progress(
     sampled = _job(session_factory, "sample_trajectories")
     assert sampled.status is JobStatus.done, sampled.last_error
     assert (sampled.progress_done, sampled.progress_total) == (1, 1)
-    assert sampled.result is not None and sampled.result["trajectories"] == 2
+    assert sampled.result is not None
+    assert sampled.result["trajectories"] == 2
     assert _count(session_factory, Trajectory) == 2
 
     client.post("/admin/data/export", data={"path": "snap", "csrf_token": csrf})
@@ -409,7 +417,8 @@ def test_generate_sample_export_import_run_with_progress(
     _run_worker(data_settings, session_factory, DATA_KINDS)
     again = _job(session_factory, "import_dataset")
     assert again.status is JobStatus.done, again.last_error
-    assert again.result is not None and again.result["already_present"] is True
+    assert again.result is not None
+    assert again.result["already_present"] is True
     assert _count(session_factory, Environment) == 2
 
     data = client.get("/admin/data/progress.json").json()
@@ -466,13 +475,19 @@ def test_an_import_that_fails_shows_its_error(
 # --- progress reports -----------------------------------------------------------------------
 
 
-def _context(settings: Settings, factory: SessionFactory) -> JobContext:
+def _context(
+    settings: Settings, factory: SessionFactory, clock: list[float] | None = None
+) -> JobContext:
+    """A claimed ping's context; ``clock[0]`` is the time its progress reports see."""
     with transaction(factory) as session:
         jobs.enqueue(session, "ping", {})
     with transaction(factory) as session:
         claimed = jobs.claim_next(session, owner="me", lease_s=60)
     assert claimed is not None
-    return JobContext(claimed, settings, factory, "me", threading.Event())
+    now = clock if clock is not None else [0.0]
+    return JobContext(
+        claimed, settings, factory, "me", threading.Event(), progress_clock=lambda: now[0]
+    )
 
 
 def _progress(factory: SessionFactory, job_id: int) -> tuple[int | None, int | None]:
@@ -482,11 +497,10 @@ def _progress(factory: SessionFactory, job_id: int) -> tuple[int | None, int | N
 
 
 def test_progress_is_written_at_most_twice_a_second_but_always_at_the_end(
-    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+    settings: Settings, session_factory: SessionFactory
 ) -> None:
     clock = [100.0]
-    monkeypatch.setattr(runner.time, "monotonic", lambda: clock[0])
-    ctx = _context(settings, session_factory)
+    ctx = _context(settings, session_factory, clock)
     assert ctx.progress(1, 10)  # the first report is written
     assert _progress(session_factory, ctx.job.id) == (1, 10)
     clock[0] += 0.1
@@ -520,7 +534,8 @@ def test_a_new_attempt_starts_its_progress_afresh(
     with transaction(session_factory) as session:
         jobs.release(session, ctx.job)
         again = jobs.claim_next(session, owner="other", lease_s=60)
-    assert again is not None and again.id == ctx.job.id
+    assert again is not None
+    assert again.id == ctx.job.id
     assert _progress(session_factory, ctx.job.id) == (None, None)
 
 

@@ -73,7 +73,7 @@ def test_enqueue_rolls_back_with_its_transaction(session_factory: SessionFactory
 
 def test_unknown_kind_is_refused(session_factory: SessionFactory) -> None:
     with (
-        pytest.raises(jobs.UnknownJobKind, match="known: learn, ping, render_video"),
+        pytest.raises(jobs.UnknownJobKind, match="known: " + ", ".join(sorted(jobs.JOB_SPECS))),
         session_factory() as session,
     ):
         jobs.enqueue(session, "no-such-kind")

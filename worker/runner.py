@@ -55,6 +55,8 @@ class JobContext:
     session_factory: SessionFactory
     worker_id: str
     lease_lost: threading.Event
+    #: What ``progress`` measures its interval with (tests pass a fake clock).
+    progress_clock: Callable[[], float] = field(default=time.monotonic, repr=False)
     _throttle: _ProgressThrottle = field(default_factory=_ProgressThrottle, repr=False)
 
     @property
@@ -71,7 +73,7 @@ class JobContext:
         """
         if self.lease_lost.is_set():
             return False
-        now = time.monotonic()
+        now = self.progress_clock()
         last = self._throttle.last_write
         final = total is not None and done >= total
         if not final and last is not None and now - last < PROGRESS_INTERVAL_S:

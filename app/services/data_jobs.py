@@ -79,6 +79,7 @@ def generate_rooms(
         done += 1
         progress(done, total)
 
+    progress(0, total)
     rooms = generate_room_records(
         bedrooms, living_rooms, seed, progress=step, free_standing_seat=free_standing_seat
     )
@@ -122,6 +123,8 @@ def sample_trajectories(
         ]
     total = 0
     short: list[str] = []
+    if pending:
+        progress(0, len(pending))
     for done, spec in enumerate(pending, start=1):
         records = sample_room(spec, seed, config)
         with transaction(factory) as session:
@@ -154,7 +157,8 @@ def dataset_folder(settings: Settings, typed: str, *, must_exist: bool) -> tuple
         raise Invalid("'..' is not allowed in a dataset folder", field="path")
     root = settings.datasets_dir.resolve()
     candidate = Path(pure) if pure.is_absolute() else root / pure
-    if pure.is_absolute() and not candidate.is_relative_to(root):
+    inside = (root, settings.datasets_dir.absolute())  # resolved, and as configured
+    if pure.is_absolute() and not any(candidate.is_relative_to(r) for r in inside):
         raise Invalid(f"{text} is outside the datasets folder {root}", field="path")
     resolved = candidate.resolve()
     if not resolved.is_relative_to(root):
