@@ -31,6 +31,8 @@ from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import admin as admin_pages
 from app.pages import admin_annotators as admin_annotator_pages
 from app.pages import admin_auth as admin_auth_pages
+from app.pages import admin_data as admin_data_pages
+from app.pages import admin_envs as admin_env_pages
 from app.pages import admin_keys as admin_key_pages
 from app.pages import admin_models as admin_model_pages
 from app.pages import admin_trajectories as admin_trajectory_pages
@@ -141,6 +143,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(admin_pages.router)
     app.include_router(admin_model_pages.router)
     app.include_router(admin_annotator_pages.router)
+    app.include_router(admin_env_pages.router)
+    app.include_router(admin_data_pages.router)
     app.include_router(admin_key_pages.router)
     app.include_router(admin_trajectory_pages.router)
     app.include_router(admin_auth_pages.router)
