@@ -334,6 +334,26 @@ def test_every_admin_route_refuses_an_anonymous_request(
 # --- CSRF ----------------------------------------------------------------------------------
 
 
+def test_every_admin_post_refuses_a_logged_in_request_without_the_csrf_token(
+    admin_settings: Settings, session_factory: SessionFactory
+) -> None:
+    app = create_app(admin_settings)
+    posts = []
+    with TestClient(app, follow_redirects=False) as client:
+        assert _login(client, "admin", ENV_PASSWORD).status_code == 303
+        for route in _routes(app.routes):
+            if not route.path.startswith("/admin") or "POST" not in (route.methods or set()):
+                continue
+            posts.append(route.path)
+            path = re.sub(r"\{[^}]+\}", "1", route.path)
+            for data in ({}, {"csrf_token": "0" * 64}):
+                answer = client.post(path, data=data, headers=HTML)
+                assert answer.status_code == 403, f"POST {route.path}: {answer.status_code}"
+        # Still logged in: the refusals changed nothing.
+        assert client.get("/admin", headers=HTML).status_code == 200
+    assert len(posts) >= 16, posts
+
+
 def test_a_post_needs_the_sessions_csrf_token(client: TestClient) -> None:
     assert _login(client, "admin", ENV_PASSWORD).status_code == 303
     token = client.get("/admin/probe", headers=JSON).json()["csrf"]

@@ -71,7 +71,8 @@ def test_evaluate_writes_a_table_one_report(
         assert f"]({figure})" in text
         assert cv2.imread(str(out / figure)) is not None
     assert (out / "heatmap-watching.png").exists()
-    assert "## Beyond the paper: background component and reliability weights" in text
+    for crowd in ("planit", "proxemic"):
+        assert f"reliability weights ({crowd} crowd)" in text
     for share in ("| 0% | plain |", "| 10% | background |", "| 30% | reliability weights |"):
         assert share in text
 

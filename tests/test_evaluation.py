@@ -429,11 +429,32 @@ def test_options_summary_leaves_out_undefined_rates() -> None:
             "background": {"bedroom": summarise([0.1]), "living_room": summarise([0.2])},
         }
     }
-    lines = options_table(compared, ["bedroom", "living_room"])
+    lines = options_table(compared, ["bedroom", "living_room"], crowd="proxemic")
+    assert lines[0].endswith("(proxemic crowd)")
     assert "| 0% | plain | n/a | 0.300 |" in lines
-    assert lines[-2] == (
+    assert (
         "Mean over spammer shares and categories: plain 0.300, background 0.150; "
         "best: **background**."
+    ) in lines
+    # Paired over rooms: none where both bedrooms are defined; living room +0.1, one room.
+    assert lines[-2] == (
+        "- 0% spammers, background: bedroom n/a (no room where both are defined); "
+        "living room +0.100 (paired se n/a), margin/se n/a, 1 room."
+    )
+
+
+def test_options_margins_are_paired_over_rooms() -> None:
+    # Per room, plain - option: 0.1, 0.0, 0.2 -> mean 0.1, sd 0.1, paired se 0.0577.
+    compared = {
+        0.1: {
+            "plain": {"bedroom": summarise([0.3, 0.2, 0.4])},
+            "reliability weights": {"bedroom": summarise([0.2, 0.2, 0.2])},
+        }
+    }
+    lines = options_table(compared, ["bedroom"])
+    assert lines[-2] == (
+        "- 10% spammers, reliability weights: bedroom +0.100 (paired se 0.058), "
+        "margin/se 1.7, 3 rooms."
     )
 
 

@@ -118,6 +118,11 @@ def crowds_of(rooms: list[Room], names: Sequence[str], seed: int) -> dict[str, l
     }
 
 
+#: The options are compared on a crowd of the model's own family and on one outside it
+#: (docs/simulated-crowds.md): an option that only helps the first is tuned to the simulator.
+OPTION_CROWDS: tuple[str, ...] = ("planit", "proxemic")
+
+
 def progress_steps(
     rooms: Sequence[Room], settings: Settings, *, crowds: int = 1, compare_options: bool = True
 ) -> int:
@@ -125,7 +130,9 @@ def progress_steps(
     categories = categories_of(rooms, settings)
     per_crowd = settings.folds * len(categories) + len(categories) * (len(categories) - 1)
     curve = sum(len(curve_sizes(rooms, c, settings)) for c in categories)
-    compared = len(options.SPAMMER_SHARES) * len(options.VARIANTS) * len(categories)
+    compared = (
+        len(OPTION_CROWDS) * len(options.SPAMMER_SHARES) * len(options.VARIANTS) * len(categories)
+    )
     return crowds * per_crowd + curve + (compared if compare_options else 0) + 1
 
 
@@ -284,8 +291,11 @@ def write_report(
     }  # fmt: skip
     option_lines: list[str] = []
     if compare_options:
-        compared = options.compare(rooms, categories, settings, tick=lambda: progress("option"))
-        option_lines = report.options_table(compared, categories)
+        for crowd in OPTION_CROWDS:
+            compared = options.compare(
+                rooms, categories, settings, preference=crowd, tick=lambda: progress("option")
+            )
+            option_lines += report.options_table(compared, categories, crowd=crowd)
     pictures = _model_figures(rooms, settings, directory)
     progress("heatmaps")
     figures = _ndcg_figures(tables, categories, directory)

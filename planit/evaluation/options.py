@@ -71,12 +71,15 @@ def compare(
     settings: Settings,
     *,
     method: str = "planit-max",
+    preference: str = DEFAULT_PREFERENCE,
     tick: Callable[[], None] | None = None,
 ) -> dict[float, dict[str, dict[str, Summary]]]:
-    """Misclassification by spammer share -> variant -> category."""
+    """Misclassification by spammer share -> variant -> category, the crowds judging by
+    the preference named ``preference``. The variants are scored on the same rooms, so
+    each one's per-room values pair with the plain model's (``Summary.values``)."""
     results: dict[float, dict[str, dict[str, Summary]]] = {}
     for share in SPAMMER_SHARES:
-        crowd_rooms = relabel(rooms, spammers=share, seed=settings.seed)
+        crowd_rooms = relabel(rooms, spammers=share, preference=preference, seed=settings.seed)
         for variant, (background, weights) in VARIANTS.items():
             variant_settings = replace(settings, background=background, reliability_weights=weights)
             for category in categories:

@@ -158,12 +158,17 @@ def curve_table(curves: Mapping[str, Mapping[str, Sequence[CurvePoint]]]) -> lis
 
 
 def options_table(
-    compared: Mapping[float, Mapping[str, Mapping[str, Summary]]], categories: Sequence[str]
+    compared: Mapping[float, Mapping[str, Mapping[str, Summary]]],
+    categories: Sequence[str],
+    *,
+    crowd: str = "planit",
 ) -> list[str]:
-    """The beyond-the-paper options against the plain model, per spammer share."""
+    """The beyond-the-paper options against the plain model, per spammer share, on crowds
+    judging by the preference ``crowd``; with each option's paired margin over plain."""
     head = "| spammers | variant | " + " | ".join(c.replace("_", " ") for c in categories) + " |"
     rows = [head, "|---|---|" + "---|" * len(categories)]
     mean_by_variant: dict[str, list[float]] = {}
+    margins: list[str] = []
     for share, variants in compared.items():
         for variant, by_category in variants.items():
             cells = " | ".join(cell(by_category.get(c)) for c in categories)
@@ -173,19 +178,38 @@ def options_table(
                 for c in categories
                 if c in by_category and math.isfinite(by_category[c].mean)  # n/a is left out
             )
+        plain = variants.get("plain", {})
+        for variant, by_category in variants.items():
+            if variant == "plain":
+                continue
+            parts = [
+                f"{c.replace('_', ' ')} "
+                + _paired(variant, "plain", {variant: by_category[c], "plain": plain[c]})
+                for c in categories
+                if c in by_category and c in plain
+            ]
+            margins.append(f"- {share:.0%} spammers, {variant}: " + "; ".join(parts) + ".")
     means = {v: float(np.mean(m)) if m else math.nan for v, m in mean_by_variant.items()}
     best = min((v for v in means if math.isfinite(means[v])), key=means.__getitem__, default="n/a")
     summary = ", ".join(f"{v} {m:.3f}" for v, m in means.items())
     return [
-        "## Beyond the paper: background component and reliability weights",
+        f"## Beyond the paper: background component and reliability weights ({crowd} crowd)",
         "",
         "Misclassification rate (standard error) of PlanIt (max), within category, on the "
-        "same trajectories labelled again by simulated crowds with 0 %, 10 % and 30 % "
-        "spammers (30 annotators, 3 labels per trajectory, 10 % label noise).",
+        "same trajectories labelled again by simulated crowds judging by the "
+        f"`{crowd}` preference with 0 %, 10 % and 30 % spammers (30 annotators, 3 labels "
+        "per trajectory, 10 % label noise). Reliability weights are the service's "
+        "`PLANIT_LEARN_RELIABILITY_WEIGHTS` (`planit.reliability`; simulated crowds have "
+        "no gold, so each annotator's weight is their agreement with the others).",
         "",
         *rows,
         "",
         f"Mean over spammer shares and categories: {summary}; best: **{best}**.",
+        "",
+        "Margins over plain (plain's misclassification minus the option's, positive when "
+        "the option is better), paired over the same test rooms:",
+        "",
+        *margins,
         "",
     ]
 
