@@ -26,6 +26,7 @@ from app.api import (
 )
 from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
+from app.logs import install_access_log_redaction
 from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import admin as admin_pages
@@ -83,6 +84,7 @@ def database_slots(settings: Settings) -> anyio.CapacityLimiter:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; the engine is created in the lifespan, once per process."""
     settings = settings or get_settings()
+    install_access_log_redaction()  # every server process builds the app, so each redacts
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

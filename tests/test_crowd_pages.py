@@ -34,8 +34,17 @@ def client(settings: Settings, session_factory: SessionFactory) -> Iterator[Test
         yield test_client
 
 
+def csrf_token(client: TestClient, path: str = "/crowd") -> str:
+    """The CSRF token in the form of ``path`` (which sets this client's form cookie)."""
+    page = client.get(path)
+    found = re.search(r'name="csrf_token" value="([0-9a-f]+)"', page.text)
+    assert found, page.text
+    return found.group(1)
+
+
 def _start(client: TestClient, **form: str) -> None:
-    response = client.post("/crowd/start", data={"consent": "yes", **form})
+    data = {"consent": "yes", "csrf_token": csrf_token(client), **form}
+    response = client.post("/crowd/start", data=data)
     assert response.status_code == 303, response.text
     assert response.headers["location"] == "/crowd/task"
 
@@ -52,7 +61,9 @@ def test_home_leads_to_the_entry_page(client: TestClient) -> None:
 
 
 def test_no_consent_no_session(client: TestClient, session_factory: SessionFactory) -> None:
-    response = client.post("/crowd/start", data={"PROLIFIC_PID": "p-1"})
+    response = client.post(
+        "/crowd/start", data={"PROLIFIC_PID": "p-1", "csrf_token": csrf_token(client)}
+    )
     assert response.status_code == 422
     assert "tick the box" in response.text
     assert 'name="PROLIFIC_PID" value="p-1"' in response.text  # kept for the retry
@@ -61,14 +72,17 @@ def test_no_consent_no_session(client: TestClient, session_factory: SessionFacto
 
 
 def test_an_overlong_platform_id_is_refused(client: TestClient) -> None:
-    response = client.post("/crowd/start", data={"consent": "yes", "PROLIFIC_PID": "p" * 300})
+    response = client.post(
+        "/crowd/start",
+        data={"consent": "yes", "PROLIFIC_PID": "p" * 300, "csrf_token": csrf_token(client)},
+    )
     assert response.status_code == 422
     assert "PROLIFIC_PID is 300 characters long" in response.text
 
 
 def test_arrivals_are_attributed(client: TestClient, session_factory: SessionFactory) -> None:
-    _start(client)  # anonymous: a cookie id
-    anonymous_id = client.cookies[ANNOTATOR_COOKIE]
+    _start(client)  # anonymous: a signed cookie id
+    anonymous_id = client.cookies[ANNOTATOR_COOKIE].rpartition(".")[0]
     _start(client)  # the same browser again: the same annotator
     _start(client, workerId="mturk-9", assignmentId="hit-3")
     _start(client, PROLIFIC_PID="p-7", STUDY_ID="s-2", SESSION_ID="x-5")

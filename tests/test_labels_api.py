@@ -132,9 +132,14 @@ BAD_SUBMISSIONS: list[BadCase] = [
         "unassigned trajectory",
         lambda t, o: body_for(t, trajectory_id=o["trajectory_id"]),
         409,
-        "is for trajectory",
+        "is not for trajectory",
     ),
-    ("another annotator's assignment", lambda t, o: body_for(o), 403, "another annotator"),
+    (
+        "another annotator's assignment",
+        lambda t, o: body_for(o),
+        404,
+        "is not a task of this labeling session",
+    ),
     (
         "unknown assignment",
         lambda t, o: body_for(t, assignment_id=987654),

@@ -6,9 +6,10 @@ and a script driving the API see one behaviour.
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response, status
+from fastapi import APIRouter, Depends, HTTPException, Response, status
 from sqlalchemy.orm import Session
 
+from app.api.csrf import JsonPostTokenDep, check_json_post
 from app.api.deps import SESSION_COOKIE, SessionDep, SessionTokenDep, SettingsDep
 from app.models import (
     Assignment,
@@ -27,6 +28,7 @@ from app.schemas.crowd import (
     VideoOut,
 )
 from app.services import annotators, assignment
+from app.services.errors import Conflict
 from app.services.labels import video_of
 from app.settings import Settings
 
@@ -89,6 +91,26 @@ def progress(session: Session, labeling: LabelingSession, settings: Settings) ->
     )
 
 
+def finish_early(session: Session, labeling: LabelingSession, settings: Settings) -> ProgressOut:
+    """Complete the session now, before its last task, if no task can be given to it.
+
+    Conflict while a task can be given (the session holds one, or one is free for
+    it) and before its first label; AnnotatorBanned (a 403) for a banned annotator. A
+    completed session answers its progress as it is.
+    """
+    if labeling.status is not SessionStatus.completed:
+        now = utcnow()
+        if assignment.next_assignment(session, labeling, assignment_policy(settings), now):
+            raise Conflict(
+                "a video is ready for this session: label it first; finishing early is "
+                "only possible while no video can be given to you"
+            )
+        if annotators.tasks_done(session, labeling) == 0:
+            raise Conflict("label at least one video before finishing")
+        annotators.complete_session(session, labeling, now)
+    return progress(session, labeling, settings)
+
+
 def set_session_cookie(response: Response, token: str, settings: Settings) -> None:
     response.set_cookie(
         SESSION_COOKIE,
@@ -100,13 +122,18 @@ def set_session_cookie(response: Response, token: str, settings: Settings) -> No
     )
 
 
-@router.post("/sessions", status_code=status.HTTP_201_CREATED)
+@router.post(
+    "/sessions", status_code=status.HTTP_201_CREATED, dependencies=[Depends(check_json_post)]
+)
 def start_session(
     body: SessionStartIn, response: Response, session: SessionDep, settings: SettingsDep
 ) -> SessionOut:
     """Start a labeling session; the token also comes back as the ``planit_session`` cookie.
 
-    Without a platform id the annotator is a new anonymous one.
+    Without a platform id the annotator is a new anonymous one. Platform ids hold at
+    most 200 characters and no control character (a 422 otherwise). Without a
+    ``Bearer`` header the request must be ``application/json`` (415) from this site
+    (403): see :mod:`app.api.csrf`.
     """
     if not body.consent:
         raise HTTPException(
@@ -131,3 +158,16 @@ def get_progress(token: SessionTokenDep, session: SessionDep, settings: Settings
     new task.
     """
     return progress(session, annotators.authenticate(session, token), settings)
+
+
+@router.post("/finish")
+def finish_session(
+    token: JsonPostTokenDep, session: SessionDep, settings: SettingsDep
+) -> ProgressOut:
+    """Finish the session before its last task, when no video can be given to it now.
+
+    The answer is the completed progress with its completion code. A 409 while a
+    task can be given (the progress then holds it) or before the first label; a 403
+    when an admin banned the annotator.
+    """
+    return finish_early(session, annotators.authenticate(session, token), settings)

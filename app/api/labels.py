@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
 
-from app.api.deps import SessionDep, SessionTokenDep, SettingsDep
+from app.api.csrf import JsonPostTokenDep
+from app.api.deps import SessionDep, SettingsDep
 from app.models import utcnow
 from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
 from app.services import annotators, labels, learning
@@ -20,7 +21,7 @@ REPLAYED_HEADER = "Idempotent-Replayed"
 def submit_labels(
     body: LabelSubmissionIn,
     response: Response,
-    token: SessionTokenDep,
+    token: JsonPostTokenDep,
     session: SessionDep,
     settings: SettingsDep,
 ) -> LabelSubmissionOut:
@@ -29,6 +30,11 @@ def submit_labels(
     Times are snapped to the video's frame boundaries; the answer holds them as
     stored. Sending the same ``client_submission_id`` again returns the first
     answer (with ``Idempotent-Replayed: true``) and stores nothing new.
+
+    The assignment must be held by this very labeling session (another session's,
+    even the same annotator's, is a 404 naming nothing of it), and a completed
+    session takes no more labels (409). Authorised by the session cookie, the
+    request must be ``application/json`` from this site (:mod:`app.api.csrf`).
     """
     outcome = labels.submit_labels(
         session,

@@ -5,11 +5,16 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import Path
+from pydantic import AfterValidator, Field
+
+from app.services.text import refuse_control_characters
 
 #: Largest id a 32-bit integer primary key holds (PostgreSQL ``integer``); a larger id
 #: names nothing, and SQLite would overflow on it.
 MAX_ROW_ID = 2**31 - 1
 
+#: A row id in a request body (a JSON field): 1 … :data:`MAX_ROW_ID`, else a 422.
+RowId = Annotated[int, Field(ge=1, le=MAX_ROW_ID)]
 #: A row id in a path.
 RowIdPath = Annotated[int, Path(ge=1, le=MAX_ROW_ID)]
 
@@ -22,3 +27,7 @@ DATASET_ID_MAX = 64
 DatasetIdPath = Annotated[
     str, Path(min_length=1, max_length=DATASET_ID_MAX, pattern=DATASET_ID_PATTERN)
 ]
+
+#: Free text that must hold no control character (NUL, newline, DEL …), e.g. an id
+#: a crowd platform sends: a 422 names the first one.
+PlainText = Annotated[str, AfterValidator(refuse_control_characters)]

@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.api.params import RowId
 from app.schemas.errors import ErrorOut
 from app.schemas.models import HeatmapOut
 from planit.evaluation.learned import Aggregation
@@ -24,12 +25,11 @@ MAX_WAYPOINTS = 10_000
 MAX_COORDINATE_M = 10_000.0
 #: Largest |theta| or |t| of a waypoint (both ignored by the cost, but bounded like all input).
 MAX_EXTRA = 1e9
-#: Largest id a model version may have in a request (SQL integer).
-MAX_ID = 2**31 - 1
 DEFAULT_RESOLUTION_M = 0.05
 
 Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M, allow_inf_nan=False)]
-ModelVersionId = Annotated[int, Field(ge=1, le=MAX_ID)]
+#: A model version's id in a request: the shared bounded row id (app.api.params).
+ModelVersionId = RowId
 Resolution = Annotated[
     float,
     Field(

@@ -20,10 +20,12 @@ from __future__ import annotations
 
 import base64
 import binascii
-import hashlib
 import hmac
 import secrets
 from dataclasses import dataclass
+
+from app.services.signing import MAX_TOKEN_CHARS, mac
+from app.services.signing import tokens_match as tokens_match  # re-exported for the routes
 
 #: Cookie holding the admin session.
 SESSION_COOKIE = "planit_admin"
@@ -33,7 +35,6 @@ LOGIN_COOKIE = "planit_admin_login"
 SESSION_TTL_S = 12 * 3600
 #: How long a login form may be submitted after it was shown, seconds.
 LOGIN_FORM_TTL_S = 3600
-MAX_TOKEN_CHARS = 512
 VERSION = "v1"
 
 
@@ -47,15 +48,11 @@ class AdminSession:
     csrf_secret: str
 
 
-def _mac(secret: str, label: str, payload: str) -> str:
-    return hmac.new(secret.encode(), f"{label}:{payload}".encode(), hashlib.sha256).hexdigest()
-
-
 def issue_session(secret: str, name: str, now: float) -> str:
     """A new session token for ``name`` issued at ``now`` (seconds since the epoch)."""
     encoded = base64.urlsafe_b64encode(name.encode()).decode().rstrip("=")
     payload = f"{VERSION}.{encoded}.{int(now)}.{secrets.token_hex(16)}.{secrets.token_hex(32)}"
-    return f"{payload}.{_mac(secret, 'admin-session', payload)}"
+    return f"{payload}.{mac(secret, 'admin-session', payload)}"
 
 
 def verify_session(secret: str, token: str | None, now: float) -> AdminSession | None:
@@ -67,8 +64,8 @@ def verify_session(secret: str, token: str | None, now: float) -> AdminSession |
     parts = token.split(".")
     if len(parts) != 6 or parts[0] != VERSION:
         return None
-    _, encoded, issued, session_id, csrf_secret, mac = parts
-    if not hmac.compare_digest(mac, _mac(secret, "admin-session", token.rpartition(".")[0])):
+    _, encoded, issued, session_id, csrf_secret, presented = parts
+    if not hmac.compare_digest(presented, mac(secret, "admin-session", token.rpartition(".")[0])):
         return None
     if not issued.isdigit() or not 0 <= now - int(issued) <= SESSION_TTL_S:
         return None
@@ -81,7 +78,7 @@ def verify_session(secret: str, token: str | None, now: float) -> AdminSession |
 
 def session_csrf_token(session: AdminSession) -> str:
     """The CSRF token of ``session`` (the same for the whole session)."""
-    return _mac(session.csrf_secret, "admin-csrf", session.session_id)
+    return mac(session.csrf_secret, "admin-csrf", session.session_id)
 
 
 def issue_login_nonce() -> str:
@@ -91,11 +88,4 @@ def issue_login_nonce() -> str:
 
 def login_csrf_token(secret: str, nonce: str) -> str:
     """The login form's CSRF token for the pre-session cookie's ``nonce``."""
-    return _mac(secret, "admin-login-csrf", nonce)
-
-
-def tokens_match(expected: str, presented: str | None) -> bool:
-    """Constant-time comparison that refuses a missing or non-ASCII token instead of raising."""
-    if not presented or len(presented) > MAX_TOKEN_CHARS or not presented.isascii():
-        return False
-    return hmac.compare_digest(expected, presented)
+    return mac(secret, "admin-login-csrf", nonce)

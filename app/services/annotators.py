@@ -2,13 +2,16 @@
 
 An arrival's id (cookie, Prolific PID, worker id) is stored for attribution and
 trusted for nothing else. What authorises a browser is the random session token
-handed to it when the session starts; only its sha256 is stored.
+handed to it when the session starts; only its sha256 is stored. The anonymous
+id's cookie is signed with the service's secret key (:mod:`app.services.signing`):
+a cookie that does not verify counts as no cookie, and the browser gets a new id.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import hashlib
+import re
 import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -27,6 +30,8 @@ from app.models import (
     SessionStatus,
 )
 from app.services.errors import Invalid, Unauthorized
+from app.services.signing import sign, unsign
+from app.services.text import control_character
 
 #: Longest platform id we store; longer ones are refused rather than truncated.
 MAX_EXTERNAL_ID = 200
@@ -60,12 +65,25 @@ def _param(params: Mapping[str, str], *names: str) -> str | None:
                     f"at most {MAX_EXTERNAL_ID} are accepted",
                     field=name,
                 )
+            found = control_character(value)
+            if found is not None:
+                raise Invalid(
+                    f"{name} must not contain control characters; found {found}. "
+                    "Follow the study's link again",
+                    field=name,
+                )
             return value
     return None
 
 
 def platform_params(params: Mapping[str, str]) -> dict[str, str]:
-    """The platform parameters present in a query string, to carry through a form."""
+    """The platform parameters present in a query string, to carry through a form.
+
+    Invalid (with the parameter's name) when one is too long or holds a control
+    character, so that nothing of the kind is carried, shown or stored.
+    """
+    for name in PLATFORM_PARAMS:
+        _param(params, name)
     return {name: params[name] for name in PLATFORM_PARAMS if params.get(name)}
 
 
@@ -187,3 +205,20 @@ def completion_url(template: str | None, labeling: LabelingSession) -> str | Non
 def new_anonymous_id() -> str:
     """A fresh id for an annotator who arrives without a platform id."""
     return f"anon-{secrets.token_hex(12)}"
+
+
+#: What :func:`new_anonymous_id` makes; a signed cookie holding anything else is refused.
+ANONYMOUS_ID = re.compile(r"anon-[0-9a-f]{24}")
+#: Signing label of the anonymous annotator's cookie.
+ANNOTATOR_COOKIE_LABEL = "annotator-cookie"
+
+
+def anonymous_cookie(secret: str, anonymous_id: str) -> str:
+    """The cookie value naming ``anonymous_id``: the id and its HMAC under ``secret``."""
+    return sign(secret, ANNOTATOR_COOKIE_LABEL, anonymous_id)
+
+
+def anonymous_id_from_cookie(secret: str, cookie: str | None) -> str | None:
+    """The anonymous id a genuine cookie names; None when absent, malformed or tampered."""
+    value = unsign(secret, ANNOTATOR_COOKIE_LABEL, cookie)
+    return value if value is not None and ANONYMOUS_ID.fullmatch(value) else None

@@ -2,7 +2,7 @@
 
 Every check runs before the first write, so a refused submission leaves the
 database as it was. A client-generated ``client_submission_id`` makes a retry
-safe: the same id from the same annotator for the same assignment returns the
+safe: the same id from the same session for the same assignment returns the
 stored submission (``replayed``) and writes nothing. Two copies racing each
 other meet the unique index; the loser's savepoint rolls back and it reads the
 winner's row.
@@ -28,11 +28,12 @@ from app.models import (
     LabelSource,
     LabelSubmission,
     SegmentLabel,
+    SessionStatus,
     Trajectory,
     Video,
 )
 from app.services.annotators import complete_session, tasks_done
-from app.services.errors import Conflict, Forbidden, Invalid, NotFound
+from app.services.errors import Conflict, Invalid, NotFound
 from planit.segments import Segment, SegmentError, agreement, validate_segments
 
 
@@ -50,8 +51,13 @@ def stored_submission(session: Session, client_submission_id: str) -> LabelSubmi
     ).one_or_none()
 
 
-def _replay(stored: LabelSubmission, annotator_id: int, assignment_id: int) -> SubmitOutcome:
-    if stored.annotator_id != annotator_id or stored.assignment_id != assignment_id:
+def _replay(
+    session: Session, stored: LabelSubmission, labeling: LabelingSession, assignment_id: int
+) -> SubmitOutcome:
+    # Only the session that stored it may read it back: the same annotator's other
+    # session (or anyone who learnt the id) gets a refusal that names nothing of it.
+    task = None if stored.assignment_id is None else session.get(Assignment, stored.assignment_id)
+    if stored.assignment_id != assignment_id or task is None or task.session_id != labeling.id:
         raise Conflict(
             f"client_submission_id {stored.client_submission_id!r} was already used for another "
             "submission; generate a new id for each task"
@@ -60,19 +66,22 @@ def _replay(stored: LabelSubmission, annotator_id: int, assignment_id: int) -> S
 
 
 def _check_assignment(
-    session: Session, annotator_id: int, assignment_id: int, trajectory_id: str
+    session: Session, labeling: LabelingSession, assignment_id: int, trajectory_id: str
 ) -> Assignment:
+    """The assignment if this very session holds it; the refusals name nothing else.
+
+    An assignment of another session, of the same annotator or not, is refused exactly
+    like one that does not exist, so ids cannot be probed.
+    """
     assignment = session.get(Assignment, assignment_id)
-    if assignment is None:
-        raise NotFound(f"assignment {assignment_id} does not exist")
-    if assignment.annotator_id != annotator_id:
-        raise Forbidden(f"assignment {assignment_id} was given to another annotator, not to you")
+    if assignment is None or assignment.session_id != labeling.id:
+        raise NotFound(f"assignment {assignment_id} is not a task of this labeling session")
     if session.get(Trajectory, trajectory_id) is None:
         raise NotFound(f"trajectory {trajectory_id!r} does not exist")
     if assignment.trajectory_id != trajectory_id:
         raise Conflict(
-            f"assignment {assignment_id} is for trajectory {assignment.trajectory_id!r}, "
-            f"not {trajectory_id!r}"
+            f"assignment {assignment_id} is not for trajectory {trajectory_id!r}; "
+            "send the trajectory_id that came with the task"
         )
     return assignment
 
@@ -152,21 +161,30 @@ def submit_labels(
 ) -> SubmitOutcome:
     """Store the segments of one task, or return the submission already stored under this id.
 
-    Raises NotFound, Forbidden, Conflict or Invalid (with the offending field)
-    before anything is written. Times are checked against the trajectory's
+    The assignment must be held by ``labeling`` itself (not merely by its annotator),
+    and a completed session takes no more labels. Raises NotFound, Conflict or Invalid
+    (with the offending field) before anything is written; no message names another
+    session's task or trajectory. Times are checked against the trajectory's
     video; a simulated annotator, who watches no video, may instead give
     ``fallback_fps`` for the frames a video would have.
     """
     annotator_id = labeling.annotator_id
     stored = stored_submission(session, client_submission_id)
     if stored is not None:
-        return _replay(stored, annotator_id, assignment_id)
-    assignment = _check_assignment(session, annotator_id, assignment_id, trajectory_id)
+        # Before the completion check: the retry of the submission that completed the
+        # session still gets its first answer.
+        return _replay(session, stored, labeling, assignment_id)
+    if labeling.status is SessionStatus.completed:
+        raise Conflict(
+            "this labeling session is complete (its completion code was shown) and takes "
+            "no more labels; start a new session to label more"
+        )
+    assignment = _check_assignment(session, labeling, assignment_id, trajectory_id)
     if assignment.status is AssignmentStatus.submitted:
         # Perhaps by a copy of this very request, committed since we looked above.
         stored = stored_submission(session, client_submission_id)
         if stored is not None:
-            return _replay(stored, annotator_id, assignment_id)
+            return _replay(session, stored, labeling, assignment_id)
         raise Conflict(f"assignment {assignment_id} was already submitted")
     fps, n_frames = frame_grid(session, trajectory_id, fallback_fps)
     snapped = checked_segments(segments, fps, n_frames, max_segments)
@@ -192,7 +210,7 @@ def submit_labels(
         # assignment) committed first; what it stored decides the answer.
         stored = stored_submission(session, client_submission_id)
         if stored is not None:
-            return _replay(stored, annotator_id, assignment_id)
+            return _replay(session, stored, labeling, assignment_id)
         raise Conflict(f"assignment {assignment_id} was already submitted") from None
 
     assignment.status = AssignmentStatus.submitted
@@ -200,8 +218,7 @@ def submit_labels(
     # Scored whenever the trajectory is gold now, also on a task handed out before an
     # admin made it gold (assignment.is_gold then says False): rescoring scores those too.
     _score_gold(session, submission, snapped, fps)
-    task_session = session.get(LabelingSession, assignment.session_id)
-    if task_session is not None and tasks_done(session, task_session) >= task_session.n_tasks:
-        complete_session(session, task_session, now)
+    if tasks_done(session, labeling) >= labeling.n_tasks:
+        complete_session(session, labeling, now)
     session.flush()
     return SubmitOutcome(submission, replayed=False)

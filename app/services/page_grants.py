@@ -10,9 +10,10 @@ the grant's own rate-limit bucket; nothing is stored server-side.
 
 from __future__ import annotations
 
-import hashlib
 import hmac
 import secrets
+
+from app.services.signing import mac
 
 #: Cookie holding an explorer grant.
 GRANT_COOKIE = "planit_explore"
@@ -23,8 +24,7 @@ MAC_HEX_CHARS = 32
 
 
 def _mac(secret: str, payload: str) -> str:
-    digest = hmac.new(secret.encode(), f"explore:{payload}".encode(), hashlib.sha256)
-    return digest.hexdigest()[:MAC_HEX_CHARS]
+    return mac(secret, "explore", payload)[:MAC_HEX_CHARS]
 
 
 def issue_grant(secret: str, now: float) -> str:
