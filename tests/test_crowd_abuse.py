@@ -38,7 +38,7 @@ from tests.crowd_fixtures import seed_trajectories
 from tests.helpers import CHROMIUM, free_port, serving, start_server, wait_for_http
 
 if TYPE_CHECKING:
-    from playwright.sync_api import Browser
+    from playwright.sync_api import Browser, Dialog
 
 Body = dict[str, Any]
 EVIL = "https://evil.example"
@@ -184,6 +184,7 @@ def test_finish_now_is_refused_while_a_task_can_be_given(
         labeling = session.scalars(select(LabelingSession)).one()
         assert labeling.status is SessionStatus.active
         code = labeling.completion_code
+    assert code
     assert code not in page.text
     assert code not in api.text
     assert client.get("/crowd/done").headers["location"] == "/crowd/task"
@@ -423,7 +424,12 @@ def test_injected_platform_ids_are_inert_in_chromium(
     dialogs: list[str] = []
     with serving(settings) as base:
         page = browser.new_page()
-        page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+
+        def on_dialog(dialog: Dialog) -> None:
+            dialogs.append(dialog.message)
+            dialog.dismiss()
+
+        page.on("dialog", on_dialog)
         page.goto(f"{base}/crowd?PROLIFIC_PID={quote(SCRIPT)}&STUDY_ID={quote(IMAGE)}")
         assert page.input_value("input[name=PROLIFIC_PID]") == SCRIPT
         assert page.input_value("input[name=STUDY_ID]") == IMAGE
