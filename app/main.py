@@ -25,6 +25,7 @@ from app.api import (
     plans,
 )
 from app.api.errors import install_error_handlers
+from app.api.openapi import install_error_responses
 from app.db import build_engine, build_session_factory
 from app.middleware import BodySizeLimit
 from app.migrate import SchemaState, head_revision, schema_status
@@ -125,6 +126,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             max_age=600,
         )
     install_error_handlers(app)
+    install_error_responses(app)
     app.include_router(health.router)
     app.include_router(crowd.router)
     app.include_router(labels.router)

@@ -4,6 +4,11 @@ Service errors map to status codes here, so services stay free of HTTP. Body
 validation errors keep FastAPI's per-field list under ``errors`` and add one
 readable ``detail`` line naming the first offending field
 (``segments[0].start_s: Input should be greater than or equal to 0``).
+
+A body that cannot be parsed as JSON at all is one of those 422s too, with the
+error type ``json_invalid``: a syntax error (FastAPI's own), and also bytes that
+are not UTF-8, an integer over Python's 4300 digits or nesting deeper than the
+parser's recursion limit, for which FastAPI would answer a bare 400.
 """
 
 from __future__ import annotations
@@ -12,8 +17,10 @@ from collections.abc import Sequence
 from typing import Any
 
 from fastapi import FastAPI, Request, status
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException
 
 from app.services.errors import (
     Conflict,
@@ -80,6 +87,37 @@ async def _validation_error(_request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+def _unparsable(exc: HTTPException) -> str | None:
+    """Why a body could not be read as JSON, when ``exc`` is FastAPI's 400 for that."""
+    cause = exc.__cause__
+    if exc.status_code != status.HTTP_400_BAD_REQUEST:
+        return None
+    if isinstance(cause, UnicodeDecodeError):
+        return f"not UTF-8 at byte {cause.start}"
+    if isinstance(cause, RecursionError):
+        return "nested too deeply"
+    if isinstance(cause, ValueError):
+        return str(cause).split(";", 1)[0]
+    return None
+
+
+async def _http_error(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, HTTPException)
+    reason = _unparsable(exc)
+    if reason is None:
+        return await http_exception_handler(request, exc)
+    message = f"not valid JSON: {reason}"
+    return JSONResponse(
+        {
+            "detail": f"body: {message}",
+            "errors": [{"field": "body", "message": message, "type": "json_invalid"}],
+        },
+        status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
+    )
+
+
 def install_error_handlers(app: FastAPI) -> None:
+    """Map service errors, validation errors and unparsable bodies to their JSON answers."""
     app.add_exception_handler(ServiceError, _service_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(HTTPException, _http_error)
