@@ -1,9 +1,10 @@
 # Scale-out topology: PostgreSQL as the one coordination point, API processes
 # and worker processes sharing it and one media volume. No second queue system.
 #
-#   PLANIT_SECRET_KEY=... PLANIT_ADMIN_PASSWORD=... docker compose up --scale worker=3
+#   PLANIT_SECRET_KEY=... PLANIT_ADMIN_PASSWORD=... docker compose up --build --scale worker=3
 #
-# The same image runs every role; only the command differs.
+# The same image runs every role; only the command differs. README "Running at scale"
+# explains each service and how the shape extends across machines.
 
 x-planit-env: &planit-env
   PLANIT_ENVIRONMENT: production
@@ -41,6 +42,7 @@ services:
     restart: "no"
 
   api:
+    build: .
     image: planit:latest
     command: ["planit", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "2"]
     environment: *planit-env
@@ -58,6 +60,7 @@ services:
       retries: 10
 
   worker:
+    build: .
     image: planit:latest
     command: ["planit", "worker"]
     environment: *planit-env

@@ -18,15 +18,45 @@ def compose() -> dict[str, Any]:
     return loaded
 
 
+ROLES = ("migrate", "api", "worker")
+
+
+def option(command: list[str], name: str) -> str:
+    """The value after ``name`` in a command list."""
+    assert name in command, command
+    return command[command.index(name) + 1]
+
+
 def test_services_and_commands(compose: dict[str, Any]) -> None:
     services = compose["services"]
-    assert set(services) == {"db", "migrate", "api", "worker"}
+    assert set(services) == {"db", *ROLES}
     assert services["db"]["image"].startswith("postgres:")
     assert services["migrate"]["command"] == ["planit", "db", "upgrade"]
-    assert services["api"]["command"][:2] == ["planit", "serve"]
-    assert "0.0.0.0" in services["api"]["command"]
+    assert services["migrate"]["restart"] == "no"  # one shot
+    api = services["api"]["command"]
+    assert api[:2] == ["planit", "serve"]
+    assert option(api, "--host") == "0.0.0.0"
+    assert int(option(api, "--workers")) >= 2  # several API processes
+    assert services["api"]["ports"] == [f"{option(api, '--port')}:{option(api, '--port')}"]
     assert services["worker"]["command"] == ["planit", "worker"]
     assert services["worker"]["deploy"]["replicas"] >= 2
+    # One image for every role, built from the Dockerfile.
+    assert {services[role]["image"] for role in ROLES} == {"planit:latest"}
+    assert all(services[role]["build"] == "." for role in ROLES)
+
+
+def test_database_volume_and_health_check(compose: dict[str, Any]) -> None:
+    db = compose["services"]["db"]
+    assert db["volumes"] == ["pgdata:/var/lib/postgresql/data"]
+    assert "pgdata" in compose["volumes"]
+    check = " ".join(db["healthcheck"]["test"])
+    env = db["environment"]
+    assert f"pg_isready -U {env['POSTGRES_USER']} -d {env['POSTGRES_DB']}" in check
+    url = compose["services"]["api"]["environment"]["PLANIT_DATABASE_URL"]
+    assert url == (
+        f"postgresql+psycopg://{env['POSTGRES_USER']}:{env['POSTGRES_PASSWORD']}"
+        f"@db:5432/{env['POSTGRES_DB']}"
+    )
 
 
 def test_start_order(compose: dict[str, Any]) -> None:
@@ -49,14 +79,27 @@ def test_roles_share_database_and_media(compose: dict[str, Any]) -> None:
     assert env["PLANIT_ENVIRONMENT"] == "production"
     assert env["PLANIT_MEDIA_ROOT"].startswith("/data/")
     assert services["api"]["volumes"] == services["worker"]["volumes"] == ["media:/data"]
+    assert "media" in compose["volumes"]  # a named volume, not a host path
+    assert env["PLANIT_VAR_DIR"].startswith("/data/")
     # Secrets must be supplied, never defaulted.
     assert env["PLANIT_SECRET_KEY"].startswith("${PLANIT_SECRET_KEY:?")
 
 
 def test_every_variable_is_a_setting(compose: dict[str, Any]) -> None:
-    env = compose["services"]["api"]["environment"]
     fields = {f"PLANIT_{name.upper()}" for name in Settings.model_fields}
-    assert set(env) <= fields
+    for name, service in compose["services"].items():
+        planit = {var for var in service.get("environment", {}) if var.startswith("PLANIT_")}
+        assert planit <= fields, f"{name}: {sorted(planit - fields)} are not settings"
+    assert len(compose["services"]["api"]["environment"]) >= 5
+
+
+def test_the_readme_explains_running_at_scale(compose: dict[str, Any]) -> None:
+    readme = (REPO_ROOT / "README.md").read_text()
+    section = readme.split("## Running at scale", 1)[1].split("\n## ", 1)[0]
+    for service in compose["services"]:
+        assert f"`{service}`" in section
+    for words in ("planit db upgrade", "--workers", "planit worker", "PLANIT_MEDIA_ROOT"):
+        assert words in section
 
 
 def test_dockerfile_installs_the_console_script() -> None:

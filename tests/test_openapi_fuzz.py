@@ -1,5 +1,9 @@
-"""schemathesis against ``/openapi.json`` of a real uvicorn: no 5xx, and every response
-conforms to the schema the document gives for its status code.
+"""schemathesis against ``/openapi.json`` of a real uvicorn: no 5xx, every status code
+is one the document names for the operation, and every response (body, content type,
+required headers) conforms to what the document gives for its status code.
+
+Each operation is fuzzed twice: with requests drawn from its schema, and with requests
+that break it (schemathesis's negative mode), which is where the 4xx come from.
 
 The database holds one generated room with sampled trajectories, a stored model
 version and an API key that every request outside the crowd's routes carries, so
@@ -19,7 +23,8 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, seed
 from hypothesis import settings as hypothesis_settings
-from schemathesis import checks
+from hypothesis.errors import Unsatisfiable
+from schemathesis import GenerationMode, checks
 
 from app import migrate
 from app.db import build_engine, build_session_factory, transaction
@@ -38,9 +43,12 @@ EXAMPLES_PER_OPERATION = 12
 CROWD_PATHS = ("/api/v1/crowd", "/api/v1/labels")
 CHECKS = [
     checks.not_a_server_error,
+    checks.status_code_conformance,
     checks.response_schema_conformance,
     checks.content_type_conformance,
+    checks.response_headers_conformance,
 ]
+MODES = (GenerationMode.POSITIVE, GenerationMode.NEGATIVE)
 
 
 def _seed_database(settings: Settings) -> str:
@@ -76,7 +84,7 @@ def live_schema(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any,
         yield schemathesis.openapi.from_url(f"{base}/openapi.json"), key
 
 
-def _fuzz(operation: Any, headers: dict[str, str]) -> None:
+def _fuzz(operation: Any, headers: dict[str, str], mode: GenerationMode) -> None:
     @seed(0)
     @hypothesis_settings(
         max_examples=EXAMPLES_PER_OPERATION,
@@ -84,14 +92,18 @@ def _fuzz(operation: Any, headers: dict[str, str]) -> None:
         database=None,
         suppress_health_check=list(HealthCheck),
     )
-    @given(case=operation.as_strategy())
+    @given(case=operation.as_strategy(generation_mode=mode))
     def call(case: Any) -> None:
         case.call_and_validate(headers=headers, checks=CHECKS)
 
     try:
         call()
+    except Unsatisfiable:
+        # An operation without parameters or a body has no request that breaks its schema.
+        if mode is not GenerationMode.NEGATIVE:
+            raise
     except Exception as exc:
-        raise AssertionError(f"{operation.label}: {exc}") from exc
+        raise AssertionError(f"{operation.label} ({mode.value}): {exc}") from exc
 
 
 def test_every_operation_answers_within_its_schema(live_schema: tuple[Any, str]) -> None:
@@ -101,4 +113,5 @@ def test_every_operation_answers_within_its_schema(live_schema: tuple[Any, str])
     for operation in operations:
         # The crowd's routes read a Bearer header as a labeling-session token: no key there.
         crowd = operation.path.startswith(CROWD_PATHS)
-        _fuzz(operation, {} if crowd else {"Authorization": f"Bearer {key}"})
+        for mode in MODES:
+            _fuzz(operation, {} if crowd else {"Authorization": f"Bearer {key}"}, mode)
