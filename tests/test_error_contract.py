@@ -136,8 +136,9 @@ def test_the_crowds_errors_are_documented(client: TestClient, document: dict[str
     assert_documented(document, "post", "/api/v1/labels", again, 409)
     other, _ = start(client, "W2")
     stolen = client.post("/api/v1/labels", json=label_body(task, "client-3"), headers=other)
-    assert stolen.status_code in (403, 409)
-    assert_documented(document, "post", "/api/v1/labels", stolen, stolen.status_code)
+    # Another session's task is not one of this session's (docs/crowd.md, "Abuse cases").
+    assert stolen.status_code == 404
+    assert_documented(document, "post", "/api/v1/labels", stolen, 404)
     missing = client.post(
         "/api/v1/labels",
         json={**label_body(task, "client-4"), "assignment_id": 10**6},
@@ -177,7 +178,7 @@ def test_only_errors_that_can_happen_are_documented(document: dict[str, Any]) ->
 
     assert errors("get", "/healthz") == set()  # no input: no 422
     assert errors("get", "/api/v1/crowd/progress") == {401, 403, 409}
-    assert errors("post", "/api/v1/labels") == {401, 403, 404, 409, 413, 422}
+    assert errors("post", "/api/v1/labels") == {401, 403, 404, 409, 413, 415, 422}
     assert errors("get", "/api/v1/environments") == {401, 422, 429}
     assert errors("get", "/api/v1/knowledge-graph") == {401, 429}
     assert errors("post", "/api/v1/plan") == {401, 403, 404, 413, 422, 429}
@@ -207,4 +208,4 @@ def test_raised_statuses_follow_calls_into_app() -> None:
     assert raised_statuses(_raises_http) == {429}
     assert raised_statuses(NotFound) == set()  # not a function
     # The labels route names labels.submit_labels, which raises through helpers.
-    assert raised_statuses(labels.submit_labels) == {403, 404, 409, 422}
+    assert raised_statuses(labels.submit_labels) == {404, 409, 422}
