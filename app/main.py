@@ -26,7 +26,7 @@ from app.api import (
 )
 from app.api.errors import install_error_handlers
 from app.db import build_engine, build_session_factory
-from app.middleware import BodySizeLimit
+from app.middleware import BodySizeLimit, SecurityHeaders
 from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import admin as admin_pages
 from app.pages import admin_annotators as admin_annotator_pages
@@ -114,6 +114,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.rate_limiter = RateLimiter()
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
+    app.add_middleware(SecurityHeaders)  # outside BodySizeLimit: a 413 carries them too
     if settings.cors_origins:
         # Added last, so it is outermost: even a 413 or a 429 carries the CORS headers.
         app.add_middleware(

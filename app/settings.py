@@ -151,6 +151,36 @@ class Settings(BaseSettings):
         le=1_000_000,
         description="Requests per minute per client address: keyless reads and wrong keys.",
     )
+    rate_limits: bool = Field(
+        True,
+        description="Every rate limit and the per-address reservation cap; off (false) only "
+        "for load benchmarks from one address.",
+    )
+    crowd_starts_per_minute: int = Field(
+        30, ge=1, le=1_000_000, description="Labeling-session starts per minute per client address."
+    )
+    crowd_handouts_per_minute: int = Field(
+        60,
+        ge=1,
+        le=1_000_000,
+        description="Task hand-outs (progress, the labeling page) per minute per labeling session.",
+    )
+    crowd_submissions_per_minute: int = Field(
+        30, ge=1, le=1_000_000, description="Label submissions per minute per labeling session."
+    )
+    crowd_address_requests_per_minute: int = Field(
+        600,
+        ge=1,
+        le=1_000_000,
+        description="Hand-outs and submissions together per minute per client address.",
+    )
+    crowd_max_reservations_per_address: int = Field(
+        20,
+        ge=0,
+        le=1_000_000,
+        description="Live reservations held by sessions started from one client address; "
+        "0: no cap.",
+    )
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description="Browser origins allowed to call the API (comma-separated or a JSON list); "

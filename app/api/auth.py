@@ -10,7 +10,9 @@ key). Both apply the caller's rate limit (429 with ``Retry-After``).
 - ``PLANIT_API_READS_OPEN=false`` makes every ``ReadAccess`` route need a key.
 - A key holder is limited per key (the key's own limit, else
   ``PLANIT_API_KEY_RATE_LIMIT``); an anonymous reader per client address
-  (``PLANIT_API_ANONYMOUS_RATE_LIMIT``). See :mod:`app.ratelimit`.
+  (``PLANIT_API_ANONYMOUS_RATE_LIMIT``). See :mod:`app.ratelimit`; the address
+  is :func:`app.api.limits.client_address`, and ``PLANIT_RATE_LIMITS=off`` lifts
+  every limit.
 
 Planning (``PlanAccess``) takes a key, or the grant the ``/explore`` page hands
 its visitors in a cookie (:mod:`app.services.page_grants`). A grant's plans have
@@ -39,6 +41,7 @@ import anyio
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from app.api.limits import client_address
 from app.db import SessionFactory, transaction
 from app.ratelimit import RateLimiter
 from app.services import api_keys
@@ -115,6 +118,9 @@ async def _caller(request: Request) -> ApiCaller | None:
 
 
 def _limit(request: Request, bucket: str, per_minute: int) -> None:
+    settings: Settings = request.app.state.settings
+    if not settings.rate_limits:  # PLANIT_RATE_LIMITS=off: load benchmarks from one address
+        return
     limiter: RateLimiter = request.app.state.rate_limiter
     decision = limiter.hit(bucket, per_minute)
     if not decision.allowed:
@@ -128,8 +134,7 @@ def _limit(request: Request, bucket: str, per_minute: int) -> None:
 
 def _limit_address(request: Request) -> None:
     settings: Settings = request.app.state.settings
-    address = request.client.host if request.client else "unknown"
-    _limit(request, f"ip:{address}", settings.api_anonymous_rate_limit)
+    _limit(request, f"ip:{client_address(request)}", settings.api_anonymous_rate_limit)
 
 
 def _limit_key(request: Request, caller: ApiCaller) -> None:
@@ -179,8 +184,7 @@ async def plan_access(request: Request, _scheme: _Documented) -> ApiCaller | Exp
     )
     if nonce is None:
         raise _unauthorized(f"planning needs an API key: {HOW_TO_GET_A_KEY}")
-    address = request.client.host if request.client else "unknown"
-    _limit(request, f"explore:{address}", EXPLORER_PLANS_PER_MINUTE)
+    _limit(request, f"explore:{client_address(request)}", EXPLORER_PLANS_PER_MINUTE)
     return ExplorerGrant(nonce)
 
 

@@ -6,10 +6,17 @@ and a script driving the API see one behaviour.
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response, status
+from fastapi import APIRouter, HTTPException, Request, Response, status
 from sqlalchemy.orm import Session
 
 from app.api.deps import SESSION_COOKIE, SessionDep, SessionTokenDep, SettingsDep
+from app.api.limits import (
+    RATE_LIMIT_RESPONSES,
+    HandoutLimit,
+    StartLimit,
+    address_hash,
+    client_address,
+)
 from app.models import (
     Assignment,
     Environment,
@@ -38,6 +45,9 @@ def assignment_policy(settings: Settings) -> assignment.AssignmentPolicy:
         target=settings.crowd_labels_per_trajectory,
         gold_rate=settings.crowd_gold_rate,
         reservation_s=settings.crowd_reservation_s,
+        max_reservations_per_address=settings.crowd_max_reservations_per_address
+        if settings.rate_limits
+        else 0,
     )
 
 
@@ -100,9 +110,18 @@ def set_session_cookie(response: Response, token: str, settings: Settings) -> No
     )
 
 
-@router.post("/sessions", status_code=status.HTTP_201_CREATED)
+@router.post(
+    "/sessions",
+    status_code=status.HTTP_201_CREATED,
+    dependencies=[StartLimit],
+    responses=RATE_LIMIT_RESPONSES,
+)
 def start_session(
-    body: SessionStartIn, response: Response, session: SessionDep, settings: SettingsDep
+    body: SessionStartIn,
+    request: Request,
+    response: Response,
+    session: SessionDep,
+    settings: SettingsDep,
 ) -> SessionOut:
     """Start a labeling session; the token also comes back as the ``planit_session`` cookie.
 
@@ -116,18 +135,24 @@ def start_session(
     params = body.model_dump(exclude={"consent"}, exclude_none=True)
     arrival = annotators.arrival_from_params(params, anonymous_id=annotators.new_anonymous_id())
     labeling, token = annotators.start_session(
-        session, arrival, n_tasks=settings.crowd_tasks_per_session, now=utcnow()
+        session,
+        arrival,
+        n_tasks=settings.crowd_tasks_per_session,
+        now=utcnow(),
+        address_hash=address_hash(settings, client_address(request)),
     )
     set_session_cookie(response, token, settings)
     return SessionOut(session_id=labeling.id, token=token, n_tasks=labeling.n_tasks)
 
 
-@router.get("/progress")
+@router.get("/progress", dependencies=[HandoutLimit], responses=RATE_LIMIT_RESPONSES)
 def get_progress(token: SessionTokenDep, session: SessionDep, settings: SettingsDep) -> ProgressOut:
     """The session's progress and its current task (reserved now if it holds none).
 
     ``task`` is null when the session is complete or no video is available yet.
     A 403 (with a ``detail`` saying so) when an admin banned the annotator: they get no
-    new task.
+    new task. A 429 with ``Retry-After`` over the hand-out rate limits, or when sessions
+    from this client address already hold ``PLANIT_CROWD_MAX_RESERVATIONS_PER_ADDRESS``
+    live reservations (a session that holds one gets it back regardless).
     """
     return progress(session, annotators.authenticate(session, token), settings)

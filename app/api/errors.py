@@ -13,16 +13,18 @@ from typing import Any
 
 from fastapi import FastAPI, Request, status
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 
 from app.services.errors import (
     Conflict,
     Forbidden,
     Invalid,
     NotFound,
+    RateLimited,
     ServiceError,
     Unauthorized,
 )
+from app.web import templates
 
 STATUS_OF: dict[type[ServiceError], int] = {
     Unauthorized: status.HTTP_401_UNAUTHORIZED,
@@ -30,6 +32,7 @@ STATUS_OF: dict[type[ServiceError], int] = {
     Forbidden: status.HTTP_403_FORBIDDEN,
     Conflict: status.HTTP_409_CONFLICT,
     Invalid: status.HTTP_422_UNPROCESSABLE_CONTENT,
+    RateLimited: status.HTTP_429_TOO_MANY_REQUESTS,
 }
 
 
@@ -80,6 +83,25 @@ async def _validation_error(_request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+async def _rate_limited(request: Request, exc: Exception) -> Response:
+    """429 with ``Retry-After``: the JSON ``detail`` under ``/api/``, a polite page elsewhere."""
+    assert isinstance(exc, RateLimited)
+    headers = {"Retry-After": str(exc.retry_after_s)}
+    code = status.HTTP_429_TOO_MANY_REQUESTS
+    if request.url.path.startswith("/api/"):
+        return JSONResponse({"detail": str(exc)}, status_code=code, headers=headers)
+    again = "/crowd/task" if request.url.path.startswith("/crowd/task") else "/crowd"
+    return templates.TemplateResponse(
+        request,
+        "crowd/slow_down.html",
+        {"retry_after_s": exc.retry_after_s, "reason": str(exc), "again_url": again},
+        status_code=code,
+        headers=headers,
+    )
+
+
 def install_error_handlers(app: FastAPI) -> None:
+    """Map service errors and validation errors to their responses."""
+    app.add_exception_handler(RateLimited, _rate_limited)
     app.add_exception_handler(ServiceError, _service_error)
     app.add_exception_handler(RequestValidationError, _validation_error)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Response, status
 
 from app.api.deps import SessionDep, SessionTokenDep, SettingsDep
+from app.api.limits import RATE_LIMIT_RESPONSES, SubmissionLimit
 from app.models import utcnow
 from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
 from app.services import annotators, labels, learning
@@ -16,7 +17,12 @@ router = APIRouter(prefix="/api/v1", tags=["labels"])
 REPLAYED_HEADER = "Idempotent-Replayed"
 
 
-@router.post("/labels", status_code=status.HTTP_201_CREATED)
+@router.post(
+    "/labels",
+    status_code=status.HTTP_201_CREATED,
+    dependencies=[SubmissionLimit],
+    responses=RATE_LIMIT_RESPONSES,
+)
 def submit_labels(
     body: LabelSubmissionIn,
     response: Response,

@@ -67,6 +67,12 @@ class LabelingSession(CreatedAt, Base):
         index=True,
         doc="sha256 of the browser's session token; the token itself is never stored.",
     )
+    address_hash: Mapped[str | None] = mapped_column(
+        String(64),
+        index=True,
+        doc="HMAC-SHA256 (keyed by the secret key) of the client address the session started "
+        "from, to cap live reservations per address; the address itself is never stored.",
+    )
     study_id: Mapped[str | None] = mapped_column(String(200), doc="Platform study id, if any.")
     platform_session_id: Mapped[str | None] = mapped_column(String(200))
     platform_assignment_id: Mapped[str | None] = mapped_column(String(200))

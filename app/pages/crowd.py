@@ -22,6 +22,7 @@ from app.api.deps import (
     SessionTokenDep,
     SettingsDep,
 )
+from app.api.limits import HandoutLimit, StartLimit, address_hash, client_address
 from app.models import SessionStatus, Video, utcnow
 from app.services import annotators
 from app.services.assignment import AnnotatorBanned
@@ -93,7 +94,7 @@ def entry(
     return _entry(request, session, settings, token, platform)
 
 
-@router.post("/crowd/start", response_model=None)
+@router.post("/crowd/start", response_model=None, dependencies=[StartLimit])
 def start(
     request: Request,
     form: Annotated[StartForm, Form()],
@@ -118,7 +119,11 @@ def start(
     except Invalid as exc:
         return _entry(request, session, settings, token, {}, error=str(exc), status_code=422)
     _, token = annotators.start_session(
-        session, arrival, n_tasks=settings.crowd_tasks_per_session, now=utcnow()
+        session,
+        arrival,
+        n_tasks=settings.crowd_tasks_per_session,
+        now=utcnow(),
+        address_hash=address_hash(settings, client_address(request)),
     )
     response = _redirect("/crowd/task")
     set_session_cookie(response, token, settings)
@@ -137,7 +142,7 @@ def _script_json(data: dict[str, Any]) -> str:
     return json.dumps(data).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
-@router.get("/crowd/task", response_model=None)
+@router.get("/crowd/task", response_model=None, dependencies=[HandoutLimit])
 def task_page(
     request: Request,
     session: SessionDep,

@@ -111,9 +111,18 @@ def hash_token(token: str) -> str:
 
 
 def start_session(
-    session: Session, arrival: Arrival, *, n_tasks: int, now: dt.datetime
+    session: Session,
+    arrival: Arrival,
+    *,
+    n_tasks: int,
+    now: dt.datetime,
+    address_hash: str | None = None,
 ) -> tuple[LabelingSession, str]:
-    """Open a labeling session of ``n_tasks`` videos; returns it and its secret token."""
+    """Open a labeling session of ``n_tasks`` videos; returns it and its secret token.
+
+    ``address_hash`` is the keyed hash of the client address it starts from
+    (:func:`app.api.limits.address_hash`), which caps live reservations per address.
+    """
     annotator = get_or_create_annotator(session, arrival.source, arrival.external_id)
     annotator.last_seen_at = now
     token = secrets.token_urlsafe(32)
@@ -125,6 +134,7 @@ def start_session(
         platform_assignment_id=arrival.platform_assignment_id,
         consented_at=now,
         token_hash=hash_token(token),
+        address_hash=address_hash,
         # Generated now, shown only once the session is complete.
         completion_code=secrets.token_hex(4).upper(),
     )

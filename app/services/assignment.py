@@ -22,6 +22,10 @@ The policy (see docs/crowd.md):
   live reservations (``annotator_stats.ban``, under the same lock).
 - A reservation lasts ``reservation_s``; an expired one returns its trajectory
   to the pool. Its annotator may still submit it late (the label is kept).
+- Sessions started from one client address hold at most
+  ``max_reservations_per_address`` live reservations together (0: no cap);
+  beyond it :func:`next_assignment` raises :class:`ReservationCapReached` (a 429)
+  rather than reserve, so one address cannot take the pool.
 
 Choosing is serialised: SQLite's ``BEGIN IMMEDIATE`` already makes every
 transaction a writer, and on PostgreSQL a transaction-scoped advisory lock does
@@ -52,7 +56,7 @@ from app.models import (
     Video,
 )
 from app.services.annotators import tasks_done
-from app.services.errors import Forbidden
+from app.services.errors import Forbidden, RateLimited
 
 
 class AnnotatorBanned(Forbidden):
@@ -72,11 +76,17 @@ class Candidate:
     is_gold: bool
 
 
+class ReservationCapReached(RateLimited):
+    """Sessions from this client address already hold the most live reservations allowed."""
+
+
 @dataclass(frozen=True)
 class AssignmentPolicy:
     target: int
     gold_rate: float
     reservation_s: float
+    #: Live reservations of sessions from one client address at most; 0: no cap.
+    max_reservations_per_address: int = 0
 
 
 def unit_hash(key: str) -> float:
@@ -200,6 +210,7 @@ def next_assignment(
     position = tasks_done(session, labeling)
     if position >= labeling.n_tasks:
         return None
+    check_address_cap(session, labeling, policy.max_reservations_per_address, now)
     want_gold = is_gold_slot(labeling.id, position, policy.gold_rate)
     chosen = choose(
         candidates(session, labeling.annotator_id), want_gold=want_gold, target=policy.target
@@ -219,3 +230,41 @@ def next_assignment(
     session.add(assignment)
     session.flush()
     return assignment
+
+
+def check_address_cap(
+    session: Session, labeling: LabelingSession, cap: int, now: dt.datetime
+) -> None:
+    """Raise :class:`ReservationCapReached` if sessions from ``labeling``'s address hold
+    ``cap`` live reservations already (no cap when 0 or the address is unknown).
+
+    Called under the assignment lock (:func:`serialise`), so concurrent hand-outs
+    from one address cannot all pass it. ``Retry-After`` is when the first of
+    those reservations expires.
+    """
+    if cap <= 0 or labeling.address_hash is None:
+        return
+    live = (
+        select(func.count(), func.min(Assignment.expires_at))
+        .select_from(Assignment)
+        .join(LabelingSession, LabelingSession.id == Assignment.session_id)
+        .where(
+            LabelingSession.address_hash == labeling.address_hash,
+            Assignment.status == AssignmentStatus.reserved,
+            Assignment.expires_at > now,
+        )
+    )
+    n_live, first_expiry = session.execute(live).one()
+    if n_live < cap:
+        return
+    wait = 60.0 if first_expiry is None else (_aware(first_expiry) - now).total_seconds()
+    raise ReservationCapReached(
+        f"sessions from your network address already hold {n_live} unfinished tasks, "
+        f"the most allowed at once; label or let them expire, then retry",
+        retry_after_s=math.ceil(wait),
+    )
+
+
+def _aware(moment: dt.datetime) -> dt.datetime:
+    # SQLite hands back naive datetimes; they are UTC.
+    return moment if moment.tzinfo is not None else moment.replace(tzinfo=dt.UTC)

@@ -33,3 +33,14 @@ class Invalid(ServiceError):
     def __init__(self, message: str, *, field: str | None = None) -> None:
         super().__init__(message)
         self.field = field
+
+
+class RateLimited(ServiceError):
+    """Too much from one caller (a rate limit or a cap): retry after ``retry_after_s``.
+
+    The HTTP layer answers 429 with ``Retry-After``: JSON under ``/api/``, a page elsewhere.
+    """
+
+    def __init__(self, message: str, *, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = max(1, retry_after_s)

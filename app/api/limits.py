@@ -1,0 +1,147 @@
+"""The crowd's rate limits, and what "the client address" is for every limit.
+
+One place decides (docs/crowd.md "Rate limits and the reservation cap"):
+
+- **The client address** is ``request.client.host``: the TCP peer, or, when the
+  peer is a proxy uvicorn trusts (``planit serve`` runs with ``--proxy-headers``;
+  uvicorn trusts ``X-Forwarded-For`` from ``FORWARDED_ALLOW_IPS``, 127.0.0.1 by
+  default), the address the proxy names. A header from an untrusted peer is
+  ignored, so a client cannot pick its own address.
+- **Session starts** (``POST /crowd/start``, ``POST /api/v1/crowd/sessions``):
+  ``PLANIT_CROWD_STARTS_PER_MINUTE`` per address.
+- **Hand-outs** (``GET /api/v1/crowd/progress``, ``GET /crowd/task``):
+  ``PLANIT_CROWD_HANDOUTS_PER_MINUTE`` per labeling session;
+  **submissions** (``POST /api/v1/labels``): ``PLANIT_CROWD_SUBMISSIONS_PER_MINUTE``
+  per session; both together ``PLANIT_CROWD_ADDRESS_REQUESTS_PER_MINUTE`` per
+  address. A session is its token (a hash of it), whether or not it is valid.
+- ``PLANIT_RATE_LIMITS=off`` turns these, the research API's limits
+  (:mod:`app.api.auth`) and the per-address reservation cap
+  (:func:`app.services.assignment.check_address_cap`) off.
+
+Over a limit a route raises :class:`app.services.errors.RateLimited`, which
+:mod:`app.api.errors` answers with 429 and ``Retry-After``: JSON under
+``/api/``, a page elsewhere. The buckets are :mod:`app.ratelimit`'s, per process.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+
+from fastapi import Depends, Request
+
+from app.api.deps import SESSION_COOKIE
+from app.ratelimit import RateLimiter
+from app.services.errors import RateLimited
+from app.settings import Settings
+
+
+def client_address(request: Request) -> str:
+    """The client's address as the server sees it (see the module docstring)."""
+    return request.client.host if request.client else "unknown"
+
+
+def address_hash(settings: Settings, address: str) -> str:
+    """HMAC-SHA256 of ``address`` keyed by the secret key, hex: stored instead of the address."""
+    key = settings.resolved_secret_key().encode()
+    return hmac.new(key, address.encode(), hashlib.sha256).hexdigest()
+
+
+def limit(request: Request, bucket: str, per_minute: int, what: str) -> None:
+    """Take a token from ``bucket``; :class:`RateLimited` when there is none.
+
+    Nothing is counted while ``PLANIT_RATE_LIMITS`` is off.
+    """
+    settings: Settings = request.app.state.settings
+    if not settings.rate_limits:
+        return
+    limiter: RateLimiter = request.app.state.rate_limiter
+    decision = limiter.hit(bucket, per_minute)
+    if not decision.allowed:
+        raise RateLimited(
+            f"rate limit of {per_minute} {what} per minute exceeded; "
+            f"retry in {decision.retry_after_s} s",
+            retry_after_s=decision.retry_after_s,
+        )
+
+
+def _session_key(request: Request) -> str:
+    # The same token as app.api.deps.session_token reads, hashed so no bucket name holds it.
+    scheme, _, credentials = request.headers.get("authorization", "").partition(" ")
+    token = credentials.strip() if scheme.lower() == "bearer" and credentials.strip() else None
+    token = token or request.cookies.get(SESSION_COOKIE) or ""
+    return hashlib.sha256(token.encode()).hexdigest()[:32]
+
+
+async def limit_starts(request: Request) -> None:
+    """Session starts per client address."""
+    settings: Settings = request.app.state.settings
+    limit(
+        request,
+        f"crowd-start:{client_address(request)}",
+        settings.crowd_starts_per_minute,
+        "session starts from one address",
+    )
+
+
+async def limit_handouts(request: Request) -> None:
+    """Task hand-outs per labeling session, and crowd requests per client address."""
+    settings: Settings = request.app.state.settings
+    limit(
+        request,
+        f"crowd-handout:{_session_key(request)}",
+        settings.crowd_handouts_per_minute,
+        "task requests of one session",
+    )
+    limit(
+        request,
+        f"crowd-address:{client_address(request)}",
+        settings.crowd_address_requests_per_minute,
+        "crowd requests from one address",
+    )
+
+
+async def limit_submissions(request: Request) -> None:
+    """Label submissions per labeling session, and crowd requests per client address."""
+    settings: Settings = request.app.state.settings
+    limit(
+        request,
+        f"crowd-submit:{_session_key(request)}",
+        settings.crowd_submissions_per_minute,
+        "label submissions of one session",
+    )
+    limit(
+        request,
+        f"crowd-address:{client_address(request)}",
+        settings.crowd_address_requests_per_minute,
+        "crowd requests from one address",
+    )
+
+
+StartLimit = Depends(limit_starts)
+HandoutLimit = Depends(limit_handouts)
+SubmissionLimit = Depends(limit_submissions)
+
+_ERROR_SCHEMA = {
+    "type": "object",
+    "properties": {"detail": {"type": "string"}},
+    "required": ["detail"],
+}
+
+#: OpenAPI ``responses`` of a crowd route with a rate limit.
+RATE_LIMIT_RESPONSES: dict[int | str, dict[str, object]] = {
+    429: {
+        "description": "Over a rate limit (or, for a hand-out, the per-address reservation "
+        "cap); retry after `Retry-After` seconds.",
+        "content": {
+            "application/json": {
+                "schema": _ERROR_SCHEMA,
+                "example": {
+                    "detail": "rate limit of 30 session starts from one address per minute "
+                    "exceeded; retry in 2 s"
+                },
+            }
+        },
+        "headers": {"Retry-After": {"schema": {"type": "integer"}, "example": 2}},
+    },
+}
