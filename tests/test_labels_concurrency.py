@@ -26,7 +26,12 @@ N_TRAJECTORIES = 20  # x K = 3 gives 60 slots for 50 annotators
 def test_fifty_annotators_at_once(settings: Settings, session_factory: SessionFactory) -> None:
     seed_trajectories(session_factory, N_TRAJECTORIES)
     crowd = settings.model_copy(
-        update={"crowd_gold_rate": 0.0, "crowd_labels_per_trajectory": 3, "db_pool_size": 10}
+        update={
+            "crowd_gold_rate": 0.0,
+            "crowd_labels_per_trajectory": 3,
+            "db_pool_size": 10,
+            "rate_limits": False,  # 50 annotators from one address, as a load benchmark
+        }
     )
     with serving(crowd) as base:
         arrive = threading.Barrier(N_ANNOTATORS)

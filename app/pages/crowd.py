@@ -149,7 +149,11 @@ def task_page(
     settings: SettingsDep,
     token: SessionTokenDep,
 ) -> Response:
-    """The labeling page of the session's current task."""
+    """The labeling page of the session's current task.
+
+    Over the hand-out limits, or at the per-address reservation cap, a 429 page
+    that says when to try again (:mod:`app.api.limits`).
+    """
     labeling = annotators.optional_session(session, token)
     if labeling is None:
         return _redirect("/crowd")
