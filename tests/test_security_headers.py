@@ -11,10 +11,9 @@ from __future__ import annotations
 import base64
 import hashlib
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-import httpx
 import pytest
 from fastapi.testclient import TestClient
 
@@ -59,7 +58,7 @@ def client(settings: Settings, session_factory: SessionFactory) -> Iterator[Test
         yield test_client
 
 
-def _assert_hygiene(headers: httpx.Headers) -> str:
+def _assert_hygiene(headers: Mapping[str, str]) -> str:
     assert headers.get("x-frame-options") == "DENY"
     assert headers.get("x-content-type-options") == "nosniff"
     assert headers.get("referrer-policy") == "same-origin"
@@ -67,7 +66,8 @@ def _assert_hygiene(headers: httpx.Headers) -> str:
     assert policy, "no Content-Security-Policy"
     assert "frame-ancestors 'none'" in policy
     assert "object-src 'none'" in policy
-    assert "http:" not in policy and "https:" not in policy and "*" not in policy
+    for outside in ("http:", "https:", "*"):
+        assert outside not in policy
     return policy
 
 
