@@ -25,6 +25,7 @@ from app.api.deps import (
     SessionTokenDep,
     SettingsDep,
 )
+from app.api.limits import HandoutLimit, StartLimit, address_hash, client_address
 from app.models import SessionStatus, Video, utcnow
 from app.services import annotators
 from app.services.assignment import AnnotatorBanned
@@ -136,7 +137,7 @@ def entry(
     return _entry(request, session, settings, token, platform)
 
 
-@router.post("/crowd/start", response_model=None)
+@router.post("/crowd/start", response_model=None, dependencies=[StartLimit])
 def start(
     request: Request,
     form: Annotated[StartForm, Form()],
@@ -181,7 +182,11 @@ def start(
     )
     arrival = annotators.arrival_from_params(checked, anonymous_id=anonymous_id)
     _, token = annotators.start_session(
-        session, arrival, n_tasks=settings.crowd_tasks_per_session, now=utcnow()
+        session,
+        arrival,
+        n_tasks=settings.crowd_tasks_per_session,
+        now=utcnow(),
+        address_hash=address_hash(settings, client_address(request)),
     )
     response = _redirect("/crowd/task")
     set_session_cookie(response, token, settings)
@@ -201,14 +206,18 @@ def _script_json(data: dict[str, Any]) -> str:
     return json.dumps(data).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
-@router.get("/crowd/task", response_model=None)
+@router.get("/crowd/task", response_model=None, dependencies=[HandoutLimit])
 def task_page(
     request: Request,
     session: SessionDep,
     settings: SettingsDep,
     token: SessionTokenDep,
 ) -> Response:
-    """The labeling page of the session's current task."""
+    """The labeling page of the session's current task.
+
+    Over the hand-out limits, or at the per-address reservation cap, a 429 page
+    that says when to try again (:mod:`app.api.limits`).
+    """
     labeling = annotators.optional_session(session, token)
     if labeling is None:
         return _redirect("/crowd")
