@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import re
 from typing import Any
 
 import pytest
@@ -208,7 +209,11 @@ def test_only_a_keyed_hash_of_the_address_is_stored(
     app = _app(settings)
     with _client(app, PARTICIPANT) as client:
         assert _start(client).status_code == 201
-        assert client.post("/crowd/start", data={"consent": "yes"}).status_code == 303
+        entry = client.get("/crowd").text
+        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', entry)
+        assert token, entry
+        form = {"consent": "yes", "csrf_token": token.group(1)}
+        assert client.post("/crowd/start", data=form).status_code == 303
     key = settings.resolved_secret_key().encode()
     expected = hmac.new(key, PARTICIPANT.encode(), hashlib.sha256).hexdigest()
     with session_factory() as session:

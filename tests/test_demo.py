@@ -58,7 +58,11 @@ def test_demo_from_nothing(tmp_path: Path) -> None:
             entry = browser.get("/")
             assert entry.url.path == "/crowd"
             assert "Help a robot learn" in entry.text
-            task = browser.post("/crowd/start", data={"consent": "yes"})
+            token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', entry.text)
+            assert token, entry.text
+            task = browser.post(
+                "/crowd/start", data={"consent": "yes", "csrf_token": token.group(1)}
+            )
             assert task.url.path == "/crowd/task", task.text
             video_src = re.search(r'<video id="video" src="([^"]+)"', task.text)
             assert video_src, task.text

@@ -177,8 +177,8 @@ def test_only_errors_that_can_happen_are_documented(document: dict[str, Any]) ->
         return {int(code) for code in responses if code.startswith("4")}
 
     assert errors("get", "/healthz") == set()  # no input: no 422
-    assert errors("get", "/api/v1/crowd/progress") == {401, 403, 409}
-    assert errors("post", "/api/v1/labels") == {401, 403, 404, 409, 413, 415, 422}
+    assert errors("get", "/api/v1/crowd/progress") == {401, 403, 409, 429}
+    assert errors("post", "/api/v1/labels") == {401, 403, 404, 409, 413, 415, 422, 429}
     assert errors("get", "/api/v1/environments") == {401, 422, 429}
     assert errors("get", "/api/v1/knowledge-graph") == {401, 429}
     assert errors("post", "/api/v1/plan") == {401, 403, 404, 413, 422, 429}
