@@ -1,6 +1,6 @@
 """The ``planit`` command line: database, server, demo and job commands.
 
-The ``worker`` command is added by :mod:`worker.cli`, which is the console
+The ``worker`` and ``render`` commands are added by :mod:`worker.cli`, which is the console
 script's entry point: the CLI sits at the top of the import graph, and ``app``
 never imports ``worker``.
 """
@@ -21,7 +21,7 @@ from sqlalchemy import select
 from app import migrate
 from app.cli_admins import admins_group
 from app.cli_crowd import crowd_group, evaluate_command, gold_group, learn_command
-from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
+from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
 from app.cli_keys import keys_group
 from app.cli_plan import plan_command
 from app.db import build_engine, build_session_factory, transaction
@@ -168,7 +168,6 @@ def _supervise(children: list[subprocess.Popen[bytes]]) -> int:
 
 
 cli.add_command(envs)
-cli.add_command(render)
 cli.add_command(trajectories_group)
 cli.add_command(data)
 cli.add_command(gold_group)

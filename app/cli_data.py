@@ -10,7 +10,7 @@ from sqlalchemy import func, select
 from app.cli_support import one_transaction, session_factory
 from app.db import transaction
 from app.models import Environment, Trajectory
-from app.services import data_jobs, datasets, jobs, simulation, videos, world
+from app.services import data_jobs, datasets, simulation, videos, world
 from app.settings import get_settings
 from planit.dataset import DatasetError, EnvironmentRecord, generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
@@ -172,43 +172,6 @@ def seed_demo_rooms() -> None:
     click.echo(
         f"a simulated crowd of {DEMO_CROWD.n_annotators} left {crowd.stored} labels; "
         "the worker learns from them (see /models)"
-    )
-
-
-@click.command("render")
-@click.option("--all", "render_all", is_flag=True, help="Every trajectory without a video.")
-@click.option("--trajectory", "trajectory_ids", multiple=True, help="This trajectory (repeatable).")
-@click.option("--enqueue", is_flag=True, help="Queue render_video jobs for the workers instead.")
-def render(render_all: bool, trajectory_ids: tuple[str, ...], enqueue: bool) -> None:
-    """Render trajectories to WebM videos and posters under the media root."""
-    if render_all == bool(trajectory_ids):
-        raise click.UsageError("pass either --all or --trajectory ID")
-    settings = get_settings()
-    with session_factory() as factory:
-        with transaction(factory) as session:
-            ids = list(trajectory_ids) or videos.trajectories_without_video(session)
-            if enqueue:
-                queued = sum(
-                    jobs.enqueue(session, "render_video", {"trajectory_id": i}) is not None
-                    for i in ids
-                )
-        if enqueue:
-            click.echo(f"queued {queued} render_video jobs ({len(ids) - queued} already pending)")
-            return
-        if not ids:
-            click.echo("every trajectory already has a video")
-            return
-        rendered = 0
-        with click.progressbar(ids, label="rendering videos", item_show_func=lambda i: i) as bar:
-            for trajectory_id in bar:
-                try:
-                    outcome = videos.render_trajectory(factory, settings, trajectory_id)
-                except videos.UnknownTrajectory as exc:
-                    raise click.BadParameter(str(exc), param_hint="--trajectory") from None
-                rendered += outcome.rendered
-    click.echo(
-        f"rendered {rendered} videos ({len(ids) - rendered} were already up to date) "
-        f"into {settings.media_root / videos.VIDEO_DIR}"
     )
 
 

@@ -27,6 +27,7 @@ from app.models import (
     Trajectory,
 )
 from app.services import learning, simulation
+from app.services.jobs import Outcome
 from app.settings import Settings
 from planit.affordance.features import instances_of
 from planit.affordance.params import REFERENCE_PARAMS
@@ -121,7 +122,7 @@ def test_labels_that_arrive_during_a_learn_get_the_next_one(
     )
     queued_during: list[int] = []
 
-    def learn_while_labels_arrive(ctx: JobContext) -> Mapping[str, Any]:
+    def learn_while_labels_arrive(ctx: JobContext) -> Mapping[str, Any] | Outcome:
         result = HANDLERS["learn"](ctx)
         # More labels while this job still runs: the singleton refuses a second learn now.
         simulation.simulate_crowd(

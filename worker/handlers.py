@@ -2,7 +2,9 @@
 
 Handlers must be idempotent: a job whose worker died is run again from the
 start, so outputs are written to a temporary file and renamed into place, and
-rows are inserted at most once per job.
+rows are inserted at most once per job. What other readers see (the current
+model, a video row) is returned as an :class:`Outcome`'s effects, which the
+runner commits with the job's completion while it still holds the lease.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any
 
 from app.services import data_jobs, learning, model_evaluation, videos
 from app.services.errors import Invalid, NotFound
+from app.services.jobs import Outcome
 from worker.runner import FollowUp, Handler, JobContext
 
 
@@ -47,18 +50,20 @@ def ping(ctx: JobContext) -> Mapping[str, Any]:
     return {"pong": True, "worker": ctx.worker_id, "attempt": ctx.job.attempts}
 
 
-def render_video(ctx: JobContext) -> Mapping[str, Any]:
-    """Render ``payload["trajectory_id"]``'s video and poster (nothing if already good)."""
-    outcome = videos.render_trajectory(
+def render_video(ctx: JobContext) -> Outcome:
+    """Render ``payload["trajectory_id"]``'s video and poster (nothing if already good);
+    the video row is written with the job's completion."""
+    outcome, effects = videos.render(
         ctx.session_factory, ctx.settings, ctx.payload["trajectory_id"]
     )
-    return outcome.as_result()
+    return Outcome(outcome.as_result(), effects)
 
 
-def learn(ctx: JobContext) -> Mapping[str, Any]:
-    """Refit the model from every label, publish its heatmaps, make it current."""
+def learn(ctx: JobContext) -> Mapping[str, Any] | Outcome:
+    """Refit the model from every label and publish its heatmaps; the switch to it
+    (current model, heatmap rows, learned marks) commits with the job's completion."""
     try:
-        return learning.learn(ctx.session_factory, ctx.settings, job_id=ctx.job.id)
+        return learning.prepare(ctx.session_factory, ctx.settings, job_id=ctx.job.id)
     except learning.NothingToLearn as exc:
         return {"skipped": str(exc)}
 

@@ -1,7 +1,17 @@
 """The worker loop: claim a job, run its handler under a renewed lease, record the outcome.
 
 Each step that touches the database is its own short transaction (claim,
-renew, finish); the handler runs outside them and opens its own sessions.
+renew, finish); the handler runs outside them and opens its own sessions. A
+handler whose work has effects in the database returns a
+:class:`app.services.jobs.Outcome`: its effects are written in the transaction
+that completes the job, only while this worker still holds the lease. A
+database error while finishing a job (completion, follow-up, failure record)
+is retried with backoff and never ends the loop.
+
+When idle, the worker waits :attr:`Settings.job_poll_s` between claims; on
+PostgreSQL it listens on :data:`app.services.jobs.NOTIFY_CHANNEL` meanwhile
+and claims as soon as an enqueue commits.
+
 SIGTERM or SIGINT asks the loop to stop after the current job; a second one
 gives the current job back to the queue and exits at once.
 """
@@ -15,24 +25,36 @@ import socket
 import threading
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
+from sqlalchemy import Connection, Engine, select
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
-from app.models import JobStatus
+from app.models import Job, JobStatus
 from app.services import jobs
-from app.services.jobs import ClaimedJob
+from app.services.jobs import ClaimedJob, Outcome
 from app.settings import Settings
 
 log = logging.getLogger("planit.worker")
 
 #: Longest stack trace stored on a failed job.
 MAX_ERROR_CHARS = 8000
+
+
+#: First wait before retrying a database write that failed while finishing a job; doubles.
+FINISH_RETRY_BASE_S = 0.1
+#: Longest wait between two of those retries.
+FINISH_RETRY_MAX_S = 5.0
+#: Longest a LISTEN wait blocks before checking whether the worker was asked to stop.
+LISTEN_SLICE_S = 0.5
+
+T = TypeVar("T")
 
 
 #: Shortest time between two progress writes of one job (the last step is always written).
@@ -91,7 +113,8 @@ class JobContext:
         return ours
 
 
-Handler = Callable[[JobContext], Mapping[str, Any] | None]
+#: A handler returns a plain result, or an :class:`Outcome` with effects to commit with it.
+Handler = Callable[[JobContext], Mapping[str, Any] | Outcome | None]
 #: Run in the transaction that marks a job of its kind done.
 FollowUp = Callable[[Session, Settings], object]
 
@@ -149,30 +172,93 @@ class Worker:
         """Process jobs until stopped; returns how many this call ran."""
         log.info("worker %s started for kinds %s", self.worker_id, ", ".join(self.kinds))
         ran = 0
-        while not self._stop.is_set() and (max_jobs is None or ran < max_jobs):
-            try:
-                job = self._claim()
-            except SQLAlchemyError:
-                log.exception("could not claim a job; retrying in %.1fs", self.settings.job_poll_s)
-                self._stop.wait(self.settings.job_poll_s)
-                continue
-            if job is None:
-                if exit_when_idle:
-                    break
-                self._stop.wait(self.settings.job_poll_s)
-                continue
-            self._run_job(job)
-            ran += 1
+        waker = _Waker(self.session_factory, self._stop)
+        try:
+            while not self._stop.is_set() and (max_jobs is None or ran < max_jobs):
+                try:
+                    job = self._claim()
+                except SQLAlchemyError:
+                    log.exception(
+                        "could not claim a job; retrying in %.1fs", self.settings.job_poll_s
+                    )
+                    self._stop.wait(self.settings.job_poll_s)
+                    continue
+                if job is None:
+                    if exit_when_idle:
+                        break
+                    waker.wait(self.settings.job_poll_s)
+                    continue
+                self._run_job(job)
+                ran += 1
+        finally:
+            waker.close()
         log.info("worker %s stopped after %d jobs", self.worker_id, ran)
         return ran
 
-    def _claim(self) -> ClaimedJob | None:
+    def run_jobs(
+        self,
+        job_ids: Sequence[int],
+        *,
+        on_finished: Callable[[int, JobStatus], None] | None = None,
+    ) -> dict[int, JobStatus]:
+        """Run exactly the jobs ``job_ids``, in order, until each is done or failed.
+
+        A job another worker holds (or one waiting for its retry) is waited for,
+        polling every ``job_poll_s``. ``on_finished(job_id, status)`` is called once
+        per job as it ends, whoever ran it. Returns the final statuses; jobs still
+        pending when the worker is asked to stop are left out.
+        """
+        pending = list(dict.fromkeys(job_ids))
+        finished: dict[int, JobStatus] = {}
+        while pending and not self._stop.is_set():
+            ran_one = False
+            for job_id in pending:
+                if self._stop.is_set():
+                    break
+                try:
+                    job = self._claim(job_ids=[job_id])
+                except SQLAlchemyError:
+                    log.exception("could not claim job %d", job_id)
+                    continue
+                if job is not None:
+                    self._run_job(job)
+                    ran_one = True
+            try:
+                statuses = self._statuses(pending)
+            except SQLAlchemyError:
+                log.exception("could not read the status of the jobs")
+                statuses = {}
+            for job_id in list(pending):
+                status = statuses.get(job_id)
+                if status in (JobStatus.done, JobStatus.failed):
+                    assert status is not None
+                    finished[job_id] = status
+                    pending.remove(job_id)
+                    if on_finished is not None:
+                        on_finished(job_id, status)
+            if pending and not ran_one:
+                self._stop.wait(self.settings.job_poll_s)
+        return finished
+
+    def _statuses(self, job_ids: Sequence[int]) -> dict[int, JobStatus]:
+        out: dict[int, JobStatus] = {}
+        with self.session_factory() as session:
+            for start in range(0, len(job_ids), 500):
+                chunk = list(job_ids[start : start + 500])
+                out.update(
+                    (row.id, row.status)
+                    for row in session.execute(select(Job.id, Job.status).where(Job.id.in_(chunk)))
+                )
+        return out
+
+    def _claim(self, *, job_ids: Sequence[int] | None = None) -> ClaimedJob | None:
         with transaction(self.session_factory) as session:
             return jobs.claim_next(
                 session,
                 owner=self.worker_id,
                 lease_s=self.settings.job_lease_s,
                 kinds=self.kinds,
+                job_ids=job_ids,
             )
 
     def _run_job(self, job: ClaimedJob) -> None:
@@ -185,31 +271,89 @@ class Worker:
             context = JobContext(
                 job, self.settings, self.session_factory, self.worker_id, lease_lost
             )
-            result = self.handlers[job.kind](context)
+            returned = self.handlers[job.kind](context)
         except ShutdownNow:
             heartbeat.stop()
-            with transaction(self.session_factory) as session:
-                jobs.release(session, job)
-            log.warning("job %d released unfinished: worker shutting down now", job.id)
+            self._release(job)
             self._stop.set()
             return
+        except KeyboardInterrupt:  # Ctrl-C in a foreground command (planit render)
+            heartbeat.stop()
+            self._release(job)
+            raise
         except Exception as exc:
             heartbeat.stop()
             self._record_failure(job, exc)
             return
         heartbeat.stop()
+        outcome = returned if isinstance(returned, Outcome) else Outcome(returned or {})
+        try:
+            ours = self._retrying(f"complete job {job.id}", lambda: self._complete(job, outcome))
+        except _GaveUp:
+            return
+        except Exception as exc:  # the effects or the follow-up failed: the job failed
+            self._record_failure(job, exc)
+            return
+        elapsed = time.monotonic() - started
+        if ours:
+            log.info("job %d (%s) done in %.2fs", job.id, job.kind, elapsed)
+        else:
+            log.warning(
+                "job %d (%s) finished after its lease was taken over by another worker; "
+                "its result and effects were dropped",
+                job.id,
+                job.kind,
+            )
+
+    def _complete(self, job: ClaimedJob, outcome: Outcome) -> bool:
         with transaction(self.session_factory) as session:
-            ours = jobs.complete(session, job, result)
+            ours = jobs.complete(session, job, outcome.result, effects=outcome.effects)
             follow_up = self.follow_ups.get(job.kind)
             if ours and follow_up is not None:
                 # Same transaction: the job is no longer active, so a singleton
                 # kind may queue its successor (a learn for labels that came meanwhile).
                 follow_up(session, self.settings)
-        elapsed = time.monotonic() - started
-        if ours:
-            log.info("job %d (%s) done in %.2fs", job.id, job.kind, elapsed)
+        return ours
+
+    def _release(self, job: ClaimedJob) -> None:
+        try:
+            with transaction(self.session_factory) as session:
+                released = jobs.release(session, job)
+        except SQLAlchemyError:
+            log.exception("could not release job %d; its lease will expire", job.id)
+            return
+        if released:
+            log.warning("job %d released unfinished: worker shutting down now", job.id)
         else:
-            log.warning("job %d finished after its lease was taken over; result dropped", job.id)
+            log.warning("job %d not released: its lease had been taken over", job.id)
+
+    def _retrying(self, what: str, step: Callable[[], T]) -> T:
+        """Run ``step`` (one transaction), retrying database errors with backoff for up to
+        one lease length; raises :class:`_GaveUp` after that. Other errors propagate."""
+        deadline = time.monotonic() + self.settings.job_lease_s
+        attempt = 0
+        while True:
+            try:
+                return step()
+            except SQLAlchemyError:
+                attempt += 1
+                delay = min(FINISH_RETRY_MAX_S, FINISH_RETRY_BASE_S * 2 ** (attempt - 1))
+                if time.monotonic() + delay > deadline:
+                    log.exception(
+                        "could not %s after %d tries; giving up: its lease will expire "
+                        "and another attempt will run it",
+                        what,
+                        attempt,
+                    )
+                    raise _GaveUp from None
+                log.warning(
+                    "could not %s (database error); retry %d in %.1fs",
+                    what,
+                    attempt,
+                    delay,
+                    exc_info=True,
+                )
+                time.sleep(delay)
 
     def _record_failure(self, job: ClaimedJob, exc: Exception) -> None:
         error = "".join(traceback.format_exception(exc))[-MAX_ERROR_CHARS:]
@@ -218,12 +362,94 @@ class Worker:
             base_s=self.settings.job_backoff_base_s,
             max_s=self.settings.job_backoff_max_s,
         )
-        with transaction(self.session_factory) as session:
-            status = jobs.fail(session, job, error, retry_delay_s=delay)
+
+        def record() -> JobStatus | None:
+            with transaction(self.session_factory) as session:
+                return jobs.fail(session, job, error, retry_delay_s=delay)
+
+        try:
+            status = self._retrying(f"record the failure of job {job.id}", record)
+        except _GaveUp:
+            return
         if status is JobStatus.queued:
             log.warning("job %d (%s) failed: %s; retry in %.1fs", job.id, job.kind, exc, delay)
-        else:
+        elif status is JobStatus.failed:
             log.error("job %d (%s) failed for good: %s", job.id, job.kind, exc)
+        else:
+            log.warning(
+                "job %d (%s) failed after its lease was taken over by another worker: %s; "
+                "nothing recorded, the new owner's outcome stands",
+                job.id,
+                job.kind,
+                exc,
+            )
+
+
+class _GaveUp(Exception):
+    """A database write kept failing for a whole lease length."""
+
+
+class _Waker:
+    """Waits for the next job: on PostgreSQL until a NOTIFY on the jobs channel (or the
+    timeout); elsewhere, or while the listening connection is broken, just the timeout.
+
+    The connection LISTENs from the first wait on, so a job enqueued while the worker
+    runs another one wakes the next wait at once. Waits are cut in slices of
+    :data:`LISTEN_SLICE_S`, so a stop request is seen within one.
+    """
+
+    def __init__(self, factory: SessionFactory, stop: threading.Event) -> None:
+        self._stop = stop
+        bind = factory.kw.get("bind")
+        self._engine: Engine | None = (
+            bind if isinstance(bind, Engine) and bind.dialect.name == "postgresql" else None
+        )
+        self._connection: Connection | None = None
+
+    def wait(self, timeout_s: float) -> None:
+        """Return after ``timeout_s``, on a notification, or when asked to stop."""
+        if self._engine is None:
+            self._stop.wait(timeout_s)
+            return
+        deadline = time.monotonic() + timeout_s
+        try:
+            driver = self._listening()
+            while not self._stop.is_set():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return
+                woken = list(driver.notifies(timeout=min(LISTEN_SLICE_S, remaining), stop_after=1))
+                if woken:
+                    return
+        except Exception:  # a broken connection: poll until the next wait reconnects
+            log.warning("listening for new jobs failed; polling instead", exc_info=True)
+            self.close()
+            self._stop.wait(max(0.0, deadline - time.monotonic()))
+
+    def _listening(self) -> Any:
+        if self._connection is None:
+            assert self._engine is not None
+            connection = self._engine.connect().execution_options(isolation_level="AUTOCOMMIT")
+            connection.exec_driver_sql(f"LISTEN {jobs.NOTIFY_CHANNEL}")
+            self._connection = connection
+        return self._connection.connection.driver_connection
+
+    def close(self) -> None:
+        """Stop listening and give the connection back."""
+        if self._connection is not None:
+            with _quietly():
+                self._connection.exec_driver_sql("UNLISTEN *")
+            with _quietly():
+                self._connection.close()
+            self._connection = None
+
+
+@contextmanager
+def _quietly() -> Iterator[None]:
+    try:
+        yield
+    except Exception:
+        log.debug("ignored while closing the listening connection", exc_info=True)
 
 
 class _Heartbeat:

@@ -10,6 +10,12 @@ died or hung) is claimable again.
 Time is the application's clock (UTC). Workers on several machines must keep
 their clocks in sync (NTP); a skew shorter than the lease is harmless.
 
+A job's effects (a new current model, a video row) are written by
+:func:`complete` in the transaction that marks it done, and only while the
+worker still holds its lease (:class:`Outcome`). On PostgreSQL, :func:`enqueue`
+also sends ``NOTIFY`` on :data:`NOTIFY_CHANNEL` in its transaction, so idle
+workers wake as soon as it commits.
+
 Like every service, these functions flush but never commit.
 """
 
@@ -20,7 +26,7 @@ from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from sqlalchemy import and_, func, insert, or_, select, update
+from sqlalchemy import and_, func, insert, or_, select, text, update
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
@@ -29,6 +35,25 @@ from app.models import Job, JobStatus, utcnow
 from app.services.errors import Conflict, NotFound
 
 LockKey = Callable[[Mapping[str, Any]], str | None]
+#: Writes a job's effects in the session of the transaction that completes it.
+Effects = Callable[[Session], None]
+#: PostgreSQL channel an enqueue notifies (payload: the job's kind) and workers listen on.
+NOTIFY_CHANNEL = "planit_jobs"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a handler returns when its work has effects to commit with the job.
+
+    ``effects`` runs inside :func:`complete`'s transaction after the conditional
+    update that proves the lease is still ours, and not at all when it is not:
+    a worker that lost its lease never writes what the new owner writes. It may
+    run more than once (a completion that failed on a database error is rolled
+    back and retried), so it must write the same rows each time.
+    """
+
+    result: Mapping[str, Any]
+    effects: Effects | None = None
 
 
 @dataclass(frozen=True)
@@ -128,13 +153,36 @@ def enqueue(
         "created_at": now,
         "updated_at": now,
     }
+    dialect = session.get_bind().dialect.name
     if values["lock_key"] is None:
-        return session.execute(insert(Job).values(**values).returning(Job.id)).scalar_one()
-    # Only a uniqueness conflict is swallowed (unlike SQLite's OR IGNORE), and
-    # the only unique index a new job can hit is the active lock key.
-    dialect_insert = _DIALECT_INSERT[session.get_bind().dialect.name]
-    stmt = dialect_insert(Job).values(**values).on_conflict_do_nothing().returning(Job.id)
-    return session.execute(stmt).scalar_one_or_none()
+        job_id: int | None = session.execute(
+            insert(Job).values(**values).returning(Job.id)
+        ).scalar_one()
+    else:
+        # Only a uniqueness conflict is swallowed (unlike SQLite's OR IGNORE), and
+        # the only unique index a new job can hit is the active lock key.
+        dialect_insert = _DIALECT_INSERT[dialect]
+        stmt = dialect_insert(Job).values(**values).on_conflict_do_nothing().returning(Job.id)
+        job_id = session.execute(stmt).scalar_one_or_none()
+    if job_id is not None and dialect == "postgresql":
+        # Delivered when (and only if) this transaction commits.
+        session.execute(
+            text("SELECT pg_notify(:channel, :kind)"), {"channel": NOTIFY_CHANNEL, "kind": kind}
+        )
+    return job_id
+
+
+def active_job_id(session: Session, kind: str, payload: Mapping[str, Any]) -> int | None:
+    """The queued or running job holding ``kind``'s lock key for ``payload``, if any."""
+    spec = JOB_SPECS[kind]
+    if spec.lock_key is None:
+        return None
+    key = spec.lock_key(payload)
+    return session.scalar(
+        select(Job.id).where(
+            Job.lock_key == key, Job.status.in_([JobStatus.queued, JobStatus.running])
+        )
+    )
 
 
 _DIALECT_INSERT: dict[str, Any] = {"postgresql": postgresql_insert, "sqlite": sqlite_insert}
@@ -162,9 +210,13 @@ def claim_next(
     owner: str,
     lease_s: float,
     kinds: Collection[str] | None = None,
+    job_ids: Collection[int] | None = None,
     now: dt.datetime | None = None,
 ) -> ClaimedJob | None:
     """Take the next ready job under a lease of ``lease_s`` seconds, or ``None``.
+
+    ``kinds`` and ``job_ids`` restrict the candidates (``planit render`` runs
+    exactly the jobs it queued).
 
     Ready means queued with ``run_after`` passed, or running with an expired
     lease. The highest priority goes first, then the oldest. A reclaimed job
@@ -180,6 +232,8 @@ def claim_next(
         candidate = select(Job.id).where(ready)
         if kinds is not None:
             candidate = candidate.where(Job.kind.in_(list(kinds)))
+        if job_ids is not None:
+            candidate = candidate.where(Job.id.in_(list(job_ids)))
         candidate = candidate.order_by(Job.priority.desc(), Job.run_after, Job.id).limit(1)
         if session.get_bind().dialect.name == "postgresql":
             candidate = candidate.with_for_update(skip_locked=True)
@@ -247,9 +301,25 @@ def report_progress(session: Session, job: ClaimedJob, done: int, total: int | N
     return bool(result.rowcount)  # type: ignore[attr-defined]
 
 
-def complete(session: Session, job: ClaimedJob, result: Mapping[str, Any] | None = None) -> bool:
-    """Mark the job done with its result; ``False`` if we had lost the lease."""
-    return _finish(session, job, JobStatus.done, result=dict(result or {}))
+def complete(
+    session: Session,
+    job: ClaimedJob,
+    result: Mapping[str, Any] | None = None,
+    *,
+    effects: Effects | None = None,
+) -> bool:
+    """Mark the job done with its result and write its ``effects``; ``False`` if we had
+    lost the lease, in which case neither is written.
+
+    The conditional update on the job comes first: on PostgreSQL it locks the
+    job's row, so no other worker can reclaim the job until this transaction
+    ends, and the effects are written under the lease or not at all.
+    """
+    ours = _finish(session, job, JobStatus.done, result=dict(result or {}))
+    if ours and effects is not None:
+        effects(session)
+        session.flush()
+    return ours
 
 
 def fail(

@@ -20,12 +20,13 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import logging
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sqlalchemy import ColumnElement, delete, func, select, update
+from sqlalchemy import ColumnElement, delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
@@ -73,14 +74,19 @@ def current_params(session: Session) -> AffordanceParams | None:
 
 
 def new_labels_since_current(session: Session) -> int:
-    version = current_version(session)
-    since = (version.last_submission_id if version else None) or 0
+    """Learnable submissions no published model has learned from yet (``learned_in`` unset).
+
+    The mark is set, in the transaction that makes a version current, on exactly
+    the submissions that version's snapshot took: a label that commits after a
+    snapshot was read stays unmarked, whatever its id (PostgreSQL allocates ids
+    at insert, not at commit).
+    """
     return (
         session.scalar(
             select(func.count())
             .select_from(LabelSubmission)
             .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
-            .where(LabelSubmission.id > since, *learnable_submissions())
+            .where(LabelSubmission.learned_in.is_(None), *learnable_submissions())
         )
         or 0
     )
@@ -114,6 +120,8 @@ class Snapshot:
     labels_by_annotator: dict[int, int] = field(default_factory=dict)
     #: Per room (as ``rooms``), the annotator id of each waypoint (N_r,).
     waypoint_annotators: list[np.ndarray] = field(default_factory=list)
+    #: Ids of every learnable submission the snapshot saw (marked ``learned_in`` on publish).
+    submission_ids: tuple[int, ...] = ()
 
 
 def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
@@ -124,20 +132,16 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
     are left out here (:func:`learnable_submissions`).
     """
     learnable = learnable_submissions()
-    by_annotator = {
-        int(annotator_id): int(n)
-        for annotator_id, n in session.execute(
-            select(LabelSubmission.annotator_id, func.count(LabelSubmission.id))
-            .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
-            .where(*learnable)
-            .group_by(LabelSubmission.annotator_id)
-        )
-    }
-    last_submission_id = session.scalar(
-        select(func.max(LabelSubmission.id))
+    taken = session.execute(
+        select(LabelSubmission.id, LabelSubmission.annotator_id)
         .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
         .where(*learnable)
-    )
+        .order_by(LabelSubmission.id)
+    ).all()
+    by_annotator: dict[int, int] = {}
+    for _submission_id, annotator_id in taken:
+        by_annotator[int(annotator_id)] = by_annotator.get(int(annotator_id), 0) + 1
+    last_submission_id = taken[-1][0] if taken else None
     rows = session.execute(
         select(
             LabelSubmission.trajectory_id,
@@ -181,6 +185,7 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         last_submission_id,
         by_annotator,
         [np.concatenate(owners[env_id]) for env_id, _ in ordered],
+        tuple(int(submission_id) for submission_id, _ in taken),
     )
 
 
@@ -263,17 +268,41 @@ def learn(
 ) -> dict[str, Any]:
     """Fit, store, publish and switch to a new model version; a summary of what happened.
 
-    Idempotent per job: a rerun of a job whose version is current does nothing;
-    one whose version exists but was not yet published publishes it.
+    :func:`prepare` and then its switch in one transaction (``planit learn``;
+    the worker runs the switch in the transaction that completes the job).
     """
+    outcome = prepare(session_factory, settings, job_id=job_id, seed=seed)
+    if outcome.effects is not None:
+        with transaction(session_factory) as session:
+            outcome.effects(session)
+    return dict(outcome.result)
+
+
+def prepare(
+    session_factory: SessionFactory, settings: Settings, *, job_id: int | None = None, seed: int = 0
+) -> jobs.Outcome:
+    """Fit and store a model version and write its heatmaps; the switch is left to the caller.
+
+    Returns the summary and, as its effects, the switch: record the heatmaps,
+    make the version current, mark the submissions its snapshot took
+    (``learned_in``). Idempotent per job: a rerun of a job whose version is
+    current has no effects; one whose version exists but was not yet published
+    publishes it (without marks: its snapshot is gone, so those labels count as
+    new and the next learn marks them; one relearn too many, never one too few).
+    """
+    taken: tuple[int, ...] = ()
     with transaction(session_factory) as session:
+        if session.get_bind().dialect.name == "postgresql":
+            # Every statement of the snapshot sees the same committed labels (on SQLite,
+            # BEGIN IMMEDIATE already excludes writers), so "what it took" is exact.
+            session.connection(execution_options={"isolation_level": "REPEATABLE READ"})
         version = None
         if job_id is not None:
             version = session.scalars(
                 select(ModelVersion).where(ModelVersion.job_id == job_id)
             ).one_or_none()
             if version is not None and version.is_current:
-                return {"model_version": version.id, "already_current": True}
+                return jobs.Outcome({"model_version": version.id, "already_current": True})
         data = snapshot(
             session, settings.learn_waypoints_per_segment, presence=settings.learn_presence
         )
@@ -320,6 +349,7 @@ def learn(
                 for annotator_id, n in sorted(data.labels_by_annotator.items())
             )
             session.flush()
+        taken = data.submission_ids
         log.info(
             "model version %d: %d waypoints from %d labels, %d iterations, %.2fs",
             version.id,
@@ -330,23 +360,68 @@ def learn(
         )
     params = params_from_json(version.parameters)
     artefacts = publish_heatmaps(session_factory, settings, version.id, params)
-    with transaction(session_factory) as session:
-        session.execute(delete(Artefact).where(Artefact.model_version_id == version.id))
-        session.add_all(artefacts)
-        session.execute(
-            update(ModelVersion).where(ModelVersion.is_current).values(is_current=False)
-        )
-        session.flush()
-        session.execute(
-            update(ModelVersion)
-            .where(ModelVersion.id == version.id)
-            .values(is_current=True, published_at=utcnow())
-        )
-    return {
+    rows = [_artefact_row(a) for a in artefacts]
+    version_id = version.id
+
+    def switch(session: Session) -> None:
+        make_current(session, version_id, rows, taken)
+
+    summary = {
         "model_version": version.id,
         "n_iter": version.n_iter,
         "converged": version.converged,
         "n_labels": version.n_labels,
         "n_waypoints": version.n_waypoints,
         "heatmaps": len(artefacts),
+    }
+    return jobs.Outcome(summary, switch)
+
+
+#: Submission ids per ``UPDATE … WHERE id IN (…)`` when marking them learned.
+MARK_CHUNK = 500
+
+
+def make_current(
+    session: Session,
+    version_id: int,
+    artefacts: Sequence[Mapping[str, Any]],
+    taken: Sequence[int],
+) -> None:
+    """Record a version's heatmaps (rows of ``artefacts``), make it the current one, and mark
+    the submissions ``taken`` by its snapshot as learned in it (those not marked before).
+
+    Idempotent: a second run in a new transaction writes the same rows.
+    """
+    session.execute(delete(Artefact).where(Artefact.model_version_id == version_id))
+    if artefacts:
+        session.execute(insert(Artefact), [dict(a) for a in artefacts])
+    session.execute(update(ModelVersion).where(ModelVersion.is_current).values(is_current=False))
+    session.flush()
+    session.execute(
+        update(ModelVersion)
+        .where(ModelVersion.id == version_id)
+        .values(is_current=True, published_at=utcnow())
+    )
+    for start in range(0, len(taken), MARK_CHUNK):
+        session.execute(
+            update(LabelSubmission)
+            .where(
+                LabelSubmission.id.in_(list(taken[start : start + MARK_CHUNK])),
+                LabelSubmission.learned_in.is_(None),
+            )
+            .values(learned_in=version_id)
+            .execution_options(synchronize_session=False)
+        )
+    session.flush()
+
+
+def _artefact_row(artefact: Artefact) -> dict[str, Any]:
+    return {
+        "model_version_id": artefact.model_version_id,
+        "kind": artefact.kind,
+        "key": artefact.key,
+        "path": artefact.path,
+        "media_type": artefact.media_type,
+        "size_bytes": artefact.size_bytes,
+        "sha256": artefact.sha256,
     }

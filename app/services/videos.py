@@ -2,7 +2,8 @@
 
 Files are named by trajectory id: ``videos/<trajectory id>.webm`` and
 ``videos/<trajectory id>.jpg``. A render writes to temporary files and renames
-them into place; the ``videos`` row is written once the files exist. A render
+them into place; the ``videos`` row is written once the files exist (by the
+worker, in the transaction that completes the job, under its lease). A render
 of a trajectory whose video row and file agree (size and sha256) does nothing.
 """
 
@@ -20,6 +21,7 @@ from sqlalchemy.orm import Session
 from app.db import SessionFactory, transaction
 from app.models import Environment, Trajectory, Video
 from app.services import jobs, world
+from app.services.jobs import Effects
 from app.settings import Settings
 
 if TYPE_CHECKING:
@@ -81,6 +83,21 @@ def render_trajectory(
     factory: SessionFactory, settings: Settings, trajectory_id: str
 ) -> RenderOutcome:
     """Render one trajectory's video and poster unless a good one exists; record it."""
+    outcome, effects = render(factory, settings, trajectory_id)
+    if effects is not None:
+        with transaction(factory) as session:
+            effects(session)
+    return outcome
+
+
+def render(
+    factory: SessionFactory, settings: Settings, trajectory_id: str
+) -> tuple[RenderOutcome, Effects | None]:
+    """Render one trajectory's video and poster unless a good one exists.
+
+    Returns what happened and the write of its ``videos`` row, left to the
+    caller's transaction (``None`` when nothing was rendered).
+    """
     with transaction(factory) as session:
         trajectory = session.get(Trajectory, trajectory_id)
         if trajectory is None:
@@ -88,7 +105,7 @@ def render_trajectory(
         if is_rendered(
             session.scalar(select(Video).where(Video.trajectory_id == trajectory_id)), settings
         ):
-            return RenderOutcome(trajectory_id, rendered=False)
+            return RenderOutcome(trajectory_id, rendered=False), None
         environment = session.get_one(Environment, trajectory.environment_id)
         spec = world.environment_spec(environment)
         waypoints = np.asarray(trajectory.waypoints, dtype=float)
@@ -98,26 +115,32 @@ def render_trajectory(
 
     video_path, poster_path = media_paths(settings, trajectory_id)
     info = render_video(spec, waypoints, video_path, poster_path, video_settings(settings))
-    with transaction(factory) as session:
+    values = {
+        "path": str(video_path.relative_to(settings.media_root)),
+        "poster_path": str(poster_path.relative_to(settings.media_root)),
+        "fps": info.fps,
+        "duration_s": info.duration_s,
+        "n_frames": info.n_frames,
+        "width": info.width,
+        "height": info.height,
+        "codec": info.codec,
+        "size_bytes": info.size_bytes,
+        "sha256": info.sha256,
+    }
+
+    def record(session: Session) -> None:
         row = session.scalar(select(Video).where(Video.trajectory_id == trajectory_id))
-        values = {
-            "path": str(video_path.relative_to(settings.media_root)),
-            "poster_path": str(poster_path.relative_to(settings.media_root)),
-            "fps": info.fps,
-            "duration_s": info.duration_s,
-            "n_frames": info.n_frames,
-            "width": info.width,
-            "height": info.height,
-            "codec": info.codec,
-            "size_bytes": info.size_bytes,
-            "sha256": info.sha256,
-        }
         if row is None:
             session.add(Video(trajectory_id=trajectory_id, **values))
         else:
             for key, value in values.items():
                 setattr(row, key, value)
-    return RenderOutcome(trajectory_id, rendered=True, seconds=info.seconds, renderer=info.renderer)
+        session.flush()
+
+    outcome = RenderOutcome(
+        trajectory_id, rendered=True, seconds=info.seconds, renderer=info.renderer
+    )
+    return outcome, record
 
 
 def trajectories_without_video(session: Session) -> list[str]:

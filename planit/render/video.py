@@ -7,15 +7,24 @@ trajectory lasting ``D`` seconds at ``fps`` frames per second has
 ``i / fps`` to ``(i + 1) / fps``. The stored duration is ``n_frames / fps``,
 what a browser reports.
 
-Files are written to a temporary name beside the target and renamed into place.
+Files are written to a temporary name beside the target, unique to the render
+(:func:`temporary_path`), and renamed into place: two renders of one trajectory
+at once (a worker and a foreground command, say) never write the same file.
 """
 
 from __future__ import annotations
 
 import hashlib
 import logging
+import os
+import re
+import secrets
+import sys
+import tempfile
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,13 +96,53 @@ def draw_overlay(frame: np.ndarray, t: float) -> None:
     )
 
 
+def temporary_path(target: Path) -> Path:
+    """A hidden name beside ``target``, unique to this call: ``.<stem>.<random>.tmp<suffix>``."""
+    return target.with_name(f".{target.stem}.{secrets.token_hex(8)}.tmp{target.suffix}")
+
+
+#: What opencv's FFmpeg writer prints for every WebM file (see :func:`open_writer`).
+WEBM_TAG_NOTICE = re.compile(
+    rb"^OpenCV: FFMPEG: tag 0x[0-9a-f]{8}/'.{4}' is not supported with codec id \d+ "
+    rb"and format 'webm / WebM'\r?\n?$"
+)
+_STDERR_LOCK = threading.Lock()
+
+
+@contextmanager
+def _without_webm_tag_notice() -> Iterator[None]:
+    """Hold back the one line opencv prints to file descriptor 2 while a WebM writer opens.
+
+    The line comes from C ``fprintf(stderr)``: no opencv or FFmpeg log level
+    reaches it. Descriptor 2 points at a temporary file for the few milliseconds
+    the writer takes to open; whatever else was written meanwhile (another
+    thread's log line) is copied back to the real stderr afterwards.
+    """
+    with _STDERR_LOCK, tempfile.TemporaryFile() as captured:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(captured.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            captured.seek(0)
+            for line in captured.read().splitlines(keepends=True):
+                if not WEBM_TAG_NOTICE.match(line):
+                    os.write(2, line)
+
+
 def open_writer(path: Path, settings: VideoSettings) -> cv2.VideoWriter:
+    """An opencv writer of ``settings.codec`` into the WebM file ``path``."""
     if settings.codec not in CODECS:
         raise ValueError(f"unknown codec {settings.codec!r}; use one of {', '.join(CODECS)}")
-    # WebM has no codec tags: opencv prints that ours "is not supported" and then
-    # writes that codec all the same.
+    # WebM has no codec tags: whatever fourcc we pass (VP80, vp80, VP90, vp09; 0 and -1
+    # open nothing), opencv prints that it "is not supported with codec id …" and then
+    # writes that codec all the same. The line is held back deliberately.
     fourcc = cv2.VideoWriter.fourcc(*CODECS[settings.codec])
-    writer = cv2.VideoWriter(str(path), fourcc, settings.fps, (settings.width, settings.height))
+    with _without_webm_tag_notice():
+        writer = cv2.VideoWriter(str(path), fourcc, settings.fps, (settings.width, settings.height))
     if not writer.isOpened():
         raise RuntimeError(f"opencv cannot write {settings.codec} to {path}")
     return writer
@@ -116,7 +165,39 @@ def render_video(
     n_frames = frame_count(duration, settings.fps)
     video_path.parent.mkdir(parents=True, exist_ok=True)
     poster_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp_video = video_path.with_name(f".{video_path.stem}.tmp{video_path.suffix}")
+    tmp_video = temporary_path(video_path)
+    try:
+        return _render_to(
+            spec,
+            waypoints,
+            tmp_video,
+            video_path,
+            poster_path,
+            settings,
+            include_robot=include_robot,
+            progress=progress,
+            started=started,
+            n_frames=n_frames,
+            duration=duration,
+        )
+    finally:
+        tmp_video.unlink(missing_ok=True)
+
+
+def _render_to(
+    spec: EnvironmentSpec,
+    waypoints: FloatArray,
+    tmp_video: Path,
+    video_path: Path,
+    poster_path: Path,
+    settings: VideoSettings,
+    *,
+    include_robot: bool,
+    progress: Callable[[int, int], None] | None,
+    started: float,
+    n_frames: int,
+    duration: float,
+) -> VideoInfo:
     writer = open_writer(tmp_video, settings)
     poster: np.ndarray | None = None
     with Scene(
@@ -145,9 +226,12 @@ def render_video(
     ok, jpeg = cv2.imencode(".jpg", poster, [cv2.IMWRITE_JPEG_QUALITY, POSTER_QUALITY])
     if not ok:
         raise RuntimeError("JPEG encoding of the poster failed")
-    tmp_poster = poster_path.with_name(f".{poster_path.name}.tmp")
-    tmp_poster.write_bytes(jpeg.tobytes())
-    tmp_poster.replace(poster_path)
+    tmp_poster = temporary_path(poster_path)
+    try:
+        tmp_poster.write_bytes(jpeg.tobytes())
+        tmp_poster.replace(poster_path)
+    finally:
+        tmp_poster.unlink(missing_ok=True)
     tmp_video.replace(video_path)
     data = video_path.read_bytes()
     return VideoInfo(
