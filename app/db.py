@@ -8,6 +8,7 @@ one commits it at its edge (:func:`transaction`).
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,12 +22,27 @@ from app.settings import Settings
 
 SessionFactory = sessionmaker[Session]
 
+#: The SQL name of :func:`trajectory_rank` on SQLite (PostgreSQL computes it in SQL).
+RANK_FUNCTION = "planit_rank"
+
+
+def trajectory_rank(trajectory_id: str) -> int:
+    """The trajectory's place in the fixed pseudo-random tie order of task hand-out.
+
+    The first 60 bits of the sha256 of its id, so the value fits a signed 64-bit
+    integer on both databases. Migration 0007 computes the same number in SQL on
+    PostgreSQL; SQLite connections get it as the function ``planit_rank``.
+    """
+    return int.from_bytes(hashlib.sha256(trajectory_id.encode()).digest()[:8], "big") >> 4
+
 
 def build_engine(settings: Settings, *, name: str = "planit") -> Engine:
     """Create the engine for ``settings.database_url``.
 
     SQLite gets WAL journaling (readers never wait for the writer), foreign keys
-    and a busy timeout, and every transaction starts with ``BEGIN IMMEDIATE``:
+    and a busy timeout, the function ``planit_rank`` (:func:`trajectory_rank`, which
+    the trajectory_loads triggers call), and every transaction starts with
+    ``BEGIN IMMEDIATE``:
     a transaction that reads before it writes would otherwise fail at once with
     ``SQLITE_BUSY`` when another process wrote in between, instead of waiting.
     """
@@ -65,6 +81,7 @@ def _build_sqlite_engine(settings: Settings, database: str | None) -> Engine:
         cursor.execute(f"PRAGMA busy_timeout={busy_ms}")
         cursor.execute("PRAGMA synchronous=NORMAL")
         cursor.close()
+        dbapi_connection.create_function(RANK_FUNCTION, 1, trajectory_rank, deterministic=True)
 
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:

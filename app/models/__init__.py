@@ -10,6 +10,7 @@ from app.models.crowd import (
     LabelingSession,
     LabelSegment,
     LabelSubmission,
+    TrajectoryLoad,
 )
 from app.models.enums import (
     AnnotatorSource,
@@ -48,6 +49,7 @@ __all__ = [
     "SegmentLabel",
     "SessionStatus",
     "Trajectory",
+    "TrajectoryLoad",
     "Video",
     "utcnow",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 
 from sqlalchemy import (
+    BigInteger,
     CheckConstraint,
     ForeignKey,
     Index,
@@ -174,3 +175,27 @@ class LabelSegment(Base):
     label: Mapped[SegmentLabel] = mapped_column(enum_column(SegmentLabel, "segment_label"))
 
     submission: Mapped[LabelSubmission] = relationship(back_populates="segments")
+
+
+class TrajectoryLoad(Base):
+    """A trajectory's hand-out state, kept by database triggers (migration 0007).
+
+    ``load`` is its crowd labels (submissions not excluded, source crowd) plus
+    its reservations in flight (status reserved); ``is_gold`` and ``has_video``
+    mirror its gold segments and video row; ``rank`` is the fixed pseudo-random
+    tie order (:func:`app.db.trajectory_rank`). Triggers on trajectories,
+    assignments, label_submissions, videos and gold_segments update the row in
+    the writer's own transaction, so every writer (services, imports, raw SQL)
+    keeps it exact. The hand-out reads it in index order (docs/crowd.md).
+    """
+
+    __tablename__ = "trajectory_loads"
+    __table_args__ = (Index("ix_trajectory_loads_handout", "has_video", "is_gold", "load", "rank"),)
+
+    trajectory_id: Mapped[str] = mapped_column(
+        ForeignKey("trajectories.id", ondelete="CASCADE"), primary_key=True
+    )
+    load: Mapped[int] = mapped_column(default=0)
+    is_gold: Mapped[bool] = mapped_column(default=False)
+    has_video: Mapped[bool] = mapped_column(default=False)
+    rank: Mapped[int] = mapped_column(BigInteger)

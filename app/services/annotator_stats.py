@@ -420,7 +420,7 @@ def ban(
         raise Conflict(
             f"annotator {annotator_id} is already banned (by {annotator.banned_by or '?'})"
         )
-    assignment.serialise(session)  # no task is handed to them while the ban is written
+    assignment.lock_annotator(session, annotator_id)  # no task for them while this is written
     now = now or utcnow()
     annotator.banned_at = now
     annotator.banned_by = by[:100]

@@ -19,14 +19,22 @@ The policy (see docs/crowd.md):
   spread by a per-session offset so annotators cannot count their way to them.
 - A banned annotator (``Annotator.banned_at``) gets no new task:
   :func:`next_assignment` raises :class:`AnnotatorBanned`. Banning expired their
-  live reservations (``annotator_stats.ban``, under the same lock).
+  live reservations (``annotator_stats.ban``, holding the annotator's row lock).
 - A reservation lasts ``reservation_s``; an expired one returns its trajectory
   to the pool. Its annotator may still submit it late (the label is kept).
 
-Choosing is serialised: SQLite's ``BEGIN IMMEDIATE`` already makes every
-transaction a writer, and on PostgreSQL a transaction-scoped advisory lock does
-the same for this one decision, so two annotators asking at once never both
-take the last free slot.
+The loads live in ``trajectory_loads`` (one row per trajectory, kept exact by
+database triggers in the writer's transaction, migration 0007), so a hand-out
+is one LIMIT-ed scan of the index ``(has_video, is_gold, load, rank)`` that
+skips the few trajectories this annotator has seen: its cost does not grow with
+the number of trajectories.
+
+Concurrency: SQLite's ``BEGIN IMMEDIATE`` makes every transaction a writer, so
+hand-outs are serial there. On PostgreSQL nothing global is locked: a hand-out
+locks its annotator's row (so one annotator's sessions, a double request and a
+ban are serialised), and takes the chosen trajectory's load row with
+``FOR UPDATE SKIP LOCKED``; two annotators asking at once take different rows,
+so none is taken past K. Expiry skips rows that others hold, too.
 """
 
 from __future__ import annotations
@@ -34,22 +42,19 @@ from __future__ import annotations
 import datetime as dt
 import hashlib
 import math
-from collections.abc import Sequence
+import time
 from dataclasses import dataclass
 
-from sqlalchemy import exists, func, select, text, update
+from sqlalchemy import ColumnElement, Select, and_, exists, select, true, update
 from sqlalchemy.orm import Session
 
 from app.models import (
     Annotator,
     Assignment,
     AssignmentStatus,
-    GoldSegment,
     LabelingSession,
-    LabelSource,
     LabelSubmission,
-    Trajectory,
-    Video,
+    TrajectoryLoad,
 )
 from app.services.annotators import tasks_done
 from app.services.errors import Forbidden
@@ -59,8 +64,12 @@ class AnnotatorBanned(Forbidden):
     """The annotator was banned by an admin: they get no new task."""
 
 
-#: pg_advisory_xact_lock key of the assignment decision ("PLAN" in ASCII).
-ASSIGNMENT_LOCK_KEY = 0x504C414E
+#: Most expired reservations one call of :func:`expire_reservations` takes on PostgreSQL.
+EXPIRY_BATCH = 500
+#: On PostgreSQL, how often a hand-out looks again when every candidate is locked ...
+LOCKED_RETRIES = 20
+#: ... after pauses of this many seconds times the attempt (2.1 s in all).
+LOCKED_PAUSE_S = 0.01
 
 
 @dataclass(frozen=True)
@@ -95,27 +104,43 @@ def is_gold_slot(session_id: int, position: int, rate: float) -> bool:
     return math.floor((position + 1) * rate + offset) > math.floor(position * rate + offset)
 
 
-def choose(candidates: Sequence[Candidate], *, want_gold: bool, target: int) -> Candidate | None:
-    """The candidate of least load in the wanted pool.
-
-    A gold slot with no gold left takes a regular trajectory; a regular slot with
-    none left gets nothing (every trajectory has its K labels: the crowd is done).
-    """
-
-    def least_loaded(pool: list[Candidate]) -> Candidate | None:
-        return min(pool, key=lambda c: (c.load, unit_hash(c.trajectory_id)), default=None)
-
-    regular = least_loaded([c for c in candidates if not c.is_gold and c.load < target])
-    if not want_gold:
-        return regular
-    return least_loaded([c for c in candidates if c.is_gold]) or regular
-
-
 def expire_reservations(session: Session, now: dt.datetime) -> int:
-    """Mark reservations past their expiry as expired; returns how many."""
+    """Mark reservations past their expiry as expired; returns how many.
+
+    On PostgreSQL it takes only reservations and load rows no other transaction
+    holds (``SKIP LOCKED``), and never waits: a reservation held elsewhere is
+    left for a later call (until then it still counts as load).
+    """
+    due = and_(Assignment.status == AssignmentStatus.reserved, Assignment.expires_at <= now)
+    if not _is_postgresql(session):
+        result = session.execute(
+            update(Assignment)
+            .where(due)
+            .values(status=AssignmentStatus.expired)
+            .execution_options(synchronize_session=False)
+        )
+        return result.rowcount or 0  # type: ignore[attr-defined]
+    rows = session.execute(
+        select(Assignment.id, Assignment.trajectory_id)
+        .where(due)
+        .limit(EXPIRY_BATCH)
+        .with_for_update(skip_locked=True)
+    ).all()
+    if not rows:
+        return 0
+    held = set(
+        session.scalars(
+            select(TrajectoryLoad.trajectory_id)
+            .where(TrajectoryLoad.trajectory_id.in_({r.trajectory_id for r in rows}))
+            .with_for_update(skip_locked=True)
+        )
+    )
+    ids = [r.id for r in rows if r.trajectory_id in held]
+    if not ids:
+        return 0
     result = session.execute(
         update(Assignment)
-        .where(Assignment.status == AssignmentStatus.reserved, Assignment.expires_at <= now)
+        .where(Assignment.id.in_(ids))
         .values(status=AssignmentStatus.expired)
         .execution_options(synchronize_session=False)
     )
@@ -132,48 +157,99 @@ def current_assignment(session: Session, labeling: LabelingSession) -> Assignmen
     ).first()
 
 
+def _unseen(annotator_id: int) -> ColumnElement[bool]:
+    """The load row's trajectory was never given to nor labelled by ``annotator_id``."""
+    given = exists().where(
+        Assignment.annotator_id == annotator_id,
+        Assignment.trajectory_id == TrajectoryLoad.trajectory_id,
+    )
+    labelled = exists().where(
+        LabelSubmission.annotator_id == annotator_id,
+        LabelSubmission.trajectory_id == TrajectoryLoad.trajectory_id,
+    )
+    return and_(~given, ~labelled)
+
+
 def candidates(session: Session, annotator_id: int) -> list[Candidate]:
     """Every trajectory with a video that ``annotator_id`` has never been given nor labelled."""
-    labels = (
-        select(LabelSubmission.trajectory_id, func.count().label("n"))
-        .where(
-            LabelSubmission.excluded.is_(False),
-            LabelSubmission.source == LabelSource.crowd,
-        )
-        .group_by(LabelSubmission.trajectory_id)
-        .subquery()
-    )
-    live = (
-        select(Assignment.trajectory_id, func.count().label("n"))
-        .where(Assignment.status == AssignmentStatus.reserved)
-        .group_by(Assignment.trajectory_id)
-        .subquery()
-    )
-    seen = (
-        select(LabelSubmission.trajectory_id)
-        .where(LabelSubmission.annotator_id == annotator_id)
-        .union(select(Assignment.trajectory_id).where(Assignment.annotator_id == annotator_id))
-    )
-    is_gold = exists().where(GoldSegment.trajectory_id == Trajectory.id)
     rows = session.execute(
-        select(
-            Trajectory.id,
-            func.coalesce(labels.c.n, 0) + func.coalesce(live.c.n, 0),
-            is_gold,
-        )
-        .join(Video, Video.trajectory_id == Trajectory.id)
-        .outerjoin(labels, labels.c.trajectory_id == Trajectory.id)
-        .outerjoin(live, live.c.trajectory_id == Trajectory.id)
-        .where(Trajectory.id.not_in(seen))
+        select(TrajectoryLoad.trajectory_id, TrajectoryLoad.load, TrajectoryLoad.is_gold)
+        .where(TrajectoryLoad.has_video == true(), _unseen(annotator_id))
+        .order_by(TrajectoryLoad.load, TrajectoryLoad.rank)
     )
     return [Candidate(tid, int(load), bool(gold)) for tid, load, gold in rows]
 
 
-def serialise(session: Session) -> None:
-    """Hold the assignment decision's lock until the transaction ends (PostgreSQL; SQLite
-    transactions are writers already), so no task is handed out meanwhile."""
-    if session.get_bind().dialect.name == "postgresql":
-        session.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": ASSIGNMENT_LOCK_KEY})
+def hand_out_query(annotator_id: int, *, gold: bool, below: int | None) -> Select[str, int]:
+    """The least-loaded trajectory of the gold or the regular pool that the annotator may take.
+
+    Only trajectories with a video and a load under ``below`` (None: no cap)
+    count; ties go by ``rank``. One LIMIT-ed scan of ``ix_trajectory_loads_handout``
+    in index order that skips the trajectories the annotator has seen.
+    """
+    stmt = select(TrajectoryLoad.trajectory_id, TrajectoryLoad.load).where(
+        TrajectoryLoad.has_video == true(),
+        TrajectoryLoad.is_gold == gold,
+        _unseen(annotator_id),
+    )
+    if below is not None:
+        stmt = stmt.where(TrajectoryLoad.load < below)
+    return stmt.order_by(TrajectoryLoad.load, TrajectoryLoad.rank).limit(1)
+
+
+def least_loaded(
+    session: Session, annotator_id: int, *, gold: bool, below: int | None, lock: bool = False
+) -> Candidate | None:
+    """Run :func:`hand_out_query`; with ``lock`` (PostgreSQL) the row is locked
+    ``FOR UPDATE SKIP LOCKED``, so one that another transaction holds is passed over."""
+    stmt = hand_out_query(annotator_id, gold=gold, below=below)
+    if lock:
+        stmt = stmt.with_for_update(of=TrajectoryLoad, skip_locked=True)
+    row = session.execute(stmt).first()
+    return None if row is None else Candidate(row.trajectory_id, int(row.load), gold)
+
+
+def _take(session: Session, annotator_id: int, *, want_gold: bool, target: int) -> Candidate | None:
+    """The trajectory to hand out, its load row locked on PostgreSQL.
+
+    A gold slot with no gold left takes a regular trajectory; a regular slot with
+    none left gets nothing (every trajectory has its K labels: the crowd is done).
+    When every candidate is locked by hand-outs in flight, it looks again after
+    a short pause (they commit within milliseconds) rather than wait on a lock.
+    """
+    lock = _is_postgresql(session)
+    pools: list[tuple[bool, int | None]] = [(False, target)]
+    if want_gold:
+        pools.insert(0, (True, None))
+    for attempt in range(LOCKED_RETRIES + 1):
+        for gold, below in pools:
+            chosen = least_loaded(session, annotator_id, gold=gold, below=below, lock=lock)
+            if chosen is not None:
+                return chosen
+        if not lock or not any(
+            least_loaded(session, annotator_id, gold=gold, below=below) for gold, below in pools
+        ):
+            return None  # nothing left, locked or not
+        time.sleep(LOCKED_PAUSE_S * (attempt + 1))
+    return None
+
+
+def lock_annotator(session: Session, annotator_id: int) -> dt.datetime | None:
+    """Lock the annotator's row until the transaction ends (PostgreSQL; SQLite
+    transactions are writers already) and return its ``banned_at``.
+
+    Hand-outs take it, so one annotator's concurrent requests and sessions never
+    both take a task, and :func:`app.services.annotator_stats.ban` takes it, so
+    no task is handed to them while the ban is written.
+    """
+    stmt = select(Annotator.banned_at).where(Annotator.id == annotator_id)
+    if _is_postgresql(session):
+        stmt = stmt.with_for_update()
+    return session.scalar(stmt)
+
+
+def _is_postgresql(session: Session) -> bool:
+    return session.get_bind().dialect.name == "postgresql"
 
 
 def next_assignment(
@@ -184,11 +260,7 @@ def next_assignment(
     None when the session has all its tasks or no trajectory is available now;
     :class:`AnnotatorBanned` (a 403) when an admin banned its annotator.
     """
-    serialise(session)
-    banned_at = session.scalar(
-        select(Annotator.banned_at).where(Annotator.id == labeling.annotator_id)
-    )
-    if banned_at is not None:
+    if lock_annotator(session, labeling.annotator_id) is not None:
         raise AnnotatorBanned(
             "an administrator has stopped handing tasks to this annotator: "
             "there are no more tasks for you"
@@ -201,9 +273,7 @@ def next_assignment(
     if position >= labeling.n_tasks:
         return None
     want_gold = is_gold_slot(labeling.id, position, policy.gold_rate)
-    chosen = choose(
-        candidates(session, labeling.annotator_id), want_gold=want_gold, target=policy.target
-    )
+    chosen = _take(session, labeling.annotator_id, want_gold=want_gold, target=policy.target)
     if chosen is None:
         return None
     assignment = Assignment(
