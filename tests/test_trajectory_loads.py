@@ -271,15 +271,17 @@ def test_a_hand_out_does_not_wait_for_another_in_flight(session_factory: Session
     seed_trajectories(session_factory, 4)
     first, _ = open_session(session_factory, "first")
     second, _ = open_session(session_factory, "second")
-    with transaction(session_factory) as held:  # stays open while the other asks
-        task = assignment.next_assignment(
-            held, held.merge(load_session(session_factory, first)), POLICY, T0
-        )
-        assert task is not None
-        with ThreadPoolExecutor(1) as pool:
+    pool = ThreadPoolExecutor(1)
+    try:
+        with transaction(session_factory) as held:  # stays open while the other asks
+            labeling = held.merge(load_session(session_factory, first))
+            task = assignment.next_assignment(held, labeling, POLICY, T0)
+            assert task is not None
             other = pool.submit(_next, session_factory, second).result(timeout=10)
-        assert other is not None
-        assert other.trajectory_id != task.trajectory_id
+            assert other is not None
+            assert other.trajectory_id != task.trajectory_id
+    finally:
+        pool.shutdown()  # after the first transaction ended, so a waiting thread is let go
 
 
 def test_one_annotator_asking_twice_at_once_gets_one_task(session_factory: SessionFactory) -> None:
