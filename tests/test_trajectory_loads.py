@@ -211,7 +211,8 @@ def test_the_hand_out_reads_the_index_in_order(session_factory: SessionFactory) 
         if dialect.name != "sqlite":
             pytest.skip("the plan is checked on SQLite; PostgreSQL plans by its statistics")
         for gold, below in ((False, 3), (True, None)):
-            query = assignment.hand_out_query(1, gold=gold, below=below)
+            query = assignment.hand_out_query(gold=gold, capped=below is not None)
+            query = query.params(annotator_id=1, below=below)
             sql = str(query.compile(dialect=dialect, compile_kwargs={"literal_binds": True}))
             rows = session.execute(text(f"EXPLAIN QUERY PLAN {sql}")).all()
             plan = " | ".join(str(r[-1]) for r in rows)

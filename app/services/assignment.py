@@ -40,12 +40,24 @@ so none is taken past K. Expiry skips rows that others hold, too.
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import hashlib
 import math
 import time
 from dataclasses import dataclass
 
-from sqlalchemy import ColumnElement, Select, and_, exists, select, true, update
+from sqlalchemy import (
+    BindParameter,
+    ColumnElement,
+    Integer,
+    Select,
+    and_,
+    bindparam,
+    exists,
+    select,
+    true,
+    update,
+)
 from sqlalchemy.orm import Session
 
 from app.models import (
@@ -157,7 +169,7 @@ def current_assignment(session: Session, labeling: LabelingSession) -> Assignmen
     ).first()
 
 
-def _unseen(annotator_id: int) -> ColumnElement[bool]:
+def _unseen(annotator_id: int | BindParameter[int]) -> ColumnElement[bool]:
     """The load row's trajectory was never given to nor labelled by ``annotator_id``."""
     given = exists().where(
         Assignment.annotator_id == annotator_id,
@@ -180,32 +192,37 @@ def candidates(session: Session, annotator_id: int) -> list[Candidate]:
     return [Candidate(tid, int(load), bool(gold)) for tid, load, gold in rows]
 
 
-def hand_out_query(annotator_id: int, *, gold: bool, below: int | None) -> Select[str, int]:
-    """The least-loaded trajectory of the gold or the regular pool that the annotator may take.
+@functools.cache
+def hand_out_query(*, gold: bool, capped: bool, lock: bool = False) -> Select[str, int]:
+    """The least-loaded trajectory of the gold or the regular pool that an annotator may take.
 
-    Only trajectories with a video and a load under ``below`` (None: no cap)
-    count; ties go by ``rank``. One LIMIT-ed scan of ``ix_trajectory_loads_handout``
-    in index order that skips the trajectories the annotator has seen.
+    Parameters ``annotator_id`` and, when ``capped``, ``below``: only trajectories
+    with a video and a load under ``below`` count; ties go by ``rank``. One
+    LIMIT-ed scan of ``ix_trajectory_loads_handout`` in index order that skips
+    the trajectories the annotator has seen. With ``lock`` (PostgreSQL) the row
+    is locked ``FOR UPDATE SKIP LOCKED``, so one another transaction holds is
+    passed over. Built once per combination (building is most of its cost).
     """
     stmt = select(TrajectoryLoad.trajectory_id, TrajectoryLoad.load).where(
         TrajectoryLoad.has_video == true(),
         TrajectoryLoad.is_gold == gold,
-        _unseen(annotator_id),
+        _unseen(bindparam("annotator_id", type_=Integer)),
     )
-    if below is not None:
-        stmt = stmt.where(TrajectoryLoad.load < below)
-    return stmt.order_by(TrajectoryLoad.load, TrajectoryLoad.rank).limit(1)
+    if capped:
+        stmt = stmt.where(TrajectoryLoad.load < bindparam("below", type_=Integer))
+    stmt = stmt.order_by(TrajectoryLoad.load, TrajectoryLoad.rank).limit(1)
+    if lock:
+        stmt = stmt.with_for_update(of=TrajectoryLoad, skip_locked=True)
+    return stmt
 
 
 def least_loaded(
     session: Session, annotator_id: int, *, gold: bool, below: int | None, lock: bool = False
 ) -> Candidate | None:
-    """Run :func:`hand_out_query`; with ``lock`` (PostgreSQL) the row is locked
-    ``FOR UPDATE SKIP LOCKED``, so one that another transaction holds is passed over."""
-    stmt = hand_out_query(annotator_id, gold=gold, below=below)
-    if lock:
-        stmt = stmt.with_for_update(of=TrajectoryLoad, skip_locked=True)
-    row = session.execute(stmt).first()
+    """Run :func:`hand_out_query` for ``annotator_id`` under the cap ``below`` (None: none)."""
+    stmt = hand_out_query(gold=gold, capped=below is not None, lock=lock)
+    params = {"annotator_id": annotator_id, "below": below}
+    row = session.execute(stmt, params).first()
     return None if row is None else Candidate(row.trajectory_id, int(row.load), gold)
 
 
