@@ -83,6 +83,10 @@ def db_current() -> None:
     click.echo(status.message)
 
 
+#: How long ``planit serve --workers N`` gives each server process to start.
+WORKER_STARTUP_S = 120
+
+
 @cli.command()
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", default=8000, show_default=True, type=int)
@@ -101,6 +105,10 @@ def serve(host: str, port: int, workers: int) -> None:
         workers=workers,
         log_level=settings.log_level.lower(),
         proxy_headers=True,
+        # uvicorn kills a worker that has not answered its supervisor within this
+        # many seconds of starting (5 by default): on a busy machine importing the
+        # app takes longer, and the workers were restarted forever.
+        timeout_worker_healthcheck=WORKER_STARTUP_S,
     )
 
 
