@@ -58,7 +58,9 @@ from sqlalchemy import (
     and_,
     bindparam,
     exists,
+    func,
     select,
+    text,
     true,
     update,
 )
@@ -325,12 +327,18 @@ def check_address_cap(
     """Raise :class:`ReservationCapReached` if sessions from ``labeling``'s address hold
     ``cap`` live reservations already (no cap when 0 or the address is unknown).
 
-    Called under the assignment lock (:func:`serialise`), so concurrent hand-outs
-    from one address cannot all pass it. ``Retry-After`` is when the first of
-    those reservations expires.
+    On PostgreSQL it takes a transaction-scoped advisory lock keyed on the
+    address hash first, so concurrent hand-outs from one address (different
+    annotators hold different row locks) count one after another and cannot all
+    pass it; other addresses are not held up. SQLite transactions are writers
+    already. ``Retry-After`` is when the first of those reservations expires.
     """
     if cap <= 0 or labeling.address_hash is None:
         return
+    if _is_postgresql(session):
+        # 63 bits of the (already keyed, hex) address hash: a bigint lock id of its own.
+        key = int(labeling.address_hash[:16], 16) >> 1
+        session.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": key})
     live = (
         select(func.count(), func.min(Assignment.expires_at))
         .select_from(Assignment)

@@ -1,8 +1,11 @@
 """trajectory_loads: each trajectory's hand-out load, kept exact by triggers
 
 Revision ID: 0007
-Revises: 0005
+Revises: 0008
 Create Date: 2026-12-15 11:40:00.000000
+
+It follows 0008 (the branches landed in that order): 0008 recreates
+label_submissions on SQLite, so the triggers are created after it.
 
 The triggers keep ``trajectory_loads`` in step with trajectories, assignments,
 label_submissions, videos and gold_segments inside the writer's own
@@ -18,7 +21,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0007"
-down_revision: str | None = "0005"
+down_revision: str | None = "0008"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
