@@ -51,7 +51,8 @@ def test_evaluate_writes_a_table_one_report(
             "| PlanIt (product), cross category |",
         ):
             assert row in section
-        margins = [line for line in section.splitlines() if line.startswith("- ")]
+        table_one = section.split("\n## nDCG")[0]  # the last crowd's runs on to the end
+        margins = [line for line in table_one.splitlines() if line.startswith("- ")]
         assert [m.split(":")[0] for m in margins] == ["- bedrooms", "- living rooms"]
         for m in margins:
             assert "against the best baseline" in m
