@@ -133,6 +133,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(environments.router)
     app.include_router(costs.router)
     app.include_router(heatmaps.router)
+    app.include_router(heatmaps.media_router)  # before the /media mount below
     app.include_router(knowledge_graph.router)
     app.include_router(plans.router)
     app.include_router(exports.router)

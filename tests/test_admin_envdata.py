@@ -142,8 +142,9 @@ def test_environment_page_with_drawing_and_cost_map(
     # The hand-made room's activities: who does what with what (an object or a person).
     assert "<td>watching</td><td>watcher</td><td>sitting</td><td>tv tv-1</td>" in html
     assert "<td>interacting</td><td>talker-a</td><td>standing</td><td>person talker-b</td>" in html
-    # A room stored after the model was learned has no cost map of it yet.
-    assert "has no cost map of this room" in client.get("/admin/environments/room-b").text
+    # A room the learn did not draw names the same place: its map is drawn on first request.
+    other = client.get("/admin/environments/room-b").text
+    assert f'src="/media/heatmaps/v{version}/cost_map-room-b.png"' in other
 
 
 def test_drawing_is_the_rooms_top_down_picture(

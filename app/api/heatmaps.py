@@ -1,19 +1,31 @@
-"""The learned model's pictures: per-activity heatmaps, edge curves, room cost maps."""
+"""The learned model's pictures: per-activity heatmaps, edge curves, room cost maps.
+
+``GET /media/heatmaps/v<id>/cost_map-<room>.png`` sits in front of the ``/media``
+files: a room's cost map a learn did not draw is drawn on its first request and
+stored with its model version (app.services.room_maps); a drawn one is the file.
+"""
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query
-from sqlalchemy import select
+import anyio
+from fastapi import APIRouter, Depends, Query, Request
+from fastapi.responses import FileResponse
 from sqlalchemy.orm import Session
 
 from app.api.auth import AUTH_RESPONSES, ReadAccess, read_access
-from app.api.deps import SessionDep
-from app.models import Artefact
+from app.api.deps import SessionDep, cpu_slots
+from app.api.environments import EnvironmentId
+from app.api.params import RowIdPath
+from app.db import SessionFactory
+from app.models import ModelVersion
 from app.schemas.models import HeatmapOut
 from app.schemas.research import ERROR_RESPONSES, HeatmapsOut, ModelVersionId
+from app.services import room_maps
 from app.services.research import resolve_version
+from app.settings import Settings
 
 # The caller is checked (and rate-limited) before anything else, the database included.
 router = APIRouter(
@@ -22,16 +34,17 @@ router = APIRouter(
     responses=AUTH_RESPONSES,
     dependencies=[Depends(read_access)],
 )
+#: As open as the rest of ``/media``: the pages show these pictures.
+media_router = APIRouter(include_in_schema=False)
 
 
-def heatmaps_of(session: Session, version_id: int) -> list[HeatmapOut]:
-    """A model version's images, by kind and key, each with its URL under ``/media``."""
-    rows = session.scalars(
-        select(Artefact)
-        .where(Artefact.model_version_id == version_id)
-        .order_by(Artefact.kind, Artefact.key)
-    )
-    return [HeatmapOut(kind=a.kind, key=a.key, url=f"/media/{a.path}") for a in rows]
+def heatmaps_of(session: Session, version: ModelVersion) -> list[HeatmapOut]:
+    """A model version's images, by kind and key, each with its URL under ``/media``
+    (every room's cost map, drawn on first request where the learn did not)."""
+    return [
+        HeatmapOut(kind=kind, key=key, url=f"/media/{path}")
+        for kind, key, path in room_maps.version_pictures(session, version)
+    ]
 
 
 @router.get("", responses=ERROR_RESPONSES, summary="The model's heatmap images")
@@ -40,7 +53,33 @@ def list_heatmaps(
     _caller: ReadAccess,
     model_version: Annotated[ModelVersionId | None, Query(description="Default: current.")] = None,
 ) -> HeatmapsOut:
-    """The images written when the model version was learned (kind, key, URL under
-    `/media`): one heatmap per activity type, its edge curve, cost maps of rooms."""
+    """The model version's images (kind, key, URL under `/media`): one heatmap per
+    activity type, its edge curve, and a cost map of every room. A learn draws the
+    cost maps of `PLANIT_LEARN_PUBLISH_ROOMS` rooms; any other room's is drawn on the
+    first request for its URL, then kept."""
     version = resolve_version(session, model_version)
-    return HeatmapsOut(model_version=version.id, items=heatmaps_of(session, version.id))
+    return HeatmapsOut(model_version=version.id, items=heatmaps_of(session, version))
+
+
+#: Room maps drawn at once per process (app.api.deps.CPU_SLOTS).
+DrawSlotsDep = Annotated[anyio.CapacityLimiter, Depends(cpu_slots("room_map_slots"))]
+
+
+@media_router.get(f"/media/{room_maps.HEATMAP_DIR}/v{{version_id}}/cost_map-{{environment_id}}.png")
+async def room_cost_map(
+    request: Request, version_id: RowIdPath, environment_id: EnvironmentId, slots: DrawSlotsDep
+) -> FileResponse:
+    """The room's cost map under the model version: the stored file, drawn first if no
+    one drew it yet (404 for a version never published or an unknown room)."""
+    settings: Settings = request.app.state.settings
+    factory: SessionFactory = request.app.state.session_factory
+    drawn = settings.media_root / room_maps.artefact_path(
+        version_id, room_maps.COST_MAP_KIND, environment_id
+    )
+    if drawn.is_file():  # the common case: no database, no slot
+        return FileResponse(drawn, media_type="image/png")
+    async with slots:
+        path = await anyio.to_thread.run_sync(
+            partial(room_maps.ensure_cost_map, factory, settings, version_id, environment_id)
+        )
+    return FileResponse(settings.media_root / path, media_type="image/png")

@@ -9,8 +9,9 @@ from sqlalchemy.orm import Session
 from app.api.auth import AUTH_RESPONSES, read_access
 from app.api.deps import SessionDep
 from app.api.params import RowIdPath
-from app.models import Artefact, ModelVersion
+from app.models import ModelVersion
 from app.schemas.models import EXAMPLE_SUMMARIES, HeatmapOut, ModelSummaryOut, ModelVersionOut
+from app.services import room_maps
 from app.services.errors import NotFound
 from app.services.learning import current_version
 
@@ -24,11 +25,9 @@ router = APIRouter(
 
 
 def version_out(session: Session, version: ModelVersion) -> ModelVersionOut:
-    artefacts = session.scalars(
-        select(Artefact)
-        .where(Artefact.model_version_id == version.id)
-        .order_by(Artefact.kind, Artefact.key)
-    )
+    """The version as the API shows it; a room's cost map URL is drawn on first request
+    when the learn did not (app.services.room_maps)."""
+    pictures = room_maps.version_pictures(session, version)
     return ModelVersionOut(
         id=version.id,
         is_current=version.is_current,
@@ -43,7 +42,7 @@ def version_out(session: Session, version: ModelVersion) -> ModelVersionOut:
         n_waypoints=version.n_waypoints,
         n_annotators=version.n_annotators,
         fit_seconds=version.fit_seconds,
-        heatmaps=[HeatmapOut(kind=a.kind, key=a.key, url=f"/media/{a.path}") for a in artefacts],
+        heatmaps=[HeatmapOut(kind=k, key=key, url=f"/media/{path}") for k, key, path in pictures],
     )
 
 

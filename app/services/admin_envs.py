@@ -9,14 +9,12 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from app.models import Artefact, Environment, Trajectory, Video
+from app.models import Environment, Trajectory, Video
+from app.services import room_maps
 from app.services.errors import NotFound
 from app.services.learning import current_version
 from app.services.world import environment_spec
 from planit.world.spec import EnvironmentSpec
-
-#: The kind of the artefact the learner publishes per room (app.services.learning).
-COST_MAP_KIND = "cost_map"
 
 
 @dataclass(frozen=True)
@@ -108,7 +106,7 @@ class TrajectoryRow:
 
 @dataclass(frozen=True)
 class CostMap:
-    """The current model's published cost map of the room, or why there is none."""
+    """The current model's cost map of the room (drawn on first request if need be), or none."""
 
     model_version: int | None
     url: str | None
@@ -178,18 +176,14 @@ def environment_detail(session: Session, env_id: str) -> EnvironmentDetail:
 
 
 def cost_map(session: Session, env_id: str) -> CostMap:
-    """The current model version's ``cost_map`` artefact of the room (a ``/media`` URL)."""
+    """The current model version's cost map of the room (a ``/media`` URL): the file the
+    learn drew, or, for a room it did not draw, drawn on the URL's first request
+    (:func:`app.services.room_maps.ensure_cost_map`)."""
     version = current_version(session)
     if version is None:
         return CostMap(model_version=None, url=None)
-    path = session.scalar(
-        select(Artefact.path).where(
-            Artefact.model_version_id == version.id,
-            Artefact.kind == COST_MAP_KIND,
-            Artefact.key == env_id,
-        )
-    )
-    return CostMap(model_version=version.id, url=None if path is None else f"/media/{path}")
+    path = room_maps.artefact_path(version.id, room_maps.COST_MAP_KIND, env_id)
+    return CostMap(model_version=version.id, url=f"/media/{path}")
 
 
 def drawing_png(session: Session, env_id: str) -> bytes:

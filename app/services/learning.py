@@ -41,7 +41,7 @@ from app.models import (
     Trajectory,
     utcnow,
 )
-from app.services import annotator_stats, jobs
+from app.services import annotator_stats, jobs, room_maps
 from app.settings import Settings
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.em import NothingToLearn as NothingToLearn  # raised by learn()
@@ -223,7 +223,12 @@ def _write_png(image: np.ndarray, path: Path) -> tuple[int, str]:
 def publish_heatmaps(
     session_factory: SessionFactory, settings: Settings, version_id: int, params: AffordanceParams
 ) -> list[Artefact]:
-    """Write the version's pictures under the media root; the rows to record them by."""
+    """Write the version's pictures under the media root; the rows to record them by.
+
+    Every activity heatmap and edge curve, and the cost maps of at most
+    ``learn_publish_rooms`` rooms (:func:`app.services.room_maps.rooms_to_publish`);
+    the other rooms' maps are drawn on demand (:func:`app.services.room_maps.ensure_cost_map`).
+    """
     from planit.affordance import heatmaps
     from planit.affordance.params import AT_A_DISTANCE, TYPES
 
@@ -250,11 +255,13 @@ def publish_heatmaps(
         if AT_A_DISTANCE[i]:
             record("edge_curve", TYPES[i].value, heatmaps.edge_curve(params, i))
     with session_factory() as session:
-        rooms = session.execute(select(Environment.id, Environment.spec)).all()
-    for env_id, spec_doc in rooms:
-        spec = EnvironmentSpec.model_validate(spec_doc)
-        instances = instances_of(spec, presence=params.presence)
-        record("cost_map", env_id, heatmaps.room_cost_map(spec, instances, params))
+        chosen = room_maps.rooms_to_publish(session, settings.learn_publish_rooms)
+        rooms = session.execute(
+            select(Environment.id, Environment.spec).where(Environment.id.in_(chosen))
+        ).all()
+    # The other rooms' maps are drawn on first request (app.services.room_maps).
+    for env_id, spec_doc in sorted(rooms):
+        out.append(room_maps.draw_cost_map(settings, version_id, params, env_id, spec_doc))
     return out
 
 

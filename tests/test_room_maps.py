@@ -1,0 +1,169 @@
+"""Publishing that scales: a learn draws a bounded sample of room cost maps; every other
+room's map is drawn on its first request, stored with its model version, then served."""
+
+from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import func, select, update
+
+from app.db import SessionFactory, transaction
+from app.models import Annotator, Artefact, LabelSubmission, ModelVersion, Trajectory, utcnow
+from app.services import learning, room_maps, simulation
+from app.settings import Settings
+from planit.affordance.params import REFERENCE_PARAMS
+from tests.crowd_fixtures import seed_sampled_rooms
+from tests.research_fixtures import ROOM_IDS, research_app, seed_rooms, store_model
+
+
+def _cost_maps(factory: SessionFactory, version_id: int) -> dict[str, str]:
+    with factory() as session:
+        rows = session.execute(
+            select(Artefact.key, Artefact.path).where(
+                Artefact.model_version_id == version_id, Artefact.kind == "cost_map"
+            )
+        ).all()
+        return dict(rows)
+
+
+def _most_recently_labelled(factory: SessionFactory, n: int) -> list[str]:
+    """The naive reference: each room's newest learnable submission id, highest first."""
+    newest: dict[str, int] = {}
+    with factory() as session:
+        rows = session.execute(
+            select(Trajectory.environment_id, LabelSubmission.id)
+            .join(LabelSubmission, LabelSubmission.trajectory_id == Trajectory.id)
+            .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+            .where(LabelSubmission.excluded.is_(False), Annotator.banned_at.is_(None))
+        ).all()
+        for env_id, submission_id in rows:
+            newest[env_id] = max(newest.get(env_id, 0), submission_id)
+    return sorted(newest, key=lambda env_id: (-newest[env_id], env_id))[:n]
+
+
+@pytest.mark.slow
+def test_a_learn_draws_the_bound_and_the_other_rooms_are_drawn_once_on_request(
+    session_factory: SessionFactory, settings: Settings
+) -> None:
+    seed_sampled_rooms(session_factory)  # four rooms
+    bounded = settings.model_copy(update={"learn_publish_rooms": 2, "learn_restarts": 1})
+    simulation.simulate_crowd(
+        session_factory, bounded, simulation.CrowdSpec(n_annotators=4, seed=2)
+    )
+    summary = learning.learn(session_factory, bounded)
+    version_id = summary["model_version"]
+    drawn = _cost_maps(session_factory, version_id)
+    assert sorted(drawn) == sorted(_most_recently_labelled(session_factory, 2))
+    assert summary["heatmaps"] == len(_all_artefacts(session_factory, version_id))
+
+    with TestClient(research_app(bounded)) as client:
+        listing = client.get("/api/v1/heatmaps").json()["items"]
+        rooms = [h for h in listing if h["kind"] == "cost_map"]
+        assert len(rooms) == 4  # every room is listed, drawn or not
+        missing = next(h for h in rooms if h["key"] not in drawn)
+        assert missing["url"] == f"/media/heatmaps/v{version_id}/cost_map-{missing['key']}.png"
+
+        first = client.get(missing["url"])
+        assert first.status_code == 200, first.text
+        assert first.headers["content-type"] == "image/png"
+        image = cv2.imdecode(np.frombuffer(first.content, np.uint8), cv2.IMREAD_COLOR)
+        assert image is not None
+        assert image.shape[0] > 100
+        stored = _cost_maps(session_factory, version_id)
+        assert stored[missing["key"]] == f"heatmaps/v{version_id}/cost_map-{missing['key']}.png"
+        path = bounded.media_root / stored[missing["key"]]
+        made = path.stat().st_mtime_ns
+
+        second = client.get(missing["url"])
+        assert second.content == first.content
+        assert path.stat().st_mtime_ns == made  # served, not drawn again
+        assert len(_cost_maps(session_factory, version_id)) == 3
+        # The page of the room names the same picture.
+        pictures = client.get("/api/v1/models/latest").json()["heatmaps"]
+        assert {h["url"] for h in pictures if h["kind"] == "cost_map"} == {h["url"] for h in rooms}
+
+
+def _all_artefacts(factory: SessionFactory, version_id: int) -> list[int]:
+    with factory() as session:
+        return list(
+            session.scalars(select(Artefact.id).where(Artefact.model_version_id == version_id))
+        )
+
+
+def _published_model(factory: SessionFactory) -> int:
+    seed_rooms(factory)
+    version_id = store_model(factory, REFERENCE_PARAMS)
+    with transaction(factory) as session:
+        session.execute(
+            update(ModelVersion).where(ModelVersion.id == version_id).values(published_at=utcnow())
+        )
+    return version_id
+
+
+def test_concurrent_requests_for_one_map_draw_it_once(
+    session_factory: SessionFactory, settings: Settings, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    version_id = _published_model(session_factory)
+    draws: list[str] = []
+    real_draw = room_maps.draw_cost_map
+    gate = threading.Barrier(4)
+
+    def counted(*args: Any) -> Artefact:
+        draws.append(args[3])
+        return real_draw(*args)
+
+    monkeypatch.setattr(room_maps, "draw_cost_map", counted)
+
+    def ask() -> str:
+        gate.wait()
+        return room_maps.ensure_cost_map(session_factory, settings, version_id, "room-b")
+
+    with ThreadPoolExecutor(4) as pool:
+        paths = list(pool.map(lambda _: ask(), range(4)))
+    assert draws == ["room-b"]
+    assert set(paths) == {f"heatmaps/v{version_id}/cost_map-room-b.png"}
+    assert list(_cost_maps(session_factory, version_id)) == ["room-b"]
+    # Nothing but the picture is left in the folder (no temporary files).
+    assert [p.name for p in (settings.media_root / "heatmaps" / f"v{version_id}").iterdir()] == [
+        "cost_map-room-b.png"
+    ]
+
+
+def test_unknown_rooms_and_unpublished_versions_are_404(
+    session_factory: SessionFactory, settings: Settings
+) -> None:
+    version_id = _published_model(session_factory)
+    unpublished = store_model(session_factory, REFERENCE_PARAMS, current=False)
+    with TestClient(research_app(settings)) as client:
+        for url in (
+            f"/media/heatmaps/v{version_id}/cost_map-no-such-room.png",
+            f"/media/heatmaps/v{unpublished}/cost_map-room-a.png",
+            f"/media/heatmaps/v{version_id + 100}/cost_map-room-a.png",
+        ):
+            assert client.get(url).status_code == 404, url
+        for url in (
+            f"/media/heatmaps/v{2**63}/cost_map-room-a.png",
+            f"/media/heatmaps/v{version_id}/cost_map-%2e%2e.png",
+        ):
+            assert client.get(url).status_code in (404, 422), url
+        listing = client.get("/api/v1/heatmaps").json()["items"]
+        assert sorted(h["key"] for h in listing if h["kind"] == "cost_map") == sorted(ROOM_IDS)
+    assert _cost_maps(session_factory, version_id) == {}
+    with session_factory() as session:
+        assert session.scalar(select(func.count()).select_from(Artefact)) == 0
+
+
+def test_rooms_to_publish_fills_up_with_unlabelled_rooms_in_id_order(
+    session_factory: SessionFactory,
+) -> None:
+    seed_rooms(session_factory)
+    with session_factory() as session:
+        assert room_maps.rooms_to_publish(session, 3) == ["room-a", "room-b", "room-c"]
+        assert room_maps.rooms_to_publish(session, 0) == []
+        assert room_maps.rooms_to_publish(session, 100) == list(ROOM_IDS)
