@@ -24,12 +24,12 @@ from app.cli_crowd import crowd_group, evaluate_command, gold_group, learn_comma
 from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
 from app.cli_keys import keys_group
 from app.cli_plan import plan_command
-from app.db import build_engine, build_session_factory, transaction
+from app.cli_support import cli_settings, one_transaction, require_migrated
+from app.db import build_engine
 from app.logs import configure_logging
-from app.main import DatabaseNotReady, check_database
 from app.models import Job, JobStatus
 from app.services import jobs
-from app.settings import Settings, get_settings
+from app.settings import get_settings
 
 #: How long ``planit demo`` waits for its children after Ctrl-C before killing them.
 DEMO_STOP_GRACE_S = 15.0
@@ -39,7 +39,8 @@ DEMO_STOP_GRACE_S = 15.0
 @click.version_option(package_name="planit")
 def cli() -> None:
     """PlanIt: learn how robots should move around people from crowd feedback."""
-    configure_logging(get_settings().log_level)
+    # A bad setting stops every command here, in one line (app.cli_support.cli_settings).
+    configure_logging(cli_settings().log_level)
 
 
 @cli.group()
@@ -92,7 +93,7 @@ def serve(host: str, port: int, workers: int) -> None:
     import uvicorn
 
     settings = get_settings()
-    _require_migrated(settings)
+    require_migrated(settings)
     uvicorn.run(
         "app.main:create_app",
         factory=True,
@@ -102,13 +103,6 @@ def serve(host: str, port: int, workers: int) -> None:
         log_level=settings.log_level.lower(),
         proxy_headers=True,
     )
-
-
-def _require_migrated(settings: Settings) -> None:
-    try:
-        check_database(settings)
-    except DatabaseNotReady as exc:
-        raise click.ClickException(str(exc)) from None
 
 
 @cli.command()
@@ -196,15 +190,11 @@ def jobs_enqueue(kind: str, payload: str) -> None:
         raise click.BadParameter(f"not JSON: {exc}", param_hint="--payload") from None
     if not isinstance(body, dict):
         raise click.BadParameter("must be a JSON object", param_hint="--payload")
-    settings = get_settings()
-    engine = build_engine(settings, name="planit-cli")
     try:
-        with transaction(build_session_factory(engine)) as session:
+        with one_transaction() as session:
             job_id = jobs.enqueue(session, kind, body)
     except jobs.UnknownJobKind as exc:
         raise click.BadParameter(str(exc), param_hint="KIND") from None
-    finally:
-        engine.dispose()
     click.echo(f"queued job {job_id}" if job_id else "not queued: one is already pending")
 
 
@@ -213,16 +203,12 @@ def jobs_enqueue(kind: str, payload: str) -> None:
 @click.option("--limit", default=20, show_default=True)
 def jobs_list(status: str | None, limit: int) -> None:
     """Show the newest jobs."""
-    engine = build_engine(get_settings(), name="planit-cli")
-    try:
-        with transaction(build_session_factory(engine)) as session:
-            query = select(Job).order_by(Job.id.desc()).limit(limit)
-            if status:
-                query = query.where(Job.status == JobStatus(status))
-            rows = session.scalars(query).all()
-            counts = jobs.count_by_status(session)
-    finally:
-        engine.dispose()
+    with one_transaction() as session:
+        query = select(Job).order_by(Job.id.desc()).limit(limit)
+        if status:
+            query = query.where(Job.status == JobStatus(status))
+        rows = session.scalars(query).all()
+        counts = jobs.count_by_status(session)
     click.echo("  ".join(f"{s.value}={n}" for s, n in counts.items()))
     for job in rows:
         error = (job.last_error or "").strip().splitlines()[-1:] or [""]

@@ -11,12 +11,13 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import shlex
 from enum import StrEnum
 from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Self
 
-from pydantic import Field, SecretStr, field_validator, model_validator
+from pydantic import Field, SecretStr, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 #: Placeholder values that must never protect a deployment.
@@ -137,6 +138,14 @@ class Settings(BaseSettings):
         "(docs/learning.md).",
     )
 
+    learn_publish_rooms: int = Field(
+        24,
+        ge=0,
+        le=100_000,
+        description="Room cost maps a learn draws (the most recently labelled rooms first); "
+        "the others are drawn on first request and kept (docs/learning.md).",
+    )
+
     api_reads_open: bool = Field(
         True,
         description="Research API reads need no key (a key, if sent, must be valid); "
@@ -159,7 +168,6 @@ class Settings(BaseSettings):
 
     job_lease_s: float = Field(30.0, gt=0, description="How long a claimed job stays ours.")
     job_poll_s: float = Field(1.0, gt=0, description="Worker sleep when no job is ready.")
-    job_max_attempts: int = Field(5, ge=1, description="Attempts before a job is failed.")
     job_backoff_base_s: float = Field(2.0, ge=0, description="Retry delay, doubled per attempt.")
     job_backoff_max_s: float = Field(300.0, ge=0, description="Longest retry delay.")
 
@@ -226,6 +234,37 @@ class Settings(BaseSettings):
         finally:
             tmp.unlink()
         return path.read_text().strip()
+
+
+#: How much of a bad value :func:`describe_invalid` repeats.
+MAX_SHOWN_VALUE = 80
+
+
+def describe_invalid(exc: ValidationError) -> str:
+    """One line for a person: each bad setting's variable, its value and the rule it breaks,
+    e.g. ``PLANIT_CROWD_LABELS_PER_TRAJECTORY=1000000: input should be less than or equal
+    to 100``. Values of secrets are not repeated."""
+    parts: list[str] = []
+    for error in exc.errors(include_url=False):
+        rule = str(error["msg"]).removeprefix("Value error, ")
+        if rule[1:2].islower():  # "Input should…", not "PLANIT_…"
+            rule = rule[:1].lower() + rule[1:]
+        loc = error.get("loc") or ()
+        name = str(loc[0]) if loc else ""
+        field = Settings.model_fields.get(name)
+        if field is None:  # a rule on several settings; its message names them
+            parts.append(rule)
+            continue
+        if "SecretStr" in str(field.annotation):
+            shown = "(hidden)"
+        else:
+            value = error.get("input")
+            text = value if isinstance(value, str) else json.dumps(value, default=str)
+            if len(text) > MAX_SHOWN_VALUE:
+                text = text[:MAX_SHOWN_VALUE] + "…"
+            shown = shlex.quote(text)
+        parts.append(f"PLANIT_{name.upper()}={shown}: {rule}")
+    return "invalid setting: " + "; ".join(parts)
 
 
 @lru_cache(maxsize=1)

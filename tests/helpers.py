@@ -8,7 +8,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from enum import Enum
 from pathlib import Path
@@ -79,12 +79,16 @@ def wait_for_http(url: str, *, timeout_s: float, process: subprocess.Popen[str])
 
 
 def run_planit(
-    settings: Settings, *args: str, timeout_s: float = 300
+    settings: Settings,
+    *args: str,
+    timeout_s: float = 300,
+    extra_env: Mapping[str, str] | None = None,
 ) -> subprocess.CompletedProcess[str]:
-    """Run ``planit ARGS`` to completion with ``settings``; output captured as text."""
+    """Run ``planit ARGS`` to completion with ``settings`` (and ``extra_env`` over them);
+    output captured as text."""
     return subprocess.run(
         planit_command(*args),
-        env=settings_env(settings),
+        env={**settings_env(settings), **(extra_env or {})},
         cwd=REPO_ROOT,
         capture_output=True,
         text=True,

@@ -85,3 +85,35 @@ def test_every_setting_is_documented_in_the_readme_and_nothing_else_is() -> None
     fields = {f"PLANIT_{name.upper()}" for name in Settings.model_fields}
     assert fields - documented == set(), "settings missing from the README"
     assert documented - fields == set(), "README names settings that do not exist"
+
+
+def unread_settings(code: dict[str, str]) -> list[str]:
+    """Settings no code reads: neither ``settings.<name>`` in ``app/`` or ``worker/``, nor
+    ``self.<name>`` in the settings class itself (its validators and key helper)."""
+    import re
+
+    unread = []
+    for name in Settings.model_fields:
+        read = re.compile(rf"\bsettings\.{name}\b")
+        own = re.compile(rf"\bself\.{name}\b|\"{name}\"")
+        if not any(
+            read.search(text) or (path == "app/settings.py" and own.search(text))
+            for path, text in code.items()
+        ):
+            unread.append(name)
+    return unread
+
+
+def test_every_setting_is_read() -> None:
+    """An unread setting promises a knob that turns nothing: remove it or read it."""
+    from tests.helpers import REPO_ROOT
+
+    code = {
+        path.relative_to(REPO_ROOT).as_posix(): path.read_text()
+        for folder in ("app", "worker")
+        for path in (REPO_ROOT / folder).rglob("*.py")
+    }
+    assert unread_settings(code) == []
+    # The guard can fail: a setting read nowhere is named.
+    without_poll = {p: t.replace("settings.job_poll_s", "settings.x") for p, t in code.items()}
+    assert unread_settings(without_poll) == ["job_poll_s"]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import click
 
 from app.cli import cli
+from app.cli_support import require_migrated
 from app.db import build_engine, build_session_factory
-from app.main import DatabaseNotReady, check_database
 from app.settings import get_settings
 from worker.handlers import FOLLOW_UPS, HANDLERS
 from worker.runner import Worker
@@ -24,10 +24,7 @@ def worker_command(
 ) -> None:
     """Run background jobs from the database until SIGTERM or Ctrl-C."""
     settings = get_settings()
-    try:
-        check_database(settings)
-    except DatabaseNotReady as exc:
-        raise click.ClickException(str(exc)) from None
+    require_migrated(settings)
     engine = build_engine(settings, name="planit-worker")
     try:
         worker = Worker(
