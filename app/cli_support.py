@@ -20,9 +20,6 @@ from app.db import SessionFactory, build_engine, build_session_factory, transact
 from app.main import DatabaseNotReady, check_database
 from app.settings import Settings, describe_invalid, get_settings
 
-#: Database URLs found at the code's revision in this process (checked once each).
-_checked: set[str] = set()
-
 
 def cli_settings() -> Settings:
     """This process's settings; a bad one stops the command with one line naming it."""
@@ -37,13 +34,10 @@ def cli_settings() -> Settings:
 def require_migrated(settings: Settings) -> None:
     """Stop the command (one line, exit status 1) unless the database is at the code's
     revision; the line says what to run (``planit db upgrade``)."""
-    if settings.database_url in _checked:
-        return
     try:
         check_database(settings)
     except DatabaseNotReady as exc:
         raise click.ClickException(str(exc)) from None
-    _checked.add(settings.database_url)
 
 
 @contextmanager

@@ -75,8 +75,8 @@ def measure(
     n_labelled: int,
     folder: Path,
 ) -> dict[str, float]:
-    """Set a database up, label it, time one learn and one on-demand map (of the last
-    room, which the learn did not draw when there are more rooms than the bound)."""
+    """Set a database up, label it, time one learn and one on-demand map (of a room
+    the learn did not draw, when there are more rooms than the bound)."""
     settings = Settings(
         _env_file=None,
         database_url=f"sqlite:///{folder / 'planit.db'}",
@@ -96,22 +96,23 @@ def measure(
         summary = learning.learn(factory, settings, seed=0)
         learn_s = time.perf_counter() - start
         version_id = int(summary["model_version"])
-        unpublished = f"bench-{n_rooms - 1:05d}"
+        with factory() as session:
+            drawn = room_maps.rooms_to_publish(session, settings.learn_publish_rooms)
+        undrawn = [f"bench-{i:05d}" for i in range(n_rooms) if f"bench-{i:05d}" not in drawn]
+        unpublished = (undrawn or drawn)[0]
         start = time.perf_counter()
         room_maps.ensure_cost_map(factory, settings, version_id, unpublished)
         first_s = time.perf_counter() - start
         start = time.perf_counter()
         room_maps.ensure_cost_map(factory, settings, version_id, unpublished)
         second_s = time.perf_counter() - start
-        with factory() as session:
-            drawn = len(room_maps.rooms_to_publish(session, settings.learn_publish_rooms))
     finally:
         engine.dispose()
     return {
         "learn_s": learn_s,
         "labels": float(summary["n_labels"]),
         "waypoints": float(summary["n_waypoints"]),
-        "drawn": float(drawn),
+        "drawn": float(len(drawn)),
         "first_s": first_s,
         "second_s": second_s,
     }
