@@ -1,6 +1,6 @@
 """The ``planit`` command line: database, server, demo and job commands.
 
-The ``worker`` command is added by :mod:`worker.cli`, which is the console
+The ``worker`` and ``render`` commands are added by :mod:`worker.cli`, which is the console
 script's entry point: the CLI sits at the top of the import graph, and ``app``
 never imports ``worker``.
 """
@@ -21,7 +21,7 @@ from sqlalchemy import select
 from app import migrate
 from app.cli_admins import admins_group
 from app.cli_crowd import crowd_group, evaluate_command, gold_group, learn_command
-from app.cli_data import data, envs, render, seed_demo_rooms, trajectories_group
+from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
 from app.cli_keys import keys_group
 from app.cli_plan import plan_command
 from app.cli_support import cli_settings, one_transaction, require_migrated
@@ -84,6 +84,10 @@ def db_current() -> None:
     click.echo(status.message)
 
 
+#: How long ``planit serve --workers N`` gives each server process to start.
+WORKER_STARTUP_S = 120
+
+
 @cli.command()
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", default=8000, show_default=True, type=int)
@@ -102,6 +106,10 @@ def serve(host: str, port: int, workers: int) -> None:
         workers=workers,
         log_level=settings.log_level.lower(),
         proxy_headers=True,
+        # uvicorn kills a worker that has not answered its supervisor within this
+        # many seconds of starting (5 by default): on a busy machine importing the
+        # app takes longer, and the workers were restarted forever.
+        timeout_worker_healthcheck=WORKER_STARTUP_S,
     )
 
 
@@ -162,7 +170,6 @@ def _supervise(children: list[subprocess.Popen[bytes]]) -> int:
 
 
 cli.add_command(envs)
-cli.add_command(render)
 cli.add_command(trajectories_group)
 cli.add_command(data)
 cli.add_command(gold_group)

@@ -25,8 +25,10 @@ from app.api import (
     plans,
 )
 from app.api.errors import install_error_handlers
+from app.api.openapi import install_error_responses
 from app.db import build_engine, build_session_factory
-from app.middleware import BodySizeLimit
+from app.logs import install_access_log_redaction
+from app.middleware import BodySizeLimit, SecurityHeaders
 from app.migrate import SchemaState, head_revision, schema_status
 from app.pages import admin as admin_pages
 from app.pages import admin_annotators as admin_annotator_pages
@@ -83,6 +85,7 @@ def database_slots(settings: Settings) -> anyio.CapacityLimiter:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the app; the engine is created in the lifespan, once per process."""
     settings = settings or get_settings()
+    install_access_log_redaction()  # every server process builds the app, so each redacts
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -114,6 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.rate_limiter = RateLimiter()
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
+    app.add_middleware(SecurityHeaders)  # outside BodySizeLimit: a 413 carries them too
     if settings.cors_origins:
         # Added last, so it is outermost: even a 413 or a 429 carries the CORS headers.
         app.add_middleware(
@@ -125,6 +129,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             max_age=600,
         )
     install_error_handlers(app)
+    install_error_responses(app)
     app.include_router(health.router)
     app.include_router(crowd.router)
     app.include_router(labels.router)

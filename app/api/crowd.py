@@ -6,10 +6,18 @@ and a script driving the API see one behaviour.
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response, status
+from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
 from sqlalchemy.orm import Session
 
+from app.api.csrf import JsonPostTokenDep, check_json_post
 from app.api.deps import SESSION_COOKIE, SessionDep, SessionTokenDep, SettingsDep
+from app.api.limits import (
+    RATE_LIMIT_RESPONSES,
+    HandoutLimit,
+    StartLimit,
+    address_hash,
+    client_address,
+)
 from app.models import (
     Assignment,
     Environment,
@@ -27,6 +35,7 @@ from app.schemas.crowd import (
     VideoOut,
 )
 from app.services import annotators, assignment
+from app.services.errors import Conflict
 from app.services.labels import video_of
 from app.settings import Settings
 
@@ -38,6 +47,9 @@ def assignment_policy(settings: Settings) -> assignment.AssignmentPolicy:
         target=settings.crowd_labels_per_trajectory,
         gold_rate=settings.crowd_gold_rate,
         reservation_s=settings.crowd_reservation_s,
+        max_reservations_per_address=settings.crowd_max_reservations_per_address
+        if settings.rate_limits
+        else 0,
     )
 
 
@@ -89,6 +101,26 @@ def progress(session: Session, labeling: LabelingSession, settings: Settings) ->
     )
 
 
+def finish_early(session: Session, labeling: LabelingSession, settings: Settings) -> ProgressOut:
+    """Complete the session now, before its last task, if no task can be given to it.
+
+    Conflict while a task can be given (the session holds one, or one is free for
+    it) and before its first label; AnnotatorBanned (a 403) for a banned annotator. A
+    completed session answers its progress as it is.
+    """
+    if labeling.status is not SessionStatus.completed:
+        now = utcnow()
+        if assignment.next_assignment(session, labeling, assignment_policy(settings), now):
+            raise Conflict(
+                "a video is ready for this session: label it first; finishing early is "
+                "only possible while no video can be given to you"
+            )
+        if annotators.tasks_done(session, labeling) == 0:
+            raise Conflict("label at least one video before finishing")
+        annotators.complete_session(session, labeling, now)
+    return progress(session, labeling, settings)
+
+
 def set_session_cookie(response: Response, token: str, settings: Settings) -> None:
     response.set_cookie(
         SESSION_COOKIE,
@@ -100,13 +132,25 @@ def set_session_cookie(response: Response, token: str, settings: Settings) -> No
     )
 
 
-@router.post("/sessions", status_code=status.HTTP_201_CREATED)
+@router.post(
+    "/sessions",
+    status_code=status.HTTP_201_CREATED,
+    dependencies=[StartLimit, Depends(check_json_post)],
+    responses=RATE_LIMIT_RESPONSES,
+)
 def start_session(
-    body: SessionStartIn, response: Response, session: SessionDep, settings: SettingsDep
+    body: SessionStartIn,
+    request: Request,
+    response: Response,
+    session: SessionDep,
+    settings: SettingsDep,
 ) -> SessionOut:
     """Start a labeling session; the token also comes back as the ``planit_session`` cookie.
 
-    Without a platform id the annotator is a new anonymous one.
+    Without a platform id the annotator is a new anonymous one. Platform ids hold at
+    most 200 characters and no control character (a 422 otherwise). Without a
+    ``Bearer`` header the request must be ``application/json`` (415) from this site
+    (403): see :mod:`app.api.csrf`.
     """
     if not body.consent:
         raise HTTPException(
@@ -116,18 +160,37 @@ def start_session(
     params = body.model_dump(exclude={"consent"}, exclude_none=True)
     arrival = annotators.arrival_from_params(params, anonymous_id=annotators.new_anonymous_id())
     labeling, token = annotators.start_session(
-        session, arrival, n_tasks=settings.crowd_tasks_per_session, now=utcnow()
+        session,
+        arrival,
+        n_tasks=settings.crowd_tasks_per_session,
+        now=utcnow(),
+        address_hash=address_hash(settings, client_address(request)),
     )
     set_session_cookie(response, token, settings)
     return SessionOut(session_id=labeling.id, token=token, n_tasks=labeling.n_tasks)
 
 
-@router.get("/progress")
+@router.get("/progress", dependencies=[HandoutLimit], responses=RATE_LIMIT_RESPONSES)
 def get_progress(token: SessionTokenDep, session: SessionDep, settings: SettingsDep) -> ProgressOut:
     """The session's progress and its current task (reserved now if it holds none).
 
     ``task`` is null when the session is complete or no video is available yet.
     A 403 (with a ``detail`` saying so) when an admin banned the annotator: they get no
-    new task.
+    new task. A 429 with ``Retry-After`` over the hand-out rate limits, or when sessions
+    from this client address already hold ``PLANIT_CROWD_MAX_RESERVATIONS_PER_ADDRESS``
+    live reservations (a session that holds one gets it back regardless).
     """
     return progress(session, annotators.authenticate(session, token), settings)
+
+
+@router.post("/finish")
+def finish_session(
+    token: JsonPostTokenDep, session: SessionDep, settings: SettingsDep
+) -> ProgressOut:
+    """Finish the session before its last task, when no video can be given to it now.
+
+    The answer is the completed progress with its completion code. A 409 while a
+    task can be given (the progress then holds it) or before the first label; a 403
+    when an admin banned the annotator.
+    """
+    return finish_early(session, annotators.authenticate(session, token), settings)
