@@ -100,6 +100,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.db_slots = database_slots(settings)
             app.state.head_revision = status.code_revision
             settings.resolved_secret_key()
+            # /media is a StaticFiles mount: a missing directory would make every
+            # request under it a 500 until the first video or heatmap is written.
+            settings.media_root.mkdir(parents=True, exist_ok=True)
             log.info("serving %s at revision %s", engine.url.render_as_string(), head_revision())
             yield
         finally:

@@ -209,3 +209,12 @@ def test_raised_statuses_follow_calls_into_app() -> None:
     assert raised_statuses(NotFound) == set()  # not a function
     # The labels route names labels.submit_labels, which raises through helpers.
     assert raised_statuses(labels.submit_labels) == {404, 409, 422}
+
+
+def test_media_before_anything_was_written_is_a_404(
+    settings: Settings, session_factory: SessionFactory
+) -> None:
+    # The media directory does not exist until the first video or heatmap is written.
+    assert not settings.media_root.exists()
+    with TestClient(create_app(settings)) as fresh:
+        assert fresh.get("/media/videos/nothing.webm").status_code == 404
