@@ -13,6 +13,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select, update
 
+from app.api import heatmaps
 from app.db import SessionFactory, transaction
 from app.models import Annotator, Artefact, LabelSubmission, ModelVersion, Trajectory, utcnow
 from app.services import learning, room_maps, simulation
@@ -167,3 +168,19 @@ def test_rooms_to_publish_fills_up_with_unlabelled_rooms_in_id_order(
         assert room_maps.rooms_to_publish(session, 3) == ["room-a", "room-b", "room-c"]
         assert room_maps.rooms_to_publish(session, 0) == []
         assert room_maps.rooms_to_publish(session, 100) == list(ROOM_IDS)
+
+
+def test_one_address_may_have_only_so_many_maps_drawn_a_minute(
+    session_factory: SessionFactory, settings: Settings, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    version_id = _published_model(session_factory)
+    monkeypatch.setattr(heatmaps, "ROOM_MAPS_DRAWN_PER_MINUTE", 1)
+    url = f"/media/heatmaps/v{version_id}/cost_map-{{}}.png"
+    with TestClient(research_app(settings)) as client:
+        assert client.get(url.format("room-a")).status_code == 200
+        refused = client.get(url.format("room-b"))
+        assert refused.status_code == 429
+        assert int(refused.headers["retry-after"]) > 0
+        # A map already drawn is a file: serving it costs nothing.
+        assert client.get(url.format("room-a")).status_code == 200
+    assert list(_cost_maps(session_factory, version_id)) == ["room-a"]

@@ -18,6 +18,7 @@ from sqlalchemy.orm import Session
 from app.api.auth import AUTH_RESPONSES, ReadAccess, read_access
 from app.api.deps import SessionDep, cpu_slots
 from app.api.environments import EnvironmentId
+from app.api.limits import client_address, limit
 from app.api.params import RowIdPath
 from app.db import SessionFactory
 from app.models import ModelVersion
@@ -61,6 +62,11 @@ def list_heatmaps(
     return HeatmapsOut(model_version=version.id, items=heatmaps_of(session, version))
 
 
+#: Room maps one client address may have drawn per minute (per process; nothing counted
+#: under PLANIT_RATE_LIMITS=off). Serving a map already drawn is not counted: this only
+#: stops one caller from making the server draw a picture of every room under every version.
+ROOM_MAPS_DRAWN_PER_MINUTE = 60
+
 #: Room maps drawn at once per process (app.api.deps.CPU_SLOTS).
 DrawSlotsDep = Annotated[anyio.CapacityLimiter, Depends(cpu_slots("room_map_slots"))]
 
@@ -78,6 +84,12 @@ async def room_cost_map(
     )
     if drawn.is_file():  # the common case: no database, no slot
         return FileResponse(drawn, media_type="image/png")
+    limit(
+        request,
+        f"room-map:{client_address(request)}",
+        ROOM_MAPS_DRAWN_PER_MINUTE,
+        "room cost maps drawn for one address",
+    )
     async with slots:
         path = await anyio.to_thread.run_sync(
             partial(room_maps.ensure_cost_map, factory, settings, version_id, environment_id)
