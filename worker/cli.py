@@ -7,9 +7,8 @@ import click
 from sqlalchemy import select
 
 from app.cli import cli
-from app.cli_support import session_factory
+from app.cli_support import require_migrated, session_factory
 from app.db import build_engine, build_session_factory, transaction
-from app.main import DatabaseNotReady, check_database
 from app.models import Job, JobStatus, Trajectory
 from app.services import jobs, videos
 from app.settings import get_settings
@@ -29,10 +28,7 @@ def worker_command(
 ) -> None:
     """Run background jobs from the database until SIGTERM or Ctrl-C."""
     settings = get_settings()
-    try:
-        check_database(settings)
-    except DatabaseNotReady as exc:
-        raise click.ClickException(str(exc)) from None
+    require_migrated(settings)
     engine = build_engine(settings, name="planit-worker")
     try:
         worker = Worker(
