@@ -10,42 +10,27 @@ from urllib.parse import unquote
 
 import pytest
 from fastapi.testclient import TestClient
-from pydantic import SecretStr
 from sqlalchemy import func, select
 
 from app.db import SessionFactory, transaction
-from app.main import create_app
 from app.models import Annotator, Assignment, AssignmentStatus, LabelSubmission
 from app.pages.admin import FLASH_COOKIE
 from app.pages.admin_annotators import ANNOTATORS_PER_PAGE
 from app.settings import Settings
+from tests.admin_fixtures import logged_in, page_csrf
 from tests.annotator_fixtures import add_annotator, seed_crowd
-
-ADMIN_PASSWORD = "correct horse battery staple"
 
 
 @pytest.fixture
 def client(settings: Settings, session_factory: SessionFactory) -> Iterator[TestClient]:
     """The app with the environment's admin logged in through the login form."""
-    app = create_app(settings.model_copy(update={"admin_password": SecretStr(ADMIN_PASSWORD)}))
-    with TestClient(app, follow_redirects=False) as test_client:
-        form = test_client.get("/admin/login")
-        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', form.text)
-        assert token, form.text
-        login = test_client.post(
-            "/admin/login",
-            data={"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)},
-        )
-        assert login.status_code == 303, login.text
+    with logged_in(settings) as test_client:
         yield test_client
 
 
 @pytest.fixture
 def csrf(client: TestClient) -> str:
-    page = client.get("/admin/annotators")
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text)
-    assert token, page.text
-    return token.group(1)
+    return page_csrf(client, "/admin/annotators")
 
 
 @pytest.fixture

@@ -22,19 +22,18 @@ from pydantic import SecretStr
 from sqlalchemy import func, select, update
 
 from app.db import SessionFactory, transaction
-from app.main import create_app
 from app.models import Environment, Job, JobStatus, Trajectory, Video
 from app.services import jobs
 from app.services.world import environment_spec
 from app.settings import Settings
 from planit.dataset import Dataset, generate_rooms, write_dataset
 from planit.world.draw import draw_environment
+from tests.admin_fixtures import ADMIN_PASSWORD, logged_in, page_csrf
 from tests.research_fixtures import presence_params, seed_rooms, store_heatmaps, store_model
 from worker import runner
 from worker.handlers import HANDLERS
 from worker.runner import JobContext, Worker
 
-ADMIN_PASSWORD = "correct horse battery staple"
 DATA_KINDS = ["generate_rooms", "sample_trajectories", "import_dataset", "export_dataset"]
 
 
@@ -51,26 +50,14 @@ def data_settings(settings: Settings, tmp_path: Path) -> Settings:
 @pytest.fixture
 def client(data_settings: Settings, session_factory: SessionFactory) -> Iterator[TestClient]:
     """The app with the environment's admin logged in through the login form."""
-    with TestClient(create_app(data_settings), follow_redirects=False) as test_client:
-        form = test_client.get("/admin/login")
-        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', form.text)
-        assert token, form.text
-        login = test_client.post(
-            "/admin/login",
-            data={"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)},
-        )
-        assert login.status_code == 303, login.text
+    with logged_in(data_settings) as test_client:
         yield test_client
 
 
 @pytest.fixture
 def csrf(client: TestClient) -> str:
     """The logged-in session's CSRF token, read off the data page's forms."""
-    page = client.get("/admin/data")
-    assert page.status_code == 200, page.text
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text)
-    assert token, page.text
-    return token.group(1)
+    return page_csrf(client, "/admin/data")
 
 
 def _jobs(factory: SessionFactory) -> list[tuple[str, dict[str, Any]]]:

@@ -17,11 +17,9 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-from pydantic import SecretStr
 from sqlalchemy import select
 
 from app.db import SessionFactory, transaction
-from app.main import create_app
 from app.models import (
     Annotator,
     Artefact,
@@ -38,38 +36,25 @@ from app.services.model_versions import ParameterValues, compare_parameters, par
 from app.settings import Settings
 from planit.affordance.params import REFERENCE_PARAMS
 from planit.evaluation.learned import AGGREGATIONS
+from tests.admin_fixtures import logged_in, page_csrf
 from tests.crowd_fixtures import seed_sampled_rooms
 from worker.handlers import HANDLERS
 from worker.runner import Worker
 
 pytestmark = pytest.mark.slow
 
-ADMIN_PASSWORD = "correct horse battery staple"
-
 
 @pytest.fixture
 def client(settings: Settings, session_factory: SessionFactory) -> Iterator[TestClient]:
     """The app with the environment's admin logged in through the login form."""
-    app = create_app(settings.model_copy(update={"admin_password": SecretStr(ADMIN_PASSWORD)}))
-    with TestClient(app, follow_redirects=False) as test_client:
-        form = test_client.get("/admin/login")
-        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', form.text)
-        assert token, form.text
-        login = test_client.post(
-            "/admin/login",
-            data={"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)},
-        )
-        assert login.status_code == 303, login.text
+    with logged_in(settings) as test_client:
         yield test_client
 
 
 @pytest.fixture
 def csrf(client: TestClient) -> str:
     """The logged-in session's CSRF token, as the pages' forms carry it."""
-    page = client.get("/admin/models")
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text)
-    assert token, page.text
-    return token.group(1)
+    return page_csrf(client, "/admin/models")
 
 
 @dataclass(frozen=True)

@@ -17,12 +17,10 @@ from dataclasses import dataclass
 import pytest
 from fastapi.routing import APIRoute
 from fastapi.testclient import TestClient
-from pydantic import SecretStr
 from sqlalchemy import select
 
 from app.api.admin_auth import check_csrf, require_admin
 from app.db import SessionFactory, transaction
-from app.main import create_app
 from app.models import (
     Annotator,
     GoldSegment,
@@ -37,6 +35,7 @@ from app.pages.admin import FLASH_COOKIE
 from app.services import assignment, gold, labels
 from app.settings import Settings
 from planit.segments import Segment
+from tests.admin_fixtures import logged_in, page_csrf
 from tests.crowd_fixtures import (
     FPS,
     VIDEO_DURATION_S,
@@ -46,7 +45,6 @@ from tests.crowd_fixtures import (
     seed_trajectories,
 )
 
-ADMIN_PASSWORD = "correct horse battery staple"
 #: The reference the tests make gold: bad over [0.5, 1.5) s, as the crowd fixtures' gold.
 REFERENCE = [{"start_s": 0.5, "end_s": 1.5, "label": "bad"}]
 
@@ -54,25 +52,13 @@ REFERENCE = [{"start_s": 0.5, "end_s": 1.5, "label": "bad"}]
 @pytest.fixture
 def client(settings: Settings, session_factory: SessionFactory) -> Iterator[TestClient]:
     """The app with the environment's admin logged in through the login form."""
-    app = create_app(settings.model_copy(update={"admin_password": SecretStr(ADMIN_PASSWORD)}))
-    with TestClient(app, follow_redirects=False) as test_client:
-        form = test_client.get("/admin/login")
-        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', form.text)
-        assert token, form.text
-        login = test_client.post(
-            "/admin/login",
-            data={"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)},
-        )
-        assert login.status_code == 303, login.text
+    with logged_in(settings) as test_client:
         yield test_client
 
 
 @pytest.fixture
 def csrf(client: TestClient) -> str:
-    page = client.get("/admin/trajectories")
-    token = re.search(r'name="csrf_token" value="([^"]+)"', page.text)
-    assert token, page.text
-    return token.group(1)
+    return page_csrf(client, "/admin/trajectories")
 
 
 def _reliabilities(
