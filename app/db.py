@@ -22,6 +22,11 @@ from app.settings import Settings
 
 SessionFactory = sessionmaker[Session]
 
+#: PostgreSQL: seconds to wait for a new connection before giving up.
+CONNECT_TIMEOUT_S = 5
+#: Seconds a request waits for a pooled connection before giving up (SQLAlchemy's default is 30).
+POOL_TIMEOUT_S = 10
+
 #: The SQL name of :func:`trajectory_rank` on SQLite (PostgreSQL computes it in SQL).
 RANK_FUNCTION = "planit_rank"
 
@@ -36,7 +41,9 @@ def trajectory_rank(trajectory_id: str) -> int:
     return int.from_bytes(hashlib.sha256(trajectory_id.encode()).digest()[:8], "big") >> 4
 
 
-def build_engine(settings: Settings, *, name: str = "planit") -> Engine:
+def build_engine(
+    settings: Settings, *, name: str = "planit", statement_timeout_s: float | None = None
+) -> Engine:
     """Create the engine for ``settings.database_url``.
 
     SQLite gets WAL journaling (readers never wait for the writer), foreign keys
@@ -45,15 +52,36 @@ def build_engine(settings: Settings, *, name: str = "planit") -> Engine:
     ``BEGIN IMMEDIATE``:
     a transaction that reads before it writes would otherwise fail at once with
     ``SQLITE_BUSY`` when another process wrote in between, instead of waiting.
+
+    PostgreSQL connections are checked before use (``pool_pre_ping``), give up
+    after :data:`CONNECT_TIMEOUT_S` when the server does not answer, notice a dead
+    peer through TCP keepalives, and, with ``statement_timeout_s`` (the API's), cancel
+    a statement that runs longer. A request waits at most :data:`POOL_TIMEOUT_S`
+    for a pooled connection. So while the database is down every call fails fast
+    (the API answers 503, ``app.api.errors``) and the pool reconnects by itself.
     """
     url = make_url(settings.database_url)
     if url.get_backend_name() == "sqlite":
         return _build_sqlite_engine(settings, url.database)
-    connect_args: dict[str, Any] = {"application_name": name}
+    connect_args: dict[str, Any] = {
+        "application_name": name,
+        "connect_timeout": CONNECT_TIMEOUT_S,
+        "keepalives": 1,
+        "keepalives_idle": 10,
+        "keepalives_interval": 5,
+        "keepalives_count": 3,
+    }
+    if statement_timeout_s is not None:
+        # Kept beside any ``options`` the URL carries (the tests' search_path).
+        options = url.query.get("options", "")
+        options = options if isinstance(options, str) else " ".join(options)
+        timeout = f"-c statement_timeout={int(statement_timeout_s * 1000)}"
+        connect_args["options"] = f"{options} {timeout}".strip()
     return create_engine(
         url,
         pool_size=settings.db_pool_size,
         max_overflow=settings.db_max_overflow,
+        pool_timeout=POOL_TIMEOUT_S,
         pool_pre_ping=True,
         pool_recycle=1800,
         connect_args=connect_args,
@@ -68,6 +96,7 @@ def _build_sqlite_engine(settings: Settings, database: str | None) -> Engine:
         connect_args={"timeout": settings.sqlite_busy_timeout_s, "check_same_thread": False},
         pool_size=settings.db_pool_size,
         max_overflow=settings.db_max_overflow,
+        pool_timeout=POOL_TIMEOUT_S,
     )
     busy_ms = int(settings.sqlite_busy_timeout_s * 1000)
 

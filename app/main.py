@@ -65,6 +65,9 @@ def check_database(settings: Settings) -> str:
     return status.code_revision
 
 
+#: PostgreSQL: a request's statement is cancelled after this many seconds (503, not a hang).
+API_STATEMENT_TIMEOUT_S = 30.0
+
 #: Worker threads kept free for requests beyond those holding database sessions.
 SPARE_THREADS = 16
 
@@ -89,7 +92,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        engine = build_engine(settings, name="planit-api")
+        engine = build_engine(
+            settings, name="planit-api", statement_timeout_s=API_STATEMENT_TIMEOUT_S
+        )
         try:
             status = schema_status(engine)
             if status.state is not SchemaState.current:

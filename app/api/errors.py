@@ -9,6 +9,10 @@ A body that cannot be parsed as JSON at all is one of those 422s too, with the
 error type ``json_invalid``: a syntax error (FastAPI's own), and also bytes that
 are not UTF-8, an integer over Python's 4300 digits or nesting deeper than the
 parser's recursion limit, for which FastAPI would answer a bare 400.
+
+When the database cannot be reached (a refused or dropped connection, a connect
+or statement timeout, no pooled connection free in time), the answer is 503 with
+``Retry-After``, never a 500: JSON under ``/api/``, a short page elsewhere.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from fastapi import FastAPI, Request, status
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from sqlalchemy.exc import DBAPIError, OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException
 
 from app.services.errors import (
@@ -136,10 +142,37 @@ async def _rate_limited(request: Request, exc: Exception) -> Response:
     )
 
 
+#: Seconds a client is asked to wait when the database is unreachable.
+DATABASE_RETRY_AFTER_S = 5
+
+
+async def _database_unavailable(request: Request, exc: Exception) -> Response:
+    """503 with ``Retry-After`` while the database is unreachable; other database
+    errors (a constraint, a bug) stay 500s."""
+    if isinstance(exc, DBAPIError) and not (
+        isinstance(exc, OperationalError) or exc.connection_invalidated
+    ):
+        raise exc
+    headers = {"Retry-After": str(DATABASE_RETRY_AFTER_S)}
+    code = status.HTTP_503_SERVICE_UNAVAILABLE
+    detail = f"the database is unavailable ({exc.__class__.__name__}); try again shortly"
+    if request.url.path.startswith("/api/"):
+        return JSONResponse({"detail": detail}, status_code=code, headers=headers)
+    return templates.TemplateResponse(
+        request,
+        "unavailable.html",
+        {"retry_after_s": DATABASE_RETRY_AFTER_S, "again_url": request.url.path},
+        status_code=code,
+        headers=headers,
+    )
+
+
 def install_error_handlers(app: FastAPI) -> None:
-    """Map service errors, validation errors and unparsable bodies to their answers
-    (JSON, but a rate limit on a page is a polite page)."""
+    """Map service errors, validation errors, unparsable bodies and an unreachable
+    database to their answers (JSON, but a rate limit or an outage on a page is a page)."""
     app.add_exception_handler(RateLimited, _rate_limited)
     app.add_exception_handler(ServiceError, _service_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(HTTPException, _http_error)
+    app.add_exception_handler(DBAPIError, _database_unavailable)
+    app.add_exception_handler(PoolTimeout, _database_unavailable)
