@@ -51,6 +51,7 @@ from pathlib import Path
 import httpx
 from sqlalchemy import create_engine, func, select, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.pool import NullPool
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import load_crowd  # the load generator beside this file
@@ -69,7 +70,7 @@ def fresh_database(base_url: str | None, workdir: Path) -> Iterator[str]:
         yield base_url or f"sqlite:///{workdir / 'drill.db'}"
         return
     name = f"planit_drill_{secrets.token_hex(4)}"
-    admin = create_engine(base_url, isolation_level="AUTOCOMMIT")
+    admin = create_engine(base_url, isolation_level="AUTOCOMMIT", poolclass=NullPool)
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
     try:
