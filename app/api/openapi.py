@@ -9,6 +9,8 @@ code can raise, in one place:
 * **422** when the route takes a parameter or a body (request validation), or its code
   raises ``Invalid`` or a 422 itself;
 * **413** when it takes a body (:class:`app.middleware.BodySizeLimit`);
+* **503** (with ``Retry-After``) when it opens a database session (``SessionDep``):
+  the database cannot be reached (``app.api.errors``, docs/architecture.md "Database");
 * from its dependencies and its endpoint, followed through every function of ``app``
   they name (:func:`raised_statuses`): each ``app.services.errors`` class they raise
   (mapped by ``app.api.errors.STATUS_OF``) and each ``HTTPException`` with a 4xx status
@@ -34,6 +36,7 @@ from fastapi.routing import APIRoute, RouteContext, iter_route_contexts
 from starlette.exceptions import HTTPException
 from starlette.routing import BaseRoute
 
+from app.api.deps import get_session
 from app.api.errors import STATUS_OF
 from app.services.errors import ServiceError
 
@@ -55,6 +58,7 @@ DESCRIPTIONS: dict[int, str] = {
     422: "The request is not acceptable: not valid JSON, outside its schema, or content "
     "that is refused (the detail says why; validation lists each field under `errors`).",
     429: "Over the rate limit; retry after `Retry-After` seconds.",
+    503: "The database cannot be reached just now; retry after `Retry-After` seconds.",
 }
 
 #: One example body per status, for routes that declare none.
@@ -65,6 +69,7 @@ EXAMPLES: dict[int, dict[str, Any]] = {
     404: {"detail": "environment 'nowhere' does not exist"},
     409: {"detail": "assignment 7 was already submitted"},
     413: {"detail": "request body is 2000000 bytes; at most 1048576 are accepted"},
+    503: {"detail": "the database is unavailable (OperationalError); try again shortly"},
     422: {
         "detail": "segments[0].start_s: Input should be greater than or equal to 0",
         "errors": [
@@ -164,11 +169,14 @@ def _dependants(dependant: Dependant) -> Iterator[Dependant]:
 
 
 def route_error_statuses(route: APIRoute | RouteContext) -> set[int]:
-    """Every 4xx ``route`` can answer (see the module's docstring)."""
+    """Every 4xx ``route`` can answer, and 503 where it uses the database (see the
+    module's docstring)."""
     found: set[int] = set()
     takes_input = False
     seen: set[Callable[..., Any]] = set()
     for dependant in _dependants(route.dependant):
+        if dependant.call is get_session:
+            found.add(503)
         takes_input = takes_input or bool(
             dependant.path_params
             or dependant.query_params
@@ -197,7 +205,7 @@ def _error_response(status: int, declared: dict[str, Any] | None) -> dict[str, A
     }
     if "headers" in declared:
         response["headers"] = declared["headers"]
-    elif status == 429:
+    elif status in (429, 503):
         response["headers"] = {"Retry-After": {"schema": {"type": "integer"}, "example": 1}}
     return response
 
@@ -216,7 +224,11 @@ def add_error_responses(document: dict[str, Any], routes: Sequence[BaseRoute]) -
             if operation is None:
                 continue
             responses: dict[str, Any] = operation.setdefault("responses", {})
-            declared = {code: responses.pop(code) for code in list(responses) if code[0] == "4"}
+            declared = {
+                code: responses.pop(code)
+                for code in list(responses)
+                if code[0] == "4" or code == "503"
+            }
             for status in sorted(statuses):
                 responses[str(status)] = _error_response(status, declared.get(str(status)))
     return document
