@@ -9,6 +9,8 @@ one commits it at its edge (:func:`transaction`).
 from __future__ import annotations
 
 import hashlib
+import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -45,6 +47,9 @@ def build_engine(settings: Settings, *, name: str = "planit") -> Engine:
     ``BEGIN IMMEDIATE``:
     a transaction that reads before it writes would otherwise fail at once with
     ``SQLITE_BUSY`` when another process wrote in between, instead of waiting.
+    Ahead of ``BEGIN IMMEDIATE`` each transaction takes the engine's writer lock
+    (:class:`_WriterLockedConnection`), so the process's threads queue for SQLite's
+    one writer in turn instead of sleeping and polling in the busy handler.
     """
     url = make_url(settings.database_url)
     if url.get_backend_name() == "sqlite":
@@ -60,12 +65,72 @@ def build_engine(settings: Settings, *, name: str = "planit") -> Engine:
     )
 
 
+class _WriterLockedConnection(sqlite3.Connection):
+    """A SQLite connection that holds its engine's writer lock for each transaction.
+
+    SQLite has one writer at a time. Threads of one process that all start with
+    ``BEGIN IMMEDIATE`` would otherwise wait in SQLite's busy handler, which sleeps
+    and polls (up to 100 ms a sleep) and so leaves the write lock idle while they
+    sleep. :meth:`take_writer_lock` runs just before ``BEGIN IMMEDIATE``; the lock
+    is let go after the transaction's ``COMMIT`` or ``ROLLBACK`` (or on close), so the
+    next thread begins as soon as the database is free. Other processes (the
+    worker) still meet at SQLite's own lock and its busy timeout. A thread that
+    cannot take the lock within the busy timeout (say, one that opened a second
+    connection while its first holds a transaction) goes on without it, to the
+    busy handler and its ``database is locked`` error, as before the lock.
+    """
+
+    writer_lock: threading.Lock
+    lock_timeout_s: float
+    holds_writer_lock: bool = False
+
+    def take_writer_lock(self) -> None:
+        """Wait for this engine's writer lock (at most the busy timeout)."""
+        if not self.holds_writer_lock:
+            self.holds_writer_lock = self.writer_lock.acquire(timeout=self.lock_timeout_s)
+
+    def _let_go(self) -> None:
+        if self.holds_writer_lock:
+            self.holds_writer_lock = False
+            self.writer_lock.release()
+
+    def commit(self) -> None:
+        try:
+            super().commit()
+        finally:
+            if not self.in_transaction:
+                self._let_go()
+
+    def rollback(self) -> None:
+        try:
+            super().rollback()
+        finally:
+            if not self.in_transaction:
+                self._let_go()
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            self._let_go()
+
+
 def _build_sqlite_engine(settings: Settings, database: str | None) -> Engine:
     if database and database != ":memory:":
         Path(database).parent.mkdir(parents=True, exist_ok=True)
+    # One lock per engine, that is per process (an engine is built once per process).
+    connection_class = type(
+        "WriterLockedConnection",
+        (_WriterLockedConnection,),
+        {"writer_lock": threading.Lock(), "lock_timeout_s": settings.sqlite_busy_timeout_s},
+    )
     engine = create_engine(
         settings.database_url,
-        connect_args={"timeout": settings.sqlite_busy_timeout_s, "check_same_thread": False},
+        connect_args={
+            "timeout": settings.sqlite_busy_timeout_s,
+            "check_same_thread": False,
+            "factory": connection_class,
+        },
         pool_size=settings.db_pool_size,
         max_overflow=settings.db_max_overflow,
     )
@@ -85,7 +150,15 @@ def _build_sqlite_engine(settings: Settings, database: str | None) -> Engine:
 
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
-        connection.exec_driver_sql("BEGIN IMMEDIATE")
+        dbapi_connection = connection.connection.dbapi_connection
+        if isinstance(dbapi_connection, _WriterLockedConnection):
+            dbapi_connection.take_writer_lock()
+        try:
+            connection.exec_driver_sql("BEGIN IMMEDIATE")
+        except BaseException:
+            if isinstance(dbapi_connection, _WriterLockedConnection):
+                dbapi_connection._let_go()
+            raise
 
     return engine
 

@@ -7,6 +7,7 @@ and a script driving the API see one behaviour.
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.api.csrf import JsonPostTokenDep, check_json_post
@@ -59,8 +60,13 @@ def media_url(path: str | None) -> str | None:
 
 def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
     video = video_of(session, task.trajectory_id)
-    trajectory = session.get_one(Trajectory, task.trajectory_id)
-    env = session.get_one(Environment, trajectory.environment_id)
+    # The four columns shown, in one statement: not the trajectory's waypoints, nor the
+    # environment's spec.
+    env = session.execute(
+        select(Environment.id, Environment.name, Environment.category, Environment.description)
+        .join(Trajectory, Trajectory.environment_id == Environment.id)
+        .where(Trajectory.id == task.trajectory_id)
+    ).one()
     return TaskOut(
         assignment_id=task.id,
         trajectory_id=task.trajectory_id,

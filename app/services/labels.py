@@ -76,9 +76,10 @@ def _check_assignment(
     assignment = session.get(Assignment, assignment_id)
     if assignment is None or assignment.session_id != labeling.id:
         raise NotFound(f"assignment {assignment_id} is not a task of this labeling session")
-    if session.get(Trajectory, trajectory_id) is None:
-        raise NotFound(f"trajectory {trajectory_id!r} does not exist")
     if assignment.trajectory_id != trajectory_id:
+        # (The assignment's own trajectory exists: its foreign key says so.)
+        if session.get(Trajectory, trajectory_id) is None:
+            raise NotFound(f"trajectory {trajectory_id!r} does not exist")
         raise Conflict(
             f"assignment {assignment_id} is not for trajectory {trajectory_id!r}; "
             "send the trajectory_id that came with the task"

@@ -73,28 +73,37 @@ def current_params(session: Session) -> AffordanceParams | None:
     return None if version is None else params_from_json(version.parameters)
 
 
-def new_labels_since_current(session: Session) -> int:
-    """Learnable submissions no published model has learned from yet (``learned_in`` unset).
+def new_labels_since_current(session: Session, *, at_most: int | None = None) -> int:
+    """Learnable submissions no published model has learned from yet (``learned_in`` unset),
+    counted up to ``at_most`` when given (so the count stops early).
 
     The mark is set, in the transaction that makes a version current, on exactly
     the submissions that version's snapshot took: a label that commits after a
     snapshot was read stays unmarked, whatever its id (PostgreSQL allocates ids
     at insert, not at commit).
     """
-    return (
-        session.scalar(
-            select(func.count())
-            .select_from(LabelSubmission)
-            .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
-            .where(LabelSubmission.learned_in.is_(None), *learnable_submissions())
-        )
-        or 0
+    new = (
+        select(LabelSubmission.id)
+        .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+        .where(LabelSubmission.learned_in.is_(None), *learnable_submissions())
     )
+    if at_most is not None:
+        new = new.limit(at_most)
+    return session.scalar(select(func.count()).select_from(new.subquery())) or 0
 
 
 def request_relearn(session: Session, settings: Settings) -> int | None:
-    """Queue a ``learn`` job if the current model is stale and none is queued or running."""
-    if new_labels_since_current(session) < settings.learn_min_new_labels:
+    """Queue a ``learn`` job if the current model is stale and none is queued or running.
+
+    It runs with every label, so it is cheap: while a learn is queued or running
+    (the worker asks again when it finishes) it is one look-up on the active-lock-key
+    index, and otherwise it counts new labels only up to ``learn_min_new_labels``.
+    """
+    if jobs.active_job_id(session, "learn", {}) is not None:
+        return None  # enqueue would find it too and queue nothing
+    if new_labels_since_current(session, at_most=settings.learn_min_new_labels) < (
+        settings.learn_min_new_labels
+    ):
         return None
     run_after = utcnow() + dt.timedelta(seconds=settings.learn_delay_s)
     return jobs.enqueue(session, "learn", {}, run_after=run_after)
