@@ -6,9 +6,12 @@ import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from fastapi import APIRouter
+from fastapi.routing import APIRoute
 from fastapi.testclient import TestClient
 from pydantic import SecretStr
 
+from app.api.admin_auth import check_csrf, require_admin
 from app.main import create_app
 from app.settings import Settings
 
@@ -39,3 +42,15 @@ def page_csrf(client: TestClient, path: str) -> str:
     token = re.search(r'name="csrf_token" value="([^"]+)"', page.text)
     assert token, page.text
     return token.group(1)
+
+
+def assert_guarded(router: APIRouter, paths: set[str]) -> None:
+    """``router`` has exactly ``paths``; each route needs the admin, each POST the CSRF token
+    (the wiring itself: tests/test_admin_auth.py walks the whole app over HTTP)."""
+    routes = [r for r in router.routes if isinstance(r, APIRoute)]
+    assert {r.path for r in routes} == paths
+    for route in routes:
+        calls = {d.call for d in route.dependant.dependencies}
+        assert require_admin in calls, route.path
+        if "POST" in (route.methods or set()):
+            assert check_csrf in calls, route.path

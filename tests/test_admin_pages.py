@@ -12,10 +12,8 @@ import re
 from collections.abc import Iterator
 
 import pytest
-from fastapi.routing import APIRoute
 from fastapi.testclient import TestClient
 
-from app.api.admin_auth import check_csrf, require_admin
 from app.db import SessionFactory, transaction
 from app.models import (
     Annotator,
@@ -31,7 +29,7 @@ from app.pages import admin as admin_pages
 from app.pages.admin import FLASH_COOKIE
 from app.services import jobs
 from app.settings import Settings
-from tests.admin_fixtures import logged_in, page_csrf
+from tests.admin_fixtures import assert_guarded, logged_in, page_csrf
 from tests.crowd_fixtures import seed_trajectories
 from tests.research_fixtures import presence_params, store_heatmaps, store_model
 
@@ -415,19 +413,16 @@ def _enqueue_ping(client: TestClient) -> int:
 
 def test_every_route_needs_an_admin_and_posts_check_csrf() -> None:
     """What the overrides stand in for is really wired (the lead's login tests check the rest)."""
-    routes = [r for r in admin_pages.router.routes if isinstance(r, APIRoute)]
-    assert {r.path for r in routes} == {
-        "/admin",
-        "/admin/overview.json",
-        "/admin/jobs",
-        "/admin/jobs/{job_id}/retry",
-        "/admin/jobs/{job_id}/cancel",
-    }
-    for route in routes:
-        calls = {d.call for d in route.dependant.dependencies}
-        assert require_admin in calls, route.path
-        if "POST" in (route.methods or set()):
-            assert check_csrf in calls, route.path
+    assert_guarded(
+        admin_pages.router,
+        {
+            "/admin",
+            "/admin/overview.json",
+            "/admin/jobs",
+            "/admin/jobs/{job_id}/retry",
+            "/admin/jobs/{job_id}/cancel",
+        },
+    )
 
 
 # --- API keys ------------------------------------------------------------------------------

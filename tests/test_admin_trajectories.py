@@ -15,11 +15,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import pytest
-from fastapi.routing import APIRoute
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from app.api.admin_auth import check_csrf, require_admin
 from app.db import SessionFactory, transaction
 from app.models import (
     Annotator,
@@ -35,7 +33,7 @@ from app.pages.admin import FLASH_COOKIE
 from app.services import assignment, gold, labels
 from app.settings import Settings
 from planit.segments import Segment
-from tests.admin_fixtures import logged_in, page_csrf
+from tests.admin_fixtures import assert_guarded, logged_in, page_csrf
 from tests.crowd_fixtures import (
     FPS,
     VIDEO_DURATION_S,
@@ -401,18 +399,15 @@ def test_gold_form_bounds_and_csrf(
 
 
 def test_every_route_needs_an_admin_and_posts_check_csrf() -> None:
-    routes = [r for r in pages.router.routes if isinstance(r, APIRoute)]
-    assert {r.path for r in routes} == {
-        "/admin/trajectories",
-        "/admin/trajectories/{trajectory_id}",
-        "/admin/trajectories/{trajectory_id}/gold",
-        "/admin/trajectories/{trajectory_id}/gold/remove",
-    }
-    for route in routes:
-        calls = {d.call for d in route.dependant.dependencies}
-        assert require_admin in calls, route.path
-        if "POST" in (route.methods or set()):
-            assert check_csrf in calls, route.path
+    assert_guarded(
+        pages.router,
+        {
+            "/admin/trajectories",
+            "/admin/trajectories/{trajectory_id}",
+            "/admin/trajectories/{trajectory_id}/gold",
+            "/admin/trajectories/{trajectory_id}/gold/remove",
+        },
+    )
 
 
 # --- the service, without the page ---------------------------------------------------------

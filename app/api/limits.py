@@ -84,37 +84,35 @@ async def limit_starts(request: Request) -> None:
     )
 
 
-async def limit_handouts(request: Request) -> None:
-    """Task hand-outs per labeling session, and crowd requests per client address."""
+def _per_session_and_address(request: Request, kind: str, per_minute: int, what: str) -> None:
+    """One token from the labeling session's ``kind`` bucket, and one from the address's
+    bucket of crowd requests (hand-outs and submissions together)."""
     settings: Settings = request.app.state.settings
-    limit(
-        request,
-        f"crowd-handout:{_session_key(request)}",
-        settings.crowd_handouts_per_minute,
-        "task requests of one session",
-    )
+    limit(request, f"crowd-{kind}:{_session_key(request)}", per_minute, what)
     limit(
         request,
         f"crowd-address:{client_address(request)}",
         settings.crowd_address_requests_per_minute,
         "crowd requests from one address",
+    )
+
+
+async def limit_handouts(request: Request) -> None:
+    """Task hand-outs per labeling session, and crowd requests per client address."""
+    settings: Settings = request.app.state.settings
+    _per_session_and_address(
+        request, "handout", settings.crowd_handouts_per_minute, "task requests of one session"
     )
 
 
 async def limit_submissions(request: Request) -> None:
     """Label submissions per labeling session, and crowd requests per client address."""
     settings: Settings = request.app.state.settings
-    limit(
+    _per_session_and_address(
         request,
-        f"crowd-submit:{_session_key(request)}",
+        "submit",
         settings.crowd_submissions_per_minute,
         "label submissions of one session",
-    )
-    limit(
-        request,
-        f"crowd-address:{client_address(request)}",
-        settings.crowd_address_requests_per_minute,
-        "crowd requests from one address",
     )
 
 
