@@ -15,6 +15,12 @@ and any stored twice (the same assignment or annotator and trajectory).
 
 The server must run with ``PLANIT_RATE_LIMITS=off``: every annotator comes from
 one address. ``--warmup`` seconds of load run first and are not counted.
+
+``--client lean`` (the default) talks HTTP/1.1 through :mod:`lean_http`, one
+keep-alive connection per annotator; ``--client httpx`` uses httpx, which
+costs several times more CPU per request, CPU the server then lacks when both
+share a machine. The generator prints its own CPU time per request, so a run
+shows how much of the machine it took.
 """
 
 from __future__ import annotations
@@ -23,12 +29,18 @@ import argparse
 import asyncio
 import secrets
 import statistics
+import sys
 import time
 from collections import Counter
-from collections.abc import Awaitable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
 
 import httpx
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from lean_http import LeanConnection, LeanHTTPError
 
 CALLS = ("session", "handout", "label")
 
@@ -44,6 +56,8 @@ class Tally:
     acknowledged_all: set[str] = field(default_factory=set)  # warm-up included
     replayed: int = 0
     no_task: int = 0
+    #: The generator's own CPU seconds over the counted period.
+    cpu_s: float = 0.0
 
     def record(self, call: str, seconds: float) -> None:
         """One call's latency, if the counted period has begun."""
@@ -65,23 +79,35 @@ def segments(duration_s: float) -> list[dict[str, object]]:
     ]
 
 
-async def timed(
-    tally: Tally, call: str, request: Awaitable[httpx.Response]
-) -> httpx.Response | None:
+class Answer(Protocol):
+    """What the annotator loop reads of an answer (httpx's Response and LeanResponse)."""
+
+    @property
+    def status_code(self) -> int: ...
+
+    @property
+    def headers(self) -> Any: ...
+
+    def json(self) -> Any: ...
+
+
+#: ``send(method, path, json_body, headers)``: one request on the annotator's connection.
+Send = Callable[[str, str, object, dict[str, str] | None], Awaitable[Answer]]
+
+
+async def timed(tally: Tally, call: str, request: Awaitable[Answer]) -> Answer | None:
     """Await ``request`` and record its latency; None (and an error) on a transport error."""
     started = time.perf_counter()
     try:
         response = await request
-    except httpx.HTTPError as exc:
+    except (httpx.HTTPError, LeanHTTPError) as exc:
         tally.error(call, type(exc).__name__)
         return None
     tally.record(call, time.perf_counter() - started)
     return response
 
 
-async def annotator(
-    client: httpx.AsyncClient, index: int, run: str, stop_at: float, tally: Tally
-) -> None:
+async def annotator(send: Send, index: int, run: str, stop_at: float, tally: Tally) -> None:
     """One annotator's loop of sessions until ``stop_at`` (perf_counter seconds)."""
     n_session = 0
     while time.perf_counter() < stop_at:
@@ -90,7 +116,7 @@ async def annotator(
         started = await timed(
             tally,
             "session",
-            client.post("/api/v1/crowd/sessions", json={"consent": True, "worker_id": worker}),
+            send("POST", "/api/v1/crowd/sessions", {"consent": True, "worker_id": worker}, None),
         )
         if started is None or started.status_code != 201:
             if started is not None:
@@ -99,7 +125,7 @@ async def annotator(
             continue
         auth = {"Authorization": f"Bearer {started.json()['token']}"}
         while time.perf_counter() < stop_at:
-            got = await timed(tally, "handout", client.get("/api/v1/crowd/progress", headers=auth))
+            got = await timed(tally, "handout", send("GET", "/api/v1/crowd/progress", None, auth))
             if got is None or got.status_code != 200:
                 if got is not None:
                     tally.error("handout", str(got.status_code))
@@ -120,9 +146,7 @@ async def annotator(
                 "trajectory_id": task["trajectory_id"],
                 "segments": segments(float(task["video"]["duration_s"])),
             }
-            sent = await timed(
-                tally, "label", client.post("/api/v1/labels", json=body, headers=auth)
-            )
+            sent = await timed(tally, "label", send("POST", "/api/v1/labels", body, auth))
             if sent is None or sent.status_code != 201:
                 if sent is not None:
                     tally.error("label", str(sent.status_code))
@@ -130,7 +154,7 @@ async def annotator(
             tally.acknowledged_all.add(submission_id)
             if tally.counting:
                 tally.acknowledged.add(submission_id)
-                tally.replayed += sent.headers.get("Idempotent-Replayed") == "true"
+                tally.replayed += sent.headers.get("idempotent-replayed") == "true"
 
 
 def stored(database_url: str, run: str) -> tuple[set[str], int, int]:
@@ -176,24 +200,53 @@ def quantile(values: list[float], q: float) -> float:
 
 async def run_load(args: argparse.Namespace, run: str) -> tuple[Tally, float]:
     """Drive the annotators; returns the tally and the counted period's length (s)."""
+    if args.client == "httpx":
+        limits = httpx.Limits(
+            max_connections=args.annotators, max_keepalive_connections=args.annotators
+        )
+        async with httpx.AsyncClient(
+            base_url=args.url, timeout=args.timeout, limits=limits
+        ) as client:
+
+            async def send(
+                method: str, path: str, body: object, headers: dict[str, str] | None
+            ) -> Answer:
+                return await client.request(method, path, json=body, headers=headers)
+
+            return await _drive(args, run, [send] * args.annotators)
+    connections = [LeanConnection(args.url, args.timeout) for _ in range(args.annotators)]
+    try:
+        return await _drive(args, run, [_lean_send(c) for c in connections])
+    finally:
+        for connection in connections:
+            await connection.close()
+
+
+def _lean_send(connection: LeanConnection) -> Send:
+    async def send(method: str, path: str, body: object, headers: dict[str, str] | None) -> Answer:
+        return await connection.request(method, path, json_body=body, headers=headers)
+
+    return send
+
+
+async def _drive(args: argparse.Namespace, run: str, senders: list[Send]) -> tuple[Tally, float]:
     tally = Tally()
-    limits = httpx.Limits(
-        max_connections=args.annotators, max_keepalive_connections=args.annotators
-    )
-    async with httpx.AsyncClient(base_url=args.url, timeout=args.timeout, limits=limits) as client:
-        health = await client.get("/healthz")
-        health.raise_for_status()
-        begin = time.perf_counter()
-        stop_at = begin + args.warmup + args.duration
-        workers = [
-            asyncio.create_task(annotator(client, i, run, stop_at, tally))
-            for i in range(args.annotators)
-        ]
-        await asyncio.sleep(args.warmup)
-        tally.counting = True
-        counted_from = time.perf_counter()
-        await asyncio.gather(*workers)
-        return tally, time.perf_counter() - counted_from
+    health = await senders[0]("GET", "/healthz", None, None)
+    if health.status_code != 200:
+        raise SystemExit(f"{args.url}/healthz answered {health.status_code}")
+    begin = time.perf_counter()
+    stop_at = begin + args.warmup + args.duration
+    workers = [
+        asyncio.create_task(annotator(send, i, run, stop_at, tally))
+        for i, send in enumerate(senders)
+    ]
+    await asyncio.sleep(args.warmup)
+    tally.counting = True
+    counted_from = time.perf_counter()
+    cpu_from = time.process_time()
+    await asyncio.gather(*workers)
+    tally.cpu_s = time.process_time() - cpu_from
+    return tally, time.perf_counter() - counted_from
 
 
 def main() -> None:
@@ -205,6 +258,9 @@ def main() -> None:
     parser.add_argument("--warmup", type=float, default=3.0, help="uncounted seconds first")
     parser.add_argument("--timeout", type=float, default=60.0, help="per request, seconds")
     parser.add_argument("--database-url", help="the server's database, to recount what is stored")
+    parser.add_argument(
+        "--client", choices=("lean", "httpx"), default="lean", help="the HTTP client (see above)"
+    )
     args = parser.parse_args()
     run = f"load{secrets.token_hex(3)}"
     tally, elapsed = asyncio.run(run_load(args, run))
@@ -219,6 +275,11 @@ def main() -> None:
                 f"p99 {quantile(values, 0.99):8.1f} ms  "
                 f"mean {1000 * statistics.mean(values):.1f} ms"
             )
+    n_calls = sum(len(v) for v in tally.latencies.values())
+    print(
+        f"load generator ({args.client}): {tally.cpu_s:.1f} CPU s counted, "
+        f"{1000 * tally.cpu_s / max(n_calls, 1):.2f} ms per call"
+    )
     errors = sum(tally.errors.values())
     print(f"errors: {errors}" + "".join(f"\n  {k}: {v}" for k, v in sorted(tally.errors.items())))
     print(f"no task available (pool used up): {tally.no_task}; replayed answers: {tally.replayed}")
