@@ -25,6 +25,7 @@ from app.models import (
     LabelingSession,
     SessionStatus,
     Trajectory,
+    Video,
     utcnow,
 )
 from app.schemas.crowd import (
@@ -37,7 +38,6 @@ from app.schemas.crowd import (
 )
 from app.services import annotators, assignment
 from app.services.errors import Conflict
-from app.services.labels import video_of
 from app.settings import Settings
 
 router = APIRouter(prefix="/api/v1/crowd", tags=["crowd"])
@@ -59,14 +59,26 @@ def media_url(path: str | None) -> str | None:
 
 
 def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
-    video = video_of(session, task.trajectory_id)
-    # The four columns shown, in one statement: not the trajectory's waypoints, nor the
-    # environment's spec.
-    env = session.execute(
-        select(Environment.id, Environment.name, Environment.category, Environment.description)
-        .join(Trajectory, Trajectory.environment_id == Environment.id)
+    # The video and the four environment columns shown, in one statement: not the
+    # trajectory's waypoints, nor the environment's spec.
+    row = session.execute(
+        select(
+            Video,
+            Environment.id,
+            Environment.name,
+            Environment.category,
+            Environment.description,
+        )
+        .select_from(Trajectory)
+        .join(Environment, Trajectory.environment_id == Environment.id)
+        .outerjoin(Video, Video.trajectory_id == Trajectory.id)
         .where(Trajectory.id == task.trajectory_id)
     ).one()
+    video: Video | None = row[0]
+    if video is None:
+        raise Conflict(
+            f"trajectory {task.trajectory_id!r} has no video yet, so it cannot be labelled"
+        )
     return TaskOut(
         assignment_id=task.id,
         trajectory_id=task.trajectory_id,
@@ -83,7 +95,7 @@ def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
             height=video.height,
         ),
         environment=EnvironmentOut(
-            id=env.id, name=env.name, category=env.category, description=env.description
+            id=row.id, name=row.name, category=row.category, description=row.description
         ),
     )
 
@@ -92,11 +104,13 @@ def progress(session: Session, labeling: LabelingSession, settings: Settings) ->
     """Where the session stands, reserving its next task if it needs one."""
     task = None
     if labeling.status is not SessionStatus.completed:
-        held = assignment.next_assignment(session, labeling, assignment_policy(settings), utcnow())
+        held, n_done = assignment.hand_out(session, labeling, assignment_policy(settings), utcnow())
         task = None if held is None else task_out(session, held, labeling.n_tasks)
+    else:
+        n_done = annotators.tasks_done(session, labeling)
     completed = labeling.status is SessionStatus.completed
     return ProgressOut(
-        n_done=annotators.tasks_done(session, labeling),
+        n_done=n_done,
         n_tasks=labeling.n_tasks,
         completed=completed,
         completion_code=labeling.completion_code if completed else None,

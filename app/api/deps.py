@@ -60,12 +60,22 @@ async def get_session(request: Request) -> AsyncIterator[Session]:
         session = factory()  # no connection until the route's first statement
         try:
             yield session
-            await _shielded(session.commit)
         except BaseException:
-            await _shielded(session.rollback)
+            await _shielded(lambda: _end(session, commit=False))
             raise
-        finally:
-            await _shielded(session.close)
+        await _shielded(lambda: _end(session, commit=True))
+
+
+def _end(session: Session, *, commit: bool) -> None:
+    # Commit (or roll back) and close in one trip to a worker thread: a thread hop costs
+    # about as much as a statement, and every request makes this one.
+    try:
+        if commit:
+            session.commit()
+        else:
+            session.rollback()
+    finally:
+        session.close()
 
 
 async def session_token(request: Request) -> str | None:

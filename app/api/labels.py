@@ -7,7 +7,7 @@ from fastapi import APIRouter, Response, status
 from app.api.csrf import JsonPostTokenDep
 from app.api.deps import SessionDep, SettingsDep
 from app.api.limits import RATE_LIMIT_RESPONSES, SubmissionLimit
-from app.models import utcnow
+from app.models import SegmentLabel, utcnow
 from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
 from app.services import annotators, labels, learning
 from planit.segments import Segment
@@ -63,6 +63,7 @@ def submit_labels(
         trajectory_id=stored.trajectory_id,
         created_at=stored.created_at,
         segments=[
-            SegmentOut(start_s=s.start_s, end_s=s.end_s, label=s.label) for s in stored.segments
+            SegmentOut(start_s=s.start_s, end_s=s.end_s, label=SegmentLabel(s.label))
+            for s in stored.segments
         ],
     )

@@ -107,21 +107,23 @@ def arrival_from_params(params: Mapping[str, str], anonymous_id: str) -> Arrival
     return Arrival(AnnotatorSource.anonymous, anonymous_id)
 
 
-def get_or_create_annotator(
-    session: Session, source: AnnotatorSource, external_id: str
-) -> Annotator:
-    """The annotator with this (source, external id), created if new; safe under concurrency."""
-    values = {"source": source, "external_id": external_id, "n_gold_scored": 0}
+def touch_annotator(
+    session: Session, source: AnnotatorSource, external_id: str, now: dt.datetime
+) -> int:
+    """The id of the annotator with this (source, external id), created if new, seen at
+    ``now``: one statement, safe under concurrency."""
     insert = postgresql_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
-    session.execute(
-        insert(Annotator)
-        .values(**values)
-        .on_conflict_do_nothing(index_elements=["source", "external_id"])
+    stmt = insert(Annotator).values(
+        source=source, external_id=external_id, n_gold_scored=0, last_seen_at=now
     )
-    annotator = session.scalars(
-        select(Annotator).where(Annotator.source == source, Annotator.external_id == external_id)
-    ).one()
-    return annotator
+    annotator_id: int | None = session.scalar(
+        stmt.on_conflict_do_update(
+            index_elements=["source", "external_id"],
+            set_={"last_seen_at": stmt.excluded.last_seen_at},
+        ).returning(Annotator.id)
+    )
+    assert annotator_id is not None  # an upsert always returns its row
+    return annotator_id
 
 
 def hash_token(token: str) -> str:
@@ -141,11 +143,10 @@ def start_session(
     ``address_hash`` is the keyed hash of the client address it starts from
     (:func:`app.api.limits.address_hash`), which caps live reservations per address.
     """
-    annotator = get_or_create_annotator(session, arrival.source, arrival.external_id)
-    annotator.last_seen_at = now
+    annotator_id = touch_annotator(session, arrival.source, arrival.external_id, now)
     token = secrets.token_urlsafe(32)
     labeling = LabelingSession(
-        annotator_id=annotator.id,
+        annotator_id=annotator_id,
         n_tasks=n_tasks,
         study_id=arrival.study_id,
         platform_session_id=arrival.platform_session_id,

@@ -74,7 +74,6 @@ from app.models import (
     LabelSubmission,
     TrajectoryLoad,
 )
-from app.services.annotators import tasks_done
 from app.services.errors import Forbidden, RateLimited
 
 
@@ -173,12 +172,29 @@ def expire_reservations(session: Session, now: dt.datetime) -> int:
 
 def current_assignment(session: Session, labeling: LabelingSession) -> Assignment | None:
     """The session's live reservation, if it holds one (a reload shows the same video)."""
-    return session.scalars(
-        select(Assignment).where(
+    return session_tasks(session, labeling)[0]
+
+
+def session_tasks(session: Session, labeling: LabelingSession) -> tuple[Assignment | None, int]:
+    """The session's live reservation (if any) and how many of its tasks are submitted.
+
+    One statement for both: the hand-out needs both on every call.
+    """
+    rows = session.execute(
+        select(Assignment, func.count().over())
+        .where(
             Assignment.session_id == labeling.id,
-            Assignment.status == AssignmentStatus.reserved,
+            Assignment.status.in_([AssignmentStatus.reserved, AssignmentStatus.submitted]),
         )
+        .order_by(Assignment.status != AssignmentStatus.reserved, Assignment.id)
+        .limit(1)
     ).first()
+    if rows is None:
+        return None, 0
+    first, n_total = rows
+    if first.status is AssignmentStatus.reserved:
+        return first, int(n_total) - 1  # a session holds at most one reservation
+    return None, int(n_total)
 
 
 def _unseen(annotator_id: int | BindParameter[int]) -> ColumnElement[bool]:
@@ -289,23 +305,29 @@ def next_assignment(
     None when the session has all its tasks or no trajectory is available now;
     :class:`AnnotatorBanned` (a 403) when an admin banned its annotator.
     """
+    return hand_out(session, labeling, policy, now)[0]
+
+
+def hand_out(
+    session: Session, labeling: LabelingSession, policy: AssignmentPolicy, now: dt.datetime
+) -> tuple[Assignment | None, int]:
+    """:func:`next_assignment`, with the number of the session's tasks submitted."""
     if lock_annotator(session, labeling.annotator_id) is not None:
         raise AnnotatorBanned(
             "an administrator has stopped handing tasks to this annotator: "
             "there are no more tasks for you"
         )
     expire_reservations(session, now)
-    held = current_assignment(session, labeling)
+    held, position = session_tasks(session, labeling)
     if held is not None:
-        return held
-    position = tasks_done(session, labeling)
+        return held, position
     if position >= labeling.n_tasks:
-        return None
+        return None, position
     check_address_cap(session, labeling, policy.max_reservations_per_address, now)
     want_gold = is_gold_slot(labeling.id, position, policy.gold_rate)
     chosen = _take(session, labeling.annotator_id, want_gold=want_gold, target=policy.target)
     if chosen is None:
-        return None
+        return None, position
     assignment = Assignment(
         session_id=labeling.id,
         annotator_id=labeling.annotator_id,
@@ -318,7 +340,7 @@ def next_assignment(
     )
     session.add(assignment)
     session.flush()
-    return assignment
+    return assignment, position
 
 
 def check_address_cap(

@@ -4,8 +4,11 @@ Every check runs before the first write, so a refused submission leaves the
 database as it was. A client-generated ``client_submission_id`` makes a retry
 safe: the same id from the same session for the same assignment returns the
 stored submission (``replayed``) and writes nothing. Two copies racing each
-other meet the unique index; the loser's savepoint rolls back and it reads the
-winner's row.
+other meet the unique index: the loser's ``INSERT ... ON CONFLICT DO NOTHING``
+stores nothing and it reads the winner's row.
+
+The hot path (a new submission) is Core statements, seven in all with the
+session's look-up: the ORM's unit of work would cost more than the SQL.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from sqlalchemy import func, select, update
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy import insert as sql_insert
+from sqlalchemy.dialects.postgresql import insert as postgresql_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session, selectinload
 
 from app.models import (
@@ -30,6 +35,7 @@ from app.models import (
     SegmentLabel,
     SessionStatus,
     Trajectory,
+    TrajectoryLoad,
     Video,
 )
 from app.services.annotators import complete_session, tasks_done
@@ -38,12 +44,43 @@ from planit.segments import Segment, SegmentError, agreement, validate_segments
 
 
 @dataclass(frozen=True)
+class StoredSubmission:
+    """A submission as stored: what the answer to its request shows."""
+
+    id: int
+    client_submission_id: str
+    assignment_id: int | None
+    trajectory_id: str
+    created_at: dt.datetime
+    segments: tuple[Segment, ...]
+
+    @classmethod
+    def of(cls, row: LabelSubmission) -> StoredSubmission:
+        return cls(
+            id=row.id,
+            client_submission_id=row.client_submission_id,
+            assignment_id=row.assignment_id,
+            trajectory_id=row.trajectory_id,
+            created_at=row.created_at,
+            segments=tuple(Segment(g.start_s, g.end_s, g.label.value) for g in row.segments),
+        )
+
+
+@dataclass(frozen=True)
 class SubmitOutcome:
-    submission: LabelSubmission
+    submission: StoredSubmission
     replayed: bool
 
 
 def stored_submission(session: Session, client_submission_id: str) -> LabelSubmission | None:
+    # Almost always there is none: look the id up on its index before loading anything.
+    found = session.scalar(
+        select(LabelSubmission.id).where(
+            LabelSubmission.client_submission_id == client_submission_id
+        )
+    )
+    if found is None:
+        return None
     return session.scalars(
         select(LabelSubmission)
         .where(LabelSubmission.client_submission_id == client_submission_id)
@@ -62,18 +99,37 @@ def _replay(
             f"client_submission_id {stored.client_submission_id!r} was already used for another "
             "submission; generate a new id for each task"
         )
-    return SubmitOutcome(stored, replayed=True)
+    return SubmitOutcome(StoredSubmission.of(stored), replayed=True)
+
+
+@dataclass(frozen=True)
+class _Task:
+    """An assignment with what storing its labels needs to know of its trajectory."""
+
+    assignment: Assignment
+    #: Its video's frame grid, when it has a video.
+    fps: float | None
+    n_frames: int | None
+    #: Whether the trajectory has gold segments now (None: its load row is missing).
+    is_gold: bool | None
 
 
 def _check_assignment(
     session: Session, labeling: LabelingSession, assignment_id: int, trajectory_id: str
-) -> Assignment:
+) -> _Task:
     """The assignment if this very session holds it; the refusals name nothing else.
 
     An assignment of another session, of the same annotator or not, is refused exactly
-    like one that does not exist, so ids cannot be probed.
+    like one that does not exist, so ids cannot be probed. One statement reads it with
+    its video's frame grid and whether its trajectory is gold.
     """
-    assignment = session.get(Assignment, assignment_id)
+    row = session.execute(
+        select(Assignment, Video.fps, Video.n_frames, TrajectoryLoad.is_gold)
+        .outerjoin(Video, Video.trajectory_id == Assignment.trajectory_id)
+        .outerjoin(TrajectoryLoad, TrajectoryLoad.trajectory_id == Assignment.trajectory_id)
+        .where(Assignment.id == assignment_id)
+    ).first()
+    assignment = None if row is None else row[0]
     if assignment is None or assignment.session_id != labeling.id:
         raise NotFound(f"assignment {assignment_id} is not a task of this labeling session")
     if assignment.trajectory_id != trajectory_id:
@@ -84,7 +140,8 @@ def _check_assignment(
             f"assignment {assignment_id} is not for trajectory {trajectory_id!r}; "
             "send the trajectory_id that came with the task"
         )
-    return assignment
+    assert row is not None
+    return _Task(assignment, row.fps, row.n_frames, row.is_gold)
 
 
 def video_of(session: Session, trajectory_id: str) -> Video:
@@ -119,23 +176,26 @@ def checked_segments(
         raise Invalid(str(exc), field=exc.field) from None
 
 
-def _score_gold(
-    session: Session, submission: LabelSubmission, segments: Sequence[Segment], fps: float
-) -> None:
+def _gold_score(
+    session: Session, trajectory_id: str, segments: Sequence[Segment], fps: float
+) -> float | None:
+    """Agreement of ``segments`` with the trajectory's gold segments (None: it has none)."""
     reference = [
-        Segment(g.start_s, g.end_s, g.label.value)
-        for g in session.scalars(
-            select(GoldSegment).where(GoldSegment.trajectory_id == submission.trajectory_id)
+        Segment(start_s, end_s, label.value)
+        for start_s, end_s, label in session.execute(
+            select(GoldSegment.start_s, GoldSegment.end_s, GoldSegment.label).where(
+                GoldSegment.trajectory_id == trajectory_id
+            )
         )
     ]
-    score = agreement(segments, reference, fps=fps)
-    if score is None:
-        return
-    submission.gold_agreement = score
+    return agreement(segments, reference, fps=fps)
+
+
+def _add_gold_score(session: Session, annotator_id: int, score: float) -> None:
     # One statement, so two gold submissions of one annotator cannot lose an update.
     session.execute(
         update(Annotator)
-        .where(Annotator.id == submission.annotator_id)
+        .where(Annotator.id == annotator_id)
         .values(
             reliability=(
                 (func.coalesce(Annotator.reliability, 0.0) * Annotator.n_gold_scored + score)
@@ -180,46 +240,76 @@ def submit_labels(
             "this labeling session is complete (its completion code was shown) and takes "
             "no more labels; start a new session to label more"
         )
-    assignment = _check_assignment(session, labeling, assignment_id, trajectory_id)
+    task = _check_assignment(session, labeling, assignment_id, trajectory_id)
+    assignment = task.assignment
     if assignment.status is AssignmentStatus.submitted:
         # Perhaps by a copy of this very request, committed since we looked above.
         stored = stored_submission(session, client_submission_id)
         if stored is not None:
             return _replay(session, stored, labeling, assignment_id)
         raise Conflict(f"assignment {assignment_id} was already submitted")
-    fps, n_frames = frame_grid(session, trajectory_id, fallback_fps)
+    if task.fps is not None and task.n_frames is not None:
+        fps, n_frames = task.fps, task.n_frames
+    else:
+        fps, n_frames = frame_grid(session, trajectory_id, fallback_fps)
     snapped = checked_segments(segments, fps, n_frames, max_segments)
 
-    submission = LabelSubmission(
-        client_submission_id=client_submission_id,
-        assignment_id=assignment.id,
-        annotator_id=annotator_id,
-        trajectory_id=trajectory_id,
-        source=source,
-        created_at=now,
-        segments=[
-            LabelSegment(start_s=s.start_s, end_s=s.end_s, label=SegmentLabel(s.label))
-            for s in snapped
-        ],
+    # Scored whenever the trajectory is gold now, also on a task handed out before an
+    # admin made it gold (assignment.is_gold then says False): rescoring scores those too.
+    # The load row mirrors the gold segments (migration 0007), so most tasks skip the look-up.
+    score = None if task.is_gold is False else _gold_score(session, trajectory_id, snapped, fps)
+    insert = postgresql_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
+    submission_id = session.scalar(
+        insert(LabelSubmission)
+        .values(
+            client_submission_id=client_submission_id,
+            assignment_id=assignment.id,
+            annotator_id=annotator_id,
+            trajectory_id=trajectory_id,
+            source=source,
+            excluded=False,
+            gold_agreement=score,
+            created_at=now,
+        )
+        # Either unique index: a concurrent copy of this request, or another submission
+        # of this assignment, committed first. What it stored decides the answer.
+        .on_conflict_do_nothing()
+        .returning(LabelSubmission.id)
     )
-    try:
-        with session.begin_nested():
-            session.add(submission)
-            session.flush()
-    except IntegrityError:
-        # A concurrent copy of this request (or another submission of this
-        # assignment) committed first; what it stored decides the answer.
+    if submission_id is None:
         stored = stored_submission(session, client_submission_id)
         if stored is not None:
             return _replay(session, stored, labeling, assignment_id)
-        raise Conflict(f"assignment {assignment_id} was already submitted") from None
-
-    assignment.status = AssignmentStatus.submitted
-    assignment.submitted_at = now
-    # Scored whenever the trajectory is gold now, also on a task handed out before an
-    # admin made it gold (assignment.is_gold then says False): rescoring scores those too.
-    _score_gold(session, submission, snapped, fps)
+        raise Conflict(f"assignment {assignment_id} was already submitted")
+    session.execute(
+        sql_insert(LabelSegment),
+        [
+            {
+                "submission_id": submission_id,
+                "start_s": s.start_s,
+                "end_s": s.end_s,
+                "label": SegmentLabel(s.label),
+            }
+            for s in snapped
+        ],
+    )
+    session.execute(
+        update(Assignment)
+        .where(Assignment.id == assignment.id)
+        .values(status=AssignmentStatus.submitted, submitted_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    session.expire(assignment, ["status", "submitted_at"])
+    if score is not None:
+        _add_gold_score(session, annotator_id, score)
     if tasks_done(session, labeling) >= labeling.n_tasks:
         complete_session(session, labeling, now)
-    session.flush()
-    return SubmitOutcome(submission, replayed=False)
+    stored_now = StoredSubmission(
+        id=submission_id,
+        client_submission_id=client_submission_id,
+        assignment_id=assignment.id,
+        trajectory_id=trajectory_id,
+        created_at=now,
+        segments=tuple(snapped),
+    )
+    return SubmitOutcome(stored_now, replayed=False)

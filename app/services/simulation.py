@@ -145,7 +145,7 @@ def simulate_crowd(
                         fallback_fps=settings.video_fps,
                     )
                     stored += 1
-                    tally.update(s.label.value for s in outcome.submission.segments)
+                    tally.update(s.label for s in outcome.submission.segments)
             learning.request_relearn(session, settings)
         if progress:
             progress(min(first + batch, len(trajectories)), len(trajectories))
