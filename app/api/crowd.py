@@ -11,7 +11,13 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.api.csrf import JsonPostTokenDep, check_json_post
-from app.api.deps import SESSION_COOKIE, SessionDep, SessionTokenDep, SettingsDep
+from app.api.deps import (
+    SESSION_COOKIE,
+    SessionDep,
+    SessionTokenDep,
+    SettingsDep,
+    in_transaction,
+)
 from app.api.limits import (
     RATE_LIMIT_RESPONSES,
     HandoutLimit,
@@ -19,6 +25,7 @@ from app.api.limits import (
     address_hash,
     client_address,
 )
+from app.api.responses import model_response
 from app.models import (
     Assignment,
     Environment,
@@ -155,16 +162,11 @@ def set_session_cookie(response: Response, token: str, settings: Settings) -> No
 @router.post(
     "/sessions",
     status_code=status.HTTP_201_CREATED,
+    response_model=SessionOut,
     dependencies=[StartLimit, Depends(check_json_post)],
     responses=RATE_LIMIT_RESPONSES,
 )
-def start_session(
-    body: SessionStartIn,
-    request: Request,
-    response: Response,
-    session: SessionDep,
-    settings: SettingsDep,
-) -> SessionOut:
+async def start_session(body: SessionStartIn, request: Request, settings: SettingsDep) -> Response:
     """Start a labeling session; the token also comes back as the ``planit_session`` cookie.
 
     Without a platform id the annotator is a new anonymous one. Platform ids hold at
@@ -179,19 +181,33 @@ def start_session(
         )
     params = body.model_dump(exclude={"consent"}, exclude_none=True)
     arrival = annotators.arrival_from_params(params, anonymous_id=annotators.new_anonymous_id())
-    labeling, token = annotators.start_session(
-        session,
-        arrival,
-        n_tasks=settings.crowd_tasks_per_session,
-        now=utcnow(),
-        address_hash=address_hash(settings, client_address(request)),
-    )
-    set_session_cookie(response, token, settings)
-    return SessionOut(session_id=labeling.id, token=token, n_tasks=labeling.n_tasks)
+    from_address = address_hash(settings, client_address(request))
+
+    def start(session: Session) -> Response:
+        labeling, token = annotators.start_session(
+            session,
+            arrival,
+            n_tasks=settings.crowd_tasks_per_session,
+            now=utcnow(),
+            address_hash=from_address,
+        )
+        response = model_response(
+            SessionOut(session_id=labeling.id, token=token, n_tasks=labeling.n_tasks),
+            status.HTTP_201_CREATED,
+        )
+        set_session_cookie(response, token, settings)
+        return response
+
+    return await in_transaction(request, start)
 
 
-@router.get("/progress", dependencies=[HandoutLimit], responses=RATE_LIMIT_RESPONSES)
-def get_progress(token: SessionTokenDep, session: SessionDep, settings: SettingsDep) -> ProgressOut:
+@router.get(
+    "/progress",
+    response_model=ProgressOut,
+    dependencies=[HandoutLimit],
+    responses=RATE_LIMIT_RESPONSES,
+)
+async def get_progress(request: Request, token: SessionTokenDep, settings: SettingsDep) -> Response:
     """The session's progress and its current task (reserved now if it holds none).
 
     ``task`` is null when the session is complete or no video is available yet.
@@ -200,7 +216,11 @@ def get_progress(token: SessionTokenDep, session: SessionDep, settings: Settings
     from this client address already hold ``PLANIT_CROWD_MAX_RESERVATIONS_PER_ADDRESS``
     live reservations (a session that holds one gets it back regardless).
     """
-    return progress(session, annotators.authenticate(session, token), settings)
+
+    def hand_out(session: Session) -> Response:
+        return model_response(progress(session, annotators.authenticate(session, token), settings))
+
+    return await in_transaction(request, hand_out)
 
 
 @router.post("/finish")

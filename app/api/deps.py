@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import AsyncIterator, Awaitable, Callable
-from typing import Annotated
+from typing import Annotated, TypeVar
 
 import anyio
 from fastapi import Depends, Request
@@ -30,6 +30,8 @@ from sqlalchemy.orm import Session
 
 from app.db import SessionFactory
 from app.settings import Settings
+
+T = TypeVar("T")
 
 #: Cookie holding a browser's labeling-session token (see app.services.annotators).
 SESSION_COOKIE = "planit_session"
@@ -76,6 +78,31 @@ def _end(session: Session, *, commit: bool) -> None:
             session.rollback()
     finally:
         session.close()
+
+
+async def in_transaction(request: Request, work: Callable[[Session], T]) -> T:
+    """Run ``work`` with a new session in one worker thread, committing if it returns.
+
+    What ``SessionDep`` does, in one trip to the thread pool instead of three (the
+    route, serialising its answer, the commit): the crowd's hot routes use it, and
+    build their answer inside ``work`` (:func:`app.api.responses.model_response`).
+    The commit still precedes the answer; an exception rolls everything back. It
+    takes one of ``app.state.db_slots`` first, like ``SessionDep``.
+    """
+    factory: SessionFactory = request.app.state.session_factory
+    slots: anyio.CapacityLimiter = request.app.state.db_slots
+
+    def transaction() -> T:
+        with factory() as session:  # closing rolls back what was not committed
+            result = work(session)
+            session.commit()
+            return result
+
+    async with slots:
+        # A client that disconnects must not leave a transaction (or a connection) open.
+        with anyio.CancelScope(shield=True):
+            result = await anyio.to_thread.run_sync(transaction)
+    return result
 
 
 async def session_token(request: Request) -> str | None:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response, status
+from fastapi import APIRouter, Request, Response, status
+from sqlalchemy.orm import Session
 
 from app.api.csrf import JsonPostTokenDep
-from app.api.deps import SessionDep, SettingsDep
+from app.api.deps import SettingsDep, in_transaction
 from app.api.limits import RATE_LIMIT_RESPONSES, SubmissionLimit
+from app.api.responses import model_response
 from app.models import SegmentLabel, utcnow
 from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
 from app.services import annotators, labels, learning
@@ -21,16 +23,13 @@ REPLAYED_HEADER = "Idempotent-Replayed"
 @router.post(
     "/labels",
     status_code=status.HTTP_201_CREATED,
+    response_model=LabelSubmissionOut,
     dependencies=[SubmissionLimit],
     responses=RATE_LIMIT_RESPONSES,
 )
-def submit_labels(
-    body: LabelSubmissionIn,
-    response: Response,
-    token: JsonPostTokenDep,
-    session: SessionDep,
-    settings: SettingsDep,
-) -> LabelSubmissionOut:
+async def submit_labels(
+    body: LabelSubmissionIn, request: Request, token: JsonPostTokenDep, settings: SettingsDep
+) -> Response:
     """Store the segments of one task: all of them or none.
 
     Times are snapped to the video's frame boundaries; the answer holds them as
@@ -42,28 +41,34 @@ def submit_labels(
     session takes no more labels (409). Authorised by the session cookie, the
     request must be ``application/json`` from this site (:mod:`app.api.csrf`).
     """
-    outcome = labels.submit_labels(
-        session,
-        annotators.authenticate(session, token),
-        client_submission_id=body.client_submission_id,
-        assignment_id=body.assignment_id,
-        trajectory_id=body.trajectory_id,
-        segments=[Segment(s.start_s, s.end_s, s.label.value) for s in body.segments],
-        max_segments=settings.crowd_max_segments,
-        now=utcnow(),
-    )
-    response.headers[REPLAYED_HEADER] = "true" if outcome.replayed else "false"
-    if not outcome.replayed:
-        learning.request_relearn(session, settings)  # same transaction as the label
-    stored = outcome.submission
-    return LabelSubmissionOut(
-        id=stored.id,
-        client_submission_id=stored.client_submission_id,
-        assignment_id=stored.assignment_id,
-        trajectory_id=stored.trajectory_id,
-        created_at=stored.created_at,
-        segments=[
-            SegmentOut(start_s=s.start_s, end_s=s.end_s, label=SegmentLabel(s.label))
-            for s in stored.segments
-        ],
-    )
+
+    def store(session: Session) -> Response:
+        outcome = labels.submit_labels(
+            session,
+            annotators.authenticate(session, token),
+            client_submission_id=body.client_submission_id,
+            assignment_id=body.assignment_id,
+            trajectory_id=body.trajectory_id,
+            segments=[Segment(s.start_s, s.end_s, s.label.value) for s in body.segments],
+            max_segments=settings.crowd_max_segments,
+            now=utcnow(),
+        )
+        if not outcome.replayed:
+            learning.request_relearn(session, settings)  # same transaction as the label
+        stored = outcome.submission
+        answer = LabelSubmissionOut(
+            id=stored.id,
+            client_submission_id=stored.client_submission_id,
+            assignment_id=stored.assignment_id,
+            trajectory_id=stored.trajectory_id,
+            created_at=stored.created_at,
+            segments=[
+                SegmentOut(start_s=s.start_s, end_s=s.end_s, label=SegmentLabel(s.label))
+                for s in stored.segments
+            ],
+        )
+        response = model_response(answer, status.HTTP_201_CREATED)
+        response.headers[REPLAYED_HEADER] = "true" if outcome.replayed else "false"
+        return response
+
+    return await in_transaction(request, store)
