@@ -70,7 +70,14 @@ def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
     # trajectory's waypoints, nor the environment's spec.
     row = session.execute(
         select(
-            Video,
+            Video.id.label("video_id"),
+            Video.path,
+            Video.poster_path,
+            Video.fps,
+            Video.n_frames,
+            Video.duration_s,
+            Video.width,
+            Video.height,
             Environment.id,
             Environment.name,
             Environment.category,
@@ -81,8 +88,7 @@ def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
         .outerjoin(Video, Video.trajectory_id == Trajectory.id)
         .where(Trajectory.id == task.trajectory_id)
     ).one()
-    video: Video | None = row[0]
-    if video is None:
+    if row.video_id is None:
         raise Conflict(
             f"trajectory {task.trajectory_id!r} has no video yet, so it cannot be labelled"
         )
@@ -93,13 +99,13 @@ def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
         n_tasks=n_tasks,
         expires_at=task.expires_at,
         video=VideoOut(
-            url=f"/media/{video.path}",  # served with Range support (app.main)
-            poster_url=media_url(video.poster_path),
-            fps=video.fps,
-            n_frames=video.n_frames,
-            duration_s=video.duration_s,
-            width=video.width,
-            height=video.height,
+            url=f"/media/{row.path}",  # served with Range support (app.main)
+            poster_url=media_url(row.poster_path),
+            fps=row.fps,
+            n_frames=row.n_frames,
+            duration_s=row.duration_s,
+            width=row.width,
+            height=row.height,
         ),
         environment=EnvironmentOut(
             id=row.id, name=row.name, category=row.category, description=row.description

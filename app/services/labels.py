@@ -21,7 +21,7 @@ from sqlalchemy import func, select, update
 from sqlalchemy import insert as sql_insert
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import Session, aliased, selectinload
 
 from app.models import (
     Annotator,
@@ -38,7 +38,7 @@ from app.models import (
     TrajectoryLoad,
     Video,
 )
-from app.services.annotators import complete_session, tasks_done
+from app.services.annotators import complete_session
 from app.services.errors import Conflict, Invalid, NotFound
 from planit.segments import Segment, SegmentError, agreement, validate_segments
 
@@ -112,6 +112,8 @@ class _Task:
     n_frames: int | None
     #: Whether the trajectory has gold segments now (None: its load row is missing).
     is_gold: bool | None
+    #: How many tasks of the assignment's session are submitted.
+    n_submitted: int
 
 
 def _check_assignment(
@@ -123,8 +125,17 @@ def _check_assignment(
     like one that does not exist, so ids cannot be probed. One statement reads it with
     its video's frame grid and whether its trajectory is gold.
     """
+    submitted = aliased(Assignment)
+    n_submitted = (
+        select(func.count())
+        .where(
+            submitted.session_id == Assignment.session_id,
+            submitted.status == AssignmentStatus.submitted,
+        )
+        .scalar_subquery()
+    )
     row = session.execute(
-        select(Assignment, Video.fps, Video.n_frames, TrajectoryLoad.is_gold)
+        select(Assignment, Video.fps, Video.n_frames, TrajectoryLoad.is_gold, n_submitted)
         .outerjoin(Video, Video.trajectory_id == Assignment.trajectory_id)
         .outerjoin(TrajectoryLoad, TrajectoryLoad.trajectory_id == Assignment.trajectory_id)
         .where(Assignment.id == assignment_id)
@@ -141,7 +152,7 @@ def _check_assignment(
             "send the trajectory_id that came with the task"
         )
     assert row is not None
-    return _Task(assignment, row.fps, row.n_frames, row.is_gold)
+    return _Task(assignment, row.fps, row.n_frames, row.is_gold, int(row[4]))
 
 
 def video_of(session: Session, trajectory_id: str) -> Video:
@@ -302,7 +313,7 @@ def submit_labels(
     session.expire(assignment, ["status", "submitted_at"])
     if score is not None:
         _add_gold_score(session, annotator_id, score)
-    if tasks_done(session, labeling) >= labeling.n_tasks:
+    if task.n_submitted + 1 >= labeling.n_tasks:
         complete_session(session, labeling, now)
     stored_now = StoredSubmission(
         id=submission_id,
