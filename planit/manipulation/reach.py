@@ -72,7 +72,9 @@ class UnreachableError(ValueError):
     def __init__(self, waypoints: list[int], errors: list[float]) -> None:
         self.waypoints = waypoints
         self.errors = errors
-        shown = ", ".join(f"{i} ({e * 1000:.0f} mm)" for i, e in zip(waypoints, errors, strict=True))
+        shown = ", ".join(
+            f"{i} ({e * 1000:.0f} mm)" for i, e in zip(waypoints, errors, strict=True)
+        )
         super().__init__(f"waypoints out of reach (index, miss): {shown}")
 
 
@@ -270,7 +272,7 @@ def solver() -> ArmSolver:
 
 
 def reachable(robot: RobotPose, point: FloatArray) -> bool:
-    """Whether the gripper's tool point can be at room ``point`` (3,) with the robot at ``robot``."""
+    """Whether the tool point can be at room ``point`` (3,) with the robot at ``robot``."""
     target = to_base(robot, point)[0]
     # Beyond the arm's full length from the shoulder: no need to ask the solver.
     if np.linalg.norm(target - np.asarray(SHOULDER_M)) > 0.1 + 0.4 + 0.321 + 0.18 + 0.01:

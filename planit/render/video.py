@@ -223,7 +223,22 @@ def _render_to(
         finally:
             writer.release()
     assert poster is not None
-    ok, jpeg = cv2.imencode(".jpg", poster, [cv2.IMWRITE_JPEG_QUALITY, POSTER_QUALITY])
+    write_poster(poster, poster_path)
+    tmp_video.replace(video_path)
+    return video_info(
+        video_path,
+        poster_path,
+        settings,
+        n_frames,
+        renderer,
+        time.perf_counter() - started,
+        camera,
+    )
+
+
+def write_poster(frame: np.ndarray, poster_path: Path) -> None:
+    """``frame`` (BGR) as the poster JPEG, written to a temporary name and renamed."""
+    ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, POSTER_QUALITY])
     if not ok:
         raise RuntimeError("JPEG encoding of the poster failed")
     tmp_poster = temporary_path(poster_path)
@@ -232,7 +247,18 @@ def _render_to(
         tmp_poster.replace(poster_path)
     finally:
         tmp_poster.unlink(missing_ok=True)
-    tmp_video.replace(video_path)
+
+
+def video_info(
+    video_path: Path,
+    poster_path: Path,
+    settings: VideoSettings,
+    n_frames: int,
+    renderer: str,
+    seconds: float,
+    camera: Camera,
+) -> VideoInfo:
+    """What is stored with a finished video (its size and hash read from the file)."""
     data = video_path.read_bytes()
     return VideoInfo(
         path=video_path,
@@ -246,7 +272,7 @@ def _render_to(
         size_bytes=len(data),
         sha256=hashlib.sha256(data).hexdigest(),
         renderer=renderer,
-        seconds=time.perf_counter() - started,
+        seconds=seconds,
         camera=camera,
     )
 
