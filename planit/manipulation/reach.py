@@ -6,7 +6,8 @@ robot's base frame in one pybullet DIRECT client per process:
 ``calculateInverseKinematics`` with the joint limits (its null-space form,
 pulled towards the seed), a few rounds from the current angles, the answer
 clipped to the limits and checked by forward kinematics. A point counts as
-reached within :data:`POSITION_TOL_M`; a few seeds are tried before giving up.
+reached within :data:`POSITION_TOL_M`; a few hand-picked seeds, then fixed
+random ones, are tried before giving up.
 
 Conventions (also in docs/rendering.md):
 
@@ -40,6 +41,7 @@ from planit.render.pr2_arm import (
     TOOL_LINK,
     UPPER,
     pr2_arm_urdf_path,
+    tool_pose,
 )
 from planit.render.shapes import quaternion_from_matrix
 
@@ -55,13 +57,17 @@ ROUNDS = 6
 ITERATIONS = 100
 #: Held kinds that stand along the gripper's z; the rest point along its x.
 UPRIGHT_KINDS = frozenset({"glass", "cup", "mug", "bottle"})
-#: Extra seeds tried when the first fails: elbow out, forearm turned over, arm swung out.
+#: Extra seeds tried when the first fails: forearm turned over with the wrist bent down
+#: (the usual carrying pose), elbow out, forearm half turned, arm swung out.
 SEEDS = (
     REST_ANGLES,
+    np.array([0.0, 0.4, 0.0, -1.9, math.pi - 0.01, -1.5, 0.0]),
     np.array([-0.5, 0.3, -1.5, -1.2, 0.0, -0.8, 0.0]),
     np.array([0.0, 0.5, 0.0, -1.5, math.pi / 2, -1.0, 0.0]),
     np.array([-1.2, 0.6, -0.5, -0.8, 0.0, -0.5, 0.0]),
 )
+#: Then these, fixed random seeds inside the limits (the same in every process).
+RANDOM_SEEDS = tuple(np.random.default_rng(0).uniform(LOWER, UPPER, size=(16, len(LOWER))))
 #: Turns about the held object's axis tried in order (radians).
 ROLLS = (0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2, math.pi)
 
@@ -144,6 +150,11 @@ def gripper_frames(point: FloatArray, axis: FloatArray, column: int) -> list[Flo
     return frames
 
 
+def _rank(reach: Reach) -> tuple[bool, float, float]:
+    """Order of preference: the point reached first, then the axis, then the point."""
+    return (reach.position_error_m > POSITION_TOL_M, reach.axis_error_rad, reach.position_error_m)
+
+
 class ArmSolver:
     """The arm model in its own pybullet DIRECT client, base at the origin."""
 
@@ -215,16 +226,20 @@ class ArmSolver:
         axis: FloatArray | None = None,
         column: int = 0,
         seeds: tuple[FloatArray, ...] = SEEDS,
+        near: FloatArray | None = None,
     ) -> Reach:
         """Angles that bring the tool point to ``target`` (3,), base frame; with ``axis``
-        (3,), the gripper's ``column`` along it where some orientation allows."""
+        (3,), the gripper's ``column`` along it where some orientation allows, the
+        orientations nearest the gripper frame ``near`` (3, 3) tried first."""
         target = np.asarray(target, dtype=float)
         best: Reach | None = None
         with self.lock:
             frames: list[FloatArray | None] = (
                 [None] if axis is None else list(gripper_frames(target, axis, column))
             )
-            for seed in seeds:
+            if near is not None:  # largest trace of near^T frame: the smallest turn
+                frames.sort(key=lambda f: -float(np.trace(near.T @ f)) if f is not None else 0.0)
+            for seed in (*seeds, *RANDOM_SEEDS):
                 for frame in frames:
                     angles, error, rotation = self._attempt(target, frame, seed)
                     axis_error = 0.0
@@ -234,10 +249,7 @@ class ArmSolver:
                     reach = Reach(angles, error, axis_error)
                     if error <= POSITION_TOL_M and axis_error <= AXIS_TOL_RAD:
                         return reach
-                    if best is None or (error, axis_error) < (
-                        best.position_error_m,
-                        best.axis_error_rad,
-                    ):
+                    if best is None or _rank(reach) < _rank(best):
                         best = reach
             if axis is not None and best is not None and best.position_error_m > POSITION_TOL_M:
                 # No orientation reached the point: the point alone, then the axis is reported.
@@ -280,9 +292,53 @@ def reachable(robot: RobotPose, point: FloatArray) -> bool:
     return solver().solve(target).position_error_m <= POSITION_TOL_M
 
 
-def reachability_for(scene: ManipulationScene) -> Callable[[FloatArray], bool]:
-    """``point (3,) -> bool`` for ``scene``'s robot pose: the trajectory sampler's hook."""
+class ReachabilityGrid:
+    """:func:`reachable` answered from a grid precomputed over a box of the room.
+
+    Grid points every ``step_m`` over the box (both ends included) are checked
+    once; a point inside the box counts as reachable when all eight corners of
+    its cell are (so the grid errs on the side of "out of reach" at the edge of
+    the arm's reach). Points outside the box are checked exactly.
+    """
+
+    def __init__(
+        self,
+        robot: RobotPose,
+        lower: tuple[float, float, float],
+        upper: tuple[float, float, float],
+        step_m: float,
+    ) -> None:
+        self.robot = robot
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.step = step_m
+        counts = np.maximum(np.ceil((self.upper - self.lower) / step_m).astype(int) + 1, 2)
+        axes = [self.lower[k] + step_m * np.arange(counts[k]) for k in range(3)]
+        mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        self.ok = np.array([reachable(robot, p) for p in mesh]).reshape(tuple(counts))
+
+    def __call__(self, point: FloatArray) -> bool:
+        p = np.asarray(point, dtype=float)
+        if np.any(p < self.lower) or np.any(p > self.upper):
+            return reachable(self.robot, p)
+        cell = np.minimum(((p - self.lower) // self.step).astype(int), np.array(self.ok.shape) - 2)
+        i, j, k = cell
+        return bool(self.ok[i : i + 2, j : j + 2, k : k + 2].all())
+
+
+def reachability_for(
+    scene: ManipulationScene, *, grid_step_m: float | None = None
+) -> Callable[[FloatArray], bool]:
+    """``point (3,) -> bool`` for ``scene``'s robot pose: the trajectory sampler's hook.
+
+    Exact (one inverse kinematics per call, about 2 ms) by default; with
+    ``grid_step_m``, a :class:`ReachabilityGrid` over the scene's workspace
+    (built at once: one inverse kinematics per grid point), then microseconds a call.
+    """
     robot = scene.robot
+    if grid_step_m is not None:
+        lower, upper = scene.workspace
+        return ReachabilityGrid(robot, lower, upper, grid_step_m)
 
     def check(point: FloatArray) -> bool:
         return reachable(robot, point)
@@ -328,7 +384,8 @@ def solve_poses(
     previous: FloatArray | None = None
     for i, (target, axis) in enumerate(zip(targets, base_axes, strict=True)):
         seeds = SEEDS if previous is None else (previous, *SEEDS)
-        reach = arm.solve(target, axis=axis, column=column, seeds=seeds)
+        near = None if previous is None else tool_pose(previous)[1]
+        reach = arm.solve(target, axis=axis, column=column, seeds=seeds, near=near)
         angles[i] = reach.angles
         position_error[i] = reach.position_error_m
         axis_error[i] = reach.axis_error_rad
