@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pybullet
@@ -115,7 +116,7 @@ def test_pybullet_kinematics_match_numpy_and_the_link_lengths() -> None:
             assert np.linalg.norm(position - at(wrist)) == pytest.approx(GRIPPER_M, abs=1e-6)
         straight, _ = tool_pose(np.zeros(7))  # at zero the arm points straight ahead
         reach = 0.1 + UPPER_ARM_M + FOREARM_M + GRIPPER_M
-        assert straight == pytest.approx(np.array(SHOULDER_M) + [reach, 0, 0])
+        assert straight == pytest.approx(np.array(SHOULDER_M) + np.array([reach, 0, 0]))
     finally:
         pybullet.disconnect(client)
 
@@ -124,7 +125,7 @@ def test_the_body_is_the_navigation_model() -> None:
     """The arm model keeps the navigation PR2's fixed pieces where they were; the
     navigation model keeps fixed joints only."""
 
-    def visuals(path: str) -> tuple[dict[str, tuple[object, ...]], list[int]]:
+    def visuals(path: str) -> tuple[dict[str, tuple[Any, ...]], list[int]]:
         client, robot = _load(path)
         try:
             joints = _joints(client, robot)
@@ -152,7 +153,8 @@ def test_reachable_points_are_reached_within_the_limits() -> None:
     for q in _random_angles(12, seed=1):
         target, frame = tool_pose(q)
         reach = arm.solve(target)
-        assert np.all(reach.angles >= LOWER) and np.all(reach.angles <= UPPER)
+        assert np.all(reach.angles >= LOWER)
+        assert np.all(reach.angles <= UPPER)
         got, _ = tool_pose(reach.angles)  # numpy kinematics, not the solver's own check
         assert np.linalg.norm(got - target) < POSITION_TOL_M
         assert reach.position_error_m == pytest.approx(np.linalg.norm(got - target), abs=1e-6)
@@ -166,10 +168,11 @@ def test_far_points_are_unreachable_and_the_robot_pose_counts() -> None:
     robot = RobotPose(x=2.0, y=1.0, theta=math.pi / 2)  # facing +y
     ahead = np.array([2.0 + 0.188, 1.0 + 0.7, 0.95])  # in front of the right shoulder
     assert reachable(robot, ahead)
-    assert not reachable(robot, ahead + [0.0, 2.0, 0.0])
+    assert not reachable(robot, ahead + np.array([0.0, 2.0, 0.0]))
     assert not reachable(robot, np.array([2.0 + 0.188, 1.0 - 0.7, 0.95]))  # behind it
     check = reachability_for(_scene(robot))
-    assert check(ahead) and not check(ahead + [2.0, 0.0, 0.0])
+    assert check(ahead)
+    assert not check(ahead + np.array([2.0, 0.0, 0.0]))
 
 
 def test_solve_path_follows_a_straight_path_and_names_the_unreachable() -> None:
@@ -185,7 +188,8 @@ def test_solve_path_follows_a_straight_path_and_names_the_unreachable() -> None:
     )
     arm = solve_path(scene, path)
     assert arm.angles.shape == (6, 7)
-    assert np.all(arm.angles >= LOWER) and np.all(arm.angles <= UPPER)
+    assert np.all(arm.angles >= LOWER)
+    assert np.all(arm.angles <= UPPER)
     for q, p in zip(arm.angles, positions, strict=True):
         tip, frame = tool_pose(q)
         room = np.array([robot.x, robot.y, 0.0]) + rotate @ tip

@@ -211,7 +211,10 @@ def _rotation(axis: tuple[float, float, float], angle: float) -> FloatArray:
     """Rotation matrix (3, 3) about a coordinate ``axis`` by ``angle`` (Rodrigues)."""
     k = np.asarray(axis, dtype=float)
     cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * cross + (1 - math.cos(angle)) * cross @ cross
+    rotation: FloatArray = (
+        np.eye(3) + math.sin(angle) * cross + (1 - math.cos(angle)) * cross @ cross
+    )
+    return rotation
 
 
 def tool_pose(angles: FloatArray) -> tuple[FloatArray, FloatArray]:
