@@ -6,8 +6,11 @@ and a script driving the API see one behaviour.
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
-from sqlalchemy import select
+from sqlalchemy import Select, String, bindparam, select
 from sqlalchemy.orm import Session
 
 from app.api.csrf import JsonPostTokenDep, check_json_post
@@ -65,10 +68,11 @@ def media_url(path: str | None) -> str | None:
     return None if path is None else f"/media/{path}"
 
 
-def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
-    # The video and the four environment columns shown, in one statement: not the
-    # trajectory's waypoints, nor the environment's spec.
-    row = session.execute(
+@functools.cache
+def _task_query() -> Select[*tuple[Any, ...]]:
+    """The video and the four environment columns a task shows, for ``:trajectory_id``:
+    not the trajectory's waypoints, nor the environment's spec. Built once."""
+    return (
         select(
             Video.id.label("video_id"),
             Video.path,
@@ -86,8 +90,12 @@ def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
         .select_from(Trajectory)
         .join(Environment, Trajectory.environment_id == Environment.id)
         .outerjoin(Video, Video.trajectory_id == Trajectory.id)
-        .where(Trajectory.id == task.trajectory_id)
-    ).one()
+        .where(Trajectory.id == bindparam("trajectory_id", type_=String))
+    )
+
+
+def task_out(session: Session, task: Assignment, n_tasks: int) -> TaskOut:
+    row = session.execute(_task_query(), {"trajectory_id": task.trajectory_id}).one()
     if row.video_id is None:
         raise Conflict(
             f"trajectory {task.trajectory_id!r} has no video yet, so it cannot be labelled"

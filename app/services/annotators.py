@@ -10,13 +10,14 @@ a cookie that does not verify counts as no cookie, and the browser gets a new id
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import hashlib
 import re
 import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from sqlalchemy import func, select
+from sqlalchemy import Select, String, bindparam, func, select
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
@@ -163,9 +164,15 @@ def start_session(
 
 
 def session_by_token(session: Session, token: str) -> LabelingSession | None:
-    return session.scalars(
-        select(LabelingSession).where(LabelingSession.token_hash == hash_token(token))
-    ).one_or_none()
+    return session.scalars(_session_by_token_query(), {"token_hash": hash_token(token)}).first()
+
+
+@functools.cache
+def _session_by_token_query() -> Select[LabelingSession]:
+    # Built once: every crowd call starts with it. The token hash is unique.
+    return select(LabelingSession).where(
+        LabelingSession.token_hash == bindparam("token_hash", type_=String)
+    )
 
 
 def authenticate(session: Session, token: str | None) -> LabelingSession:

@@ -65,6 +65,7 @@ from sqlalchemy import (
     update,
 )
 from sqlalchemy.orm import Session
+from sqlalchemy.sql.dml import Update
 
 from app.models import (
     Annotator,
@@ -127,6 +128,20 @@ def is_gold_slot(session_id: int, position: int, rate: float) -> bool:
     return math.floor((position + 1) * rate + offset) > math.floor(position * rate + offset)
 
 
+@functools.cache
+def _expire_statement() -> Update:
+    """Expire every reservation due at ``:now`` (SQLite: the transaction is the writer)."""
+    return (
+        update(Assignment)
+        .where(
+            Assignment.status == AssignmentStatus.reserved,
+            Assignment.expires_at <= bindparam("now", type_=Assignment.expires_at.type),
+        )
+        .values(status=AssignmentStatus.expired)
+        .execution_options(synchronize_session=False)
+    )
+
+
 def expire_reservations(session: Session, now: dt.datetime) -> int:
     """Mark reservations past their expiry as expired; returns how many.
 
@@ -134,15 +149,10 @@ def expire_reservations(session: Session, now: dt.datetime) -> int:
     holds (``SKIP LOCKED``), and never waits: a reservation held elsewhere is
     left for a later call (until then it still counts as load).
     """
-    due = and_(Assignment.status == AssignmentStatus.reserved, Assignment.expires_at <= now)
     if not _is_postgresql(session):
-        result = session.execute(
-            update(Assignment)
-            .where(due)
-            .values(status=AssignmentStatus.expired)
-            .execution_options(synchronize_session=False)
-        )
+        result = session.execute(_expire_statement(), {"now": now})
         return result.rowcount or 0  # type: ignore[attr-defined]
+    due = and_(Assignment.status == AssignmentStatus.reserved, Assignment.expires_at <= now)
     rows = session.execute(
         select(Assignment.id, Assignment.trajectory_id)
         .where(due)
@@ -175,20 +185,25 @@ def current_assignment(session: Session, labeling: LabelingSession) -> Assignmen
     return session_tasks(session, labeling)[0]
 
 
+@functools.cache
+def _session_tasks_query() -> Select[Assignment, int]:
+    return (
+        select(Assignment, func.count().over())
+        .where(
+            Assignment.session_id == bindparam("session_id", type_=Integer),
+            Assignment.status.in_([AssignmentStatus.reserved, AssignmentStatus.submitted]),
+        )
+        .order_by(Assignment.status != AssignmentStatus.reserved, Assignment.id)
+        .limit(1)
+    )
+
+
 def session_tasks(session: Session, labeling: LabelingSession) -> tuple[Assignment | None, int]:
     """The session's live reservation (if any) and how many of its tasks are submitted.
 
     One statement for both: the hand-out needs both on every call.
     """
-    rows = session.execute(
-        select(Assignment, func.count().over())
-        .where(
-            Assignment.session_id == labeling.id,
-            Assignment.status.in_([AssignmentStatus.reserved, AssignmentStatus.submitted]),
-        )
-        .order_by(Assignment.status != AssignmentStatus.reserved, Assignment.id)
-        .limit(1)
-    ).first()
+    rows = session.execute(_session_tasks_query(), {"session_id": labeling.id}).first()
     if rows is None:
         return None, 0
     first, n_total = rows
@@ -287,10 +302,17 @@ def lock_annotator(session: Session, annotator_id: int) -> dt.datetime | None:
     both take a task, and :func:`app.services.annotator_stats.ban` takes it, so
     no task is handed to them while the ban is written.
     """
-    stmt = select(Annotator.banned_at).where(Annotator.id == annotator_id)
-    if _is_postgresql(session):
-        stmt = stmt.with_for_update()
-    return session.scalar(stmt)
+    return session.scalar(
+        _banned_at_query(lock=_is_postgresql(session)), {"annotator_id": annotator_id}
+    )
+
+
+@functools.cache
+def _banned_at_query(*, lock: bool) -> Select[dt.datetime | None]:
+    stmt = select(Annotator.banned_at).where(
+        Annotator.id == bindparam("annotator_id", type_=Integer)
+    )
+    return stmt.with_for_update() if lock else stmt
 
 
 def _is_postgresql(session: Session) -> bool:

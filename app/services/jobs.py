@@ -22,11 +22,12 @@ Like every service, these functions flush but never commit.
 from __future__ import annotations
 
 import datetime as dt
+import functools
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from sqlalchemy import and_, func, insert, or_, select, text, update
+from sqlalchemy import Select, and_, bindparam, func, insert, or_, select, text, update
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
@@ -177,11 +178,15 @@ def active_job_id(session: Session, kind: str, payload: Mapping[str, Any]) -> in
     spec = JOB_SPECS[kind]
     if spec.lock_key is None:
         return None
-    key = spec.lock_key(payload)
-    return session.scalar(
-        select(Job.id).where(
-            Job.lock_key == key, Job.status.in_([JobStatus.queued, JobStatus.running])
-        )
+    return session.scalar(_active_job_query(), {"lock_key": spec.lock_key(payload)})
+
+
+@functools.cache
+def _active_job_query() -> Select[int]:
+    # Built once: it runs with every label (app.services.learning.request_relearn).
+    return select(Job.id).where(
+        Job.lock_key == bindparam("lock_key", type_=Job.lock_key.type),
+        Job.status.in_([JobStatus.queued, JobStatus.running]),
     )
 
 

@@ -14,10 +14,12 @@ session's look-up: the ORM's unit of work would cost more than the SQL.
 from __future__ import annotations
 
 import datetime as dt
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import Integer, Select, String, bindparam, func, select, update
 from sqlalchemy import insert as sql_insert
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
@@ -72,13 +74,16 @@ class SubmitOutcome:
     replayed: bool
 
 
+@functools.cache
+def _stored_id_query() -> Select[int]:
+    return select(LabelSubmission.id).where(
+        LabelSubmission.client_submission_id == bindparam("client_submission_id", type_=String)
+    )
+
+
 def stored_submission(session: Session, client_submission_id: str) -> LabelSubmission | None:
     # Almost always there is none: look the id up on its index before loading anything.
-    found = session.scalar(
-        select(LabelSubmission.id).where(
-            LabelSubmission.client_submission_id == client_submission_id
-        )
-    )
+    found = session.scalar(_stored_id_query(), {"client_submission_id": client_submission_id})
     if found is None:
         return None
     return session.scalars(
@@ -116,15 +121,11 @@ class _Task:
     n_submitted: int
 
 
-def _check_assignment(
-    session: Session, labeling: LabelingSession, assignment_id: int, trajectory_id: str
-) -> _Task:
-    """The assignment if this very session holds it; the refusals name nothing else.
-
-    An assignment of another session, of the same annotator or not, is refused exactly
-    like one that does not exist, so ids cannot be probed. One statement reads it with
-    its video's frame grid and whether its trajectory is gold.
-    """
+@functools.cache
+def _task_query() -> Select[Any]:
+    """The assignment ``:assignment_id`` with its video's frame grid, its trajectory's gold
+    flag and its session's submitted count. Built once: building and keying a statement
+    costs more than running it."""
     submitted = aliased(Assignment)
     n_submitted = (
         select(func.count())
@@ -134,12 +135,24 @@ def _check_assignment(
         )
         .scalar_subquery()
     )
-    row = session.execute(
+    return (
         select(Assignment, Video.fps, Video.n_frames, TrajectoryLoad.is_gold, n_submitted)
         .outerjoin(Video, Video.trajectory_id == Assignment.trajectory_id)
         .outerjoin(TrajectoryLoad, TrajectoryLoad.trajectory_id == Assignment.trajectory_id)
-        .where(Assignment.id == assignment_id)
-    ).first()
+        .where(Assignment.id == bindparam("assignment_id", type_=Integer))
+    )
+
+
+def _check_assignment(
+    session: Session, labeling: LabelingSession, assignment_id: int, trajectory_id: str
+) -> _Task:
+    """The assignment if this very session holds it; the refusals name nothing else.
+
+    An assignment of another session, of the same annotator or not, is refused exactly
+    like one that does not exist, so ids cannot be probed. One statement reads it with
+    its video's frame grid and whether its trajectory is gold.
+    """
+    row = session.execute(_task_query(), {"assignment_id": assignment_id}).first()
     assignment = None if row is None else row[0]
     if assignment is None or assignment.session_id != labeling.id:
         raise NotFound(f"assignment {assignment_id} is not a task of this labeling session")
