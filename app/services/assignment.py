@@ -59,13 +59,14 @@ from sqlalchemy import (
     bindparam,
     exists,
     func,
+    insert,
     select,
     text,
     true,
     update,
 )
 from sqlalchemy.orm import Session
-from sqlalchemy.sql.dml import Update
+from sqlalchemy.sql.dml import ReturningInsert, Update
 
 from app.models import (
     Annotator,
@@ -350,19 +351,29 @@ def hand_out(
     chosen = _take(session, labeling.annotator_id, want_gold=want_gold, target=policy.target)
     if chosen is None:
         return None, position
-    assignment = Assignment(
-        session_id=labeling.id,
-        annotator_id=labeling.annotator_id,
-        trajectory_id=chosen.trajectory_id,
-        position=position,
-        is_gold=chosen.is_gold,
-        status=AssignmentStatus.reserved,
-        reserved_at=now,
-        expires_at=now + dt.timedelta(seconds=policy.reservation_s),
-    )
-    session.add(assignment)
-    session.flush()
+    # An ORM INSERT ... RETURNING: one statement gives the persistent row, without the
+    # unit of work's flush machinery.
+    assignment = session.scalars(
+        _reserve_statement(),
+        [
+            {
+                "session_id": labeling.id,
+                "annotator_id": labeling.annotator_id,
+                "trajectory_id": chosen.trajectory_id,
+                "position": position,
+                "is_gold": chosen.is_gold,
+                "status": AssignmentStatus.reserved,
+                "reserved_at": now,
+                "expires_at": now + dt.timedelta(seconds=policy.reservation_s),
+            }
+        ],
+    ).one()
     return assignment, position
+
+
+@functools.cache
+def _reserve_statement() -> ReturningInsert[Assignment]:
+    return insert(Assignment).returning(Assignment)
 
 
 def check_address_cap(
