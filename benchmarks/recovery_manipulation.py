@@ -51,6 +51,7 @@ def main() -> None:
     ap.add_argument("--preference", choices=sorted(PREFERENCES), default="pairs")
     ap.add_argument("--test-share", type=float, default=0.3)
     ap.add_argument("--min-share", type=float, default=0.02)
+    ap.add_argument("--volume", action="store_true", help="distance term as a density in space")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     began = time.perf_counter()
@@ -71,7 +72,7 @@ def main() -> None:
             bad_share=args.bad_share,
         )
         train, test = split_scenes(len(study.scenes), args.test_share, rng)
-        data, result = fit_study(study, train, rng, EMConfig(prior=Prior(args.prior_strength)))
+        data, result = fit_study(study, train, rng, EMConfig(prior=Prior(args.prior_strength), volume=args.volume))
         learned = result.params
         print(
             f"seed {seed}: {len(study.scenes)} scenes x {args.paths} paths, {len(train)} train / "

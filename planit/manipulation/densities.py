@@ -46,8 +46,17 @@ H_MAX_M = 2.0
 HBAR_EPS = 1e-3
 #: Below this distance (m) a held object is on its target and has no direction to it.
 COINCIDENT_M = 1e-6
+#: With ``PairParams.volume``, distances below this (m) count as this: N(r) / (4π r²) stays
+#: finite on the target; a held object's centre is never closer to a head than its radius.
+SHELL_FLOOR_M = 0.05
 #: Below this horizontal length an axis is vertical and has no direction in the floor plane.
 VERTICAL_AXIS_EPS = 1e-6
+
+
+def log_shell(r: ArrayLike) -> FloatArray:
+    """log 4π r² (the area of the sphere of radius r), r floored at :data:`SHELL_FLOOR_M`."""
+    rr = np.maximum(np.asarray(r, dtype=float), SHELL_FLOOR_M)
+    return np.asarray(np.log(4.0 * np.pi) + 2.0 * np.log(rr), dtype=float)
 
 
 def normalised_height(h: ArrayLike, h_obj: ArrayLike, h_max: float = H_MAX_M) -> FloatArray:
@@ -95,6 +104,8 @@ def log_psi(
     ``pair`` broadcast against ``r``; same shape as ``r``."""
     pair = np.broadcast_to(np.asarray(pair), np.shape(r))
     out = log_gaussian(r, p.g[pair], p.s2[pair]) + log_vonmises(x, p.mu[pair], p.kappa[pair])
+    if p.volume:
+        out = out - log_shell(r)
     human = HUMAN_PAIR[pair]
     if human.any():
         hb = np.where(human, hbar, 0.5)

@@ -95,6 +95,8 @@ class EMConfig:
     safeguard: bool = True
     nearest_start: bool = True
     prior: Prior = field(default_factory=Prior)
+    #: Beyond the note: fit Ψ with its distance term as a density in space (PairParams.volume).
+    volume: bool = False
 
 
 def segment_poses(
@@ -358,7 +360,7 @@ def nearest_start(data: TrainingSet, rng: np.random.Generator, config: EMConfig)
     first = np.searchsorted(data.waypoint[order], np.arange(data.n_waypoints))
     resp = np.zeros(len(data.r))
     resp[order[first]] = 1.0
-    params, _ = m_step(data, resp, random_params(rng), EMConfig(**{**config.__dict__, "safeguard": False}))
+    params, _ = m_step(data, resp, random_params(rng, volume=config.volume), EMConfig(**{**config.__dict__, "safeguard": False}))
     return params
 
 
@@ -415,7 +417,7 @@ def fit(data: TrainingSet, rng: np.random.Generator, config: EMConfig | None = N
     config = config or EMConfig()
     starts = [nearest_start(data, rng, config)] if config.nearest_start else []
     while len(starts) < max(config.n_restarts, 1):
-        starts.append(random_params(rng))
+        starts.append(random_params(rng, volume=config.volume))
     runs = [_run(data, s, config) for s in starts]
     best = max(runs, key=lambda r: r.objective)
     if not best.converged:

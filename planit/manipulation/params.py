@@ -70,22 +70,32 @@ class PairParams:
     mu: FloatArray
     kappa: FloatArray
     eta: FloatArray
+    #: Beyond the note (switchable, docs/manipulation.md): Ψ's distance term as a density of
+    #: points in space, N(r) / (4π r²), rather than of the distance r.
+    volume: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
+            if f.name == "volume":
+                continue
             value = np.asarray(getattr(self, f.name), dtype=float)
             if value.shape != (N_PAIRS,):
                 raise ValueError(f"{f.name}: shape {value.shape}, expected ({N_PAIRS},)")
             object.__setattr__(self, f.name, value)
 
     def copy(self) -> PairParams:
-        return PairParams(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
+        return replace(self, **{name: getattr(self, name).copy() for name in _array_fields()})
 
     def replace(self, **changes: Any) -> PairParams:
         return replace(self, **changes)
 
 
-def random_params(rng: np.random.Generator) -> PairParams:
+def _array_fields() -> list[str]:
+    """The names of the per-pair arrays."""
+    return [f.name for f in fields(PairParams) if f.name != "volume"]
+
+
+def random_params(rng: np.random.Generator, *, volume: bool = False) -> PairParams:
     """A random start: moderate shapes, directions uniform on the half circle, equal priors."""
     nan = np.full(N_PAIRS, np.nan)
     return PairParams(
@@ -96,6 +106,7 @@ def random_params(rng: np.random.Generator) -> PairParams:
         mu=rng.uniform(0.0, np.pi, N_PAIRS),
         kappa=rng.uniform(0.2, 2.0, N_PAIRS),
         eta=np.full(N_PAIRS, 1.0 / N_PAIRS),
+        volume=volume,
     )
 
 
@@ -104,7 +115,7 @@ def params_to_json(p: PairParams) -> dict[str, dict[str, float | None]]:
     out: dict[str, dict[str, float | None]] = {}
     for i in range(N_PAIRS):
         out[pair_name(i)] = {
-            f.name: (None if np.isnan(getattr(p, f.name)[i]) else float(getattr(p, f.name)[i]))
-            for f in fields(p)
+            name: (None if np.isnan(getattr(p, name)[i]) else float(getattr(p, name)[i]))
+            for name in _array_fields()
         }
     return out
