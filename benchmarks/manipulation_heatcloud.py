@@ -6,9 +6,9 @@
 Fits the attribute-pair model as benchmarks/recovery_manipulation.py does (one
 seed, every scene for training), then draws, for a fixed scene (a table, a
 seated person on its +x side, a laptop and a book, the robot holding a knife
-on the −y side), the learned cost over the workspace: horizontal slices at
+on the -y side), the learned cost over the workspace: horizontal slices at
 three heights with the knife's axis pointing at the person (+x, top row) and
-away from them (−x, bottom row), and the point cloud of the costliest tenth of
+away from them (-x, bottom row), and the point cloud of the costliest tenth of
 the reachable cells with the axis at the person. ``--truth`` draws the true
 cost instead.
 """
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from planit.manipulation.em import EMConfig, Prior
-from planit.manipulation.generator import HELD_KINDS
+from planit.manipulation.generator import HELD_KINDS, VOCABULARY
 from planit.manipulation.heatcloud import cloud_image, cost_grid, slices_image
 from planit.manipulation.pipeline import fit_study, simulate_study
 from planit.manipulation.simulator import TRUE_PARAMS
@@ -35,7 +35,6 @@ from planit.manipulation.spec import (
     SceneObject,
     Surface,
 )
-from planit.manipulation.generator import VOCABULARY
 from planit.world.draw import write_png
 
 HEIGHTS_M = (0.9, 1.05, 1.2)
@@ -51,7 +50,11 @@ def knife_scene() -> ManipulationScene:
         surface=surface,
         objects=(
             SceneObject(
-                id="laptop", kind="laptop", position=(-0.3, 0.15, 0.74), size=size, attributes=attributes
+                id="laptop",
+                kind="laptop",
+                position=(-0.3, 0.15, 0.74),
+                size=size,
+                attributes=attributes,
             ),
         ),
         people=(Person(id="person", posture=Posture.seated, position=(0.8, 0.0), yaw=math.pi),),
@@ -69,7 +72,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--truth", action="store_true")
     ap.add_argument(
-        "--no-volume", action="store_true", help="the note's distance term, not the density in space"
+        "--no-volume",
+        action="store_true",
+        help="the note's distance term, not the density in space",
     )
     args = ap.parse_args()
     if args.truth:
@@ -77,18 +82,34 @@ def main() -> None:
     else:
         rng = np.random.default_rng(args.seed)
         study = simulate_study(rng, n_scenes=args.scenes, paths_per_scene=args.paths)
-        _, result = fit_study(study, range(len(study.scenes)), rng, EMConfig(prior=Prior(5.0), volume=not args.no_volume))
+        _, result = fit_study(
+            study,
+            range(len(study.scenes)),
+            rng,
+            EMConfig(prior=Prior(5.0), volume=not args.no_volume),
+        )
         params, what = result.params, "learned"
     scene = knife_scene()
     at, away = (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)
     g_at, g_away = cost_grid(scene, params, at), cost_grid(scene, params, away)
     top = float(max(g_at.values.max(), g_away.values.max()))
     rows = [
-        slices_image(scene, g_at, at, HEIGHTS_M, top=top, title=f"{what} cost, knife pointing at the seated person (+x); head at z = 1.20 m"),
-        slices_image(scene, g_away, away, HEIGHTS_M, top=top, title=f"{what} cost, knife pointing away (-x)"),
+        slices_image(
+            scene,
+            g_at,
+            at,
+            HEIGHTS_M,
+            top=top,
+            title=f"{what} cost, knife pointing at the seated person (+x); head at z = 1.20 m",
+        ),
+        slices_image(
+            scene, g_away, away, HEIGHTS_M, top=top, title=f"{what} cost, knife pointing away (-x)"
+        ),
     ]
     left = np.concatenate(rows, axis=0)
-    cloud = cloud_image(scene, g_at, quantile=0.9, title=f"{what}: costliest 10% of reachable cells, pointing at")
+    cloud = cloud_image(
+        scene, g_at, quantile=0.9, title=f"{what}: costliest 10% of reachable cells, pointing at"
+    )
     h = max(left.shape[0], cloud.shape[0])
     canvas = np.full((h, left.shape[1] + cloud.shape[1], 3), 255, dtype=np.uint8)
     canvas[: left.shape[0], : left.shape[1]] = left

@@ -72,7 +72,9 @@ def main() -> None:
             bad_share=args.bad_share,
         )
         train, test = split_scenes(len(study.scenes), args.test_share, rng)
-        data, result = fit_study(study, train, rng, EMConfig(prior=Prior(args.prior_strength), volume=args.volume))
+        data, result = fit_study(
+            study, train, rng, EMConfig(prior=Prior(args.prior_strength), volume=args.volume)
+        )
         learned = result.params
         print(
             f"seed {seed}: {len(study.scenes)} scenes x {args.paths} paths, {len(train)} train / "
@@ -116,7 +118,8 @@ def main() -> None:
     print(f"\n{'method':26s} {'misclass. per seed':>28s} {'mean':>6s} {'nDCG@all':>9s}")
     for name, rows in ranking.items():
         per = " ".join(f"{m:.3f}" for m, _ in rows)
-        print(f"{name:26s} {per:>28s} {np.mean([m for m, _ in rows]):6.3f} {np.mean([n for _, n in rows]):9.3f}")
+        mean_m, mean_n = np.mean([m for m, _ in rows]), np.mean([n for _, n in rows])
+        print(f"{name:26s} {per:>28s} {mean_m:6.3f} {mean_n:9.3f}")
     print(f"\n{time.perf_counter() - began:.0f} s")
 
 

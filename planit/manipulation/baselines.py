@@ -2,7 +2,7 @@
 
 Each method maps a scene and a path to one cost (lower is better):
 
-- ``distance``: − the smallest distance (m) over the path to any target (an
+- ``distance``: - the smallest distance (m) over the path to any target (an
   object's attribute point, a head, a body): closer is worse, whatever it is.
 - ``distance_people``: the same, to heads and bodies only.
 - ``rules``: a hand-written rule count, the number of waypoints that break a
@@ -54,12 +54,12 @@ def _distances(scene: ManipulationScene, path: HeldPath, people_only: bool) -> F
 
 
 def distance_cost(scene: ManipulationScene, path: HeldPath) -> float:
-    """− the closest approach (m) to any target."""
+    """- the closest approach (m) to any target."""
     return -float(_distances(scene, path, people_only=False).min())
 
 
 def distance_people_cost(scene: ManipulationScene, path: HeldPath) -> float:
-    """− the closest approach (m) to any head or body."""
+    """- the closest approach (m) to any head or body."""
     return -float(_distances(scene, path, people_only=True).min())
 
 
@@ -79,7 +79,9 @@ def rule_violations(scene: ManipulationScene, path: HeldPath) -> np.ndarray:
                 cos = (d * axes).sum(axis=1) / np.maximum(r, 1e-9)
                 broken |= (r < RULE_POINTING_M) & (cos > cos_pointing)
         elif Attribute.liquid in held and t.attribute is Attribute.electronic:
-            broken |= (np.hypot(d[:, 0], d[:, 1]) < RULE_ABOVE_RADIUS_M) & (positions[:, 2] > t.height)
+            broken |= (np.hypot(d[:, 0], d[:, 1]) < RULE_ABOVE_RADIUS_M) & (
+                positions[:, 2] > t.height
+            )
     return broken
 
 
@@ -114,7 +116,9 @@ BASELINES: dict[str, Method] = {
 }
 
 
-def split_scenes(n: int, test_share: float, rng: np.random.Generator) -> tuple[list[int], list[int]]:
+def split_scenes(
+    n: int, test_share: float, rng: np.random.Generator
+) -> tuple[list[int], list[int]]:
     """(train, test) scene indices: a random ``test_share`` of ``n`` scenes held out."""
     order = rng.permutation(n)
     n_test = max(1, round(n * test_share))

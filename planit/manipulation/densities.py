@@ -1,27 +1,27 @@
 """Features of a held-object pose against a target, and log Ψ of an attribute pair.
 
-Ψ_pair(t) = N(r; g, σ²) · B(h̄; α, β) · VM(x; μ, κ)   (target a head or a body)
-Ψ_pair(t) = N(r; g, σ²) · VM(x; μ, κ)                 (target an object's attribute)
+Ψ_pair(t) = N(r; g, sigma²) · B(h̄; alpha, β) · VM(x; μ, κ)   (target a head or a body)
+Ψ_pair(t) = N(r; g, sigma²) · VM(x; μ, κ)                 (target an object's attribute)
 
 with, for a held object at position t (3,) with axis a (3,, unit) and a target
 at p (3,) whose top is at height h_obj:
 
-- distance: r = |p − t|, in 3-D;
+- distance: r = |p - t|, in 3-D;
 - normalised height (PLANIT_MODEL.md, "Manipulation extension"), h = t_z the
   held object's height above the floor: h̄ = h / h_obj below the target's top,
-  h̄ = (h_max − h) / h_max above it, with :data:`H_MAX_M` = 2 m, the model's
+  h̄ = (h_max - h) / h_max above it, with :data:`H_MAX_M` = 2 m, the model's
   ceiling (above every workspace: the generator keeps workspaces under it).
   As the note defines it, h̄ jumps at h = h_obj, from 1 just below to
-  1 − h_obj / h_max just above: a Beta with its mass near 1 means "just below
-  the top of the head", one with mass near 1 − h_obj / h_max "just above it".
-  h̄ is clipped into [:data:`HBAR_EPS`, 1 − :data:`HBAR_EPS`] so the Beta stays
+  1 - h_obj / h_max just above: a Beta with its mass near 1 means "just below
+  the top of the head", one with mass near 1 - h_obj / h_max "just above it".
+  h̄ is clipped into [:data:`HBAR_EPS`, 1 - :data:`HBAR_EPS`] so the Beta stays
   finite at the floor and at h_max;
 - orientation (decision, also in docs/manipulation.md): the pair's local frame
   is horizontal, like the navigation frames: e_x the horizontal direction from
   the held object to the target, e_y = e_x turned +90° about z. The held
   axis a, projected on the floor plane and normalised, is the unit 2-vector
   x = (a · e_x, a · e_y): (1, 0) points the knife's tip (a glass's spilling
-  side) horizontally at the target, (−1, 0) away, (0, ±1) across. Why not the
+  side) horizontally at the target, (-1, 0) away, (0, ±1) across. Why not the
   3-D angle θ between a and the direction to the target, as (cos θ, sin θ)?
   Under axes uniform on the sphere θ has density sin θ / 2, so bad-labelled
   waypoints with any axes put a von Mises at θ = π/2 with κ ≈ 3-8 (measured:
@@ -81,7 +81,9 @@ def orientation(positions: FloatArray, axes: FloatArray, targets: FloatArray) ->
     norm = np.hypot(along, across)
     flat = norm > VERTICAL_AXIS_EPS
     safe = np.where(flat, norm, 1.0)
-    return np.stack([np.where(flat, along / safe, 1.0), np.where(flat, across / safe, 0.0)], axis=-1)
+    return np.stack(
+        [np.where(flat, along / safe, 1.0), np.where(flat, across / safe, 0.0)], axis=-1
+    )
 
 
 def pair_features(

@@ -89,7 +89,7 @@ class EMConfig:
     variance_floor: float = 0.02**2
     #: alpha = β when weighted moments admit no Beta (a nearly flat height term).
     beta_fallback: float = 1.0 + 1e-3
-    #: Smallest prior of a pair that occurs in the data.
+    #: Smallest prior of a pair (also that of a pair absent from the data).
     eta_floor: float = 1e-6
     eta_steps: int = 5
     safeguard: bool = True
@@ -205,7 +205,7 @@ def e_step(data: TrainingSet, p: PairParams) -> tuple[FloatArray, float]:
 
 # ---- the statistics, the prior and each factor's objective ------------------------
 
-#: Columns of the statistics: Σw, Σw x (2), Σw r, Σw r², Σw h̄, Σw h̄², Σw log h̄, Σw log(1−h̄).
+#: Columns of the statistics: Σw, Σw x (2), Σw r, Σw r², Σw h̄, Σw h̄², Σw log h̄, Σw log(1-h̄).
 ONE, X0, X1, R1, R2, H1, H2, LOGH, LOG1H = range(9)
 N_STATS = 9
 
@@ -291,32 +291,39 @@ def _better(new: float, old: float) -> bool:
     return new >= old - Q_RTOL * max(1.0, abs(old))
 
 
-def _eta_q(data: TrainingSet, counts: FloatArray, scene_weight: FloatArray, eta: FloatArray) -> float:
-    """η's part of the objective: Σ_a C_a log η_a − Σ_E ω_E log Σ_{j∈E} η_pair(j)."""
+def _eta_q(
+    data: TrainingSet, counts: FloatArray, scene_weight: FloatArray, eta: FloatArray
+) -> float:
+    """η's part of the objective: Σ_a C_a log η_a - Σ_E ω_E log Σ_{j∈E} η_pair(j)."""
     used = counts > 0
     return float(counts[used] @ np.log(eta[used])) - float(
         scene_weight[scene_weight > 0] @ _log_norms(data, eta)[scene_weight > 0]
     )
 
 
-def _update_eta(data: TrainingSet, stats: FloatArray, old: FloatArray, config: EMConfig) -> FloatArray:
+def _update_eta(
+    data: TrainingSet, stats: FloatArray, old: FloatArray, config: EMConfig
+) -> FloatArray:
     """η maximising its part of Q on the simplex (PLANIT_MODEL.md's share, then fixed-point
-    steps: C_a / η_a = Σ_E ω_E c_Ea / N_E(η) + λ, λ = Σ C − Σ ω)."""
+    steps: C_a / η_a = Σ_E ω_E c_Ea / N_E(η) + λ, λ = Σ C - Σ ω)."""
     present = data.present
     counts = np.where(present, stats[:, ONE] + config.prior.eta_count, 0.0)
     scene_weight = np.bincount(data.scene, minlength=len(data.counts)).astype(float)
     lam = max(float(counts.sum() - scene_weight.sum()), 0.0)
-    eta = np.where(present, np.maximum(counts / counts.sum(), config.eta_floor), old)
+    # A pair in no scene of the data has no say in the likelihood: it keeps the floor, so
+    # it still has a cost in other scenes and takes no share from the pairs that are here.
+    eta = np.maximum(counts / counts.sum(), config.eta_floor)
     eta = eta / eta.sum()
     for _ in range(config.eta_steps):
         denominator = (scene_weight / (data.counts @ eta + 1e-300)) @ data.counts + lam
-        eta = np.where(present, np.maximum(counts / np.maximum(denominator, 1e-300), config.eta_floor), eta)
+        fixed = counts / np.maximum(denominator, 1e-300)
+        eta = np.maximum(np.where(present, fixed, 0.0), config.eta_floor)
         eta = eta / eta.sum()
     if config.safeguard and not _better(
         _eta_q(data, counts, scene_weight, eta), _eta_q(data, counts, scene_weight, old)
     ):
         return old
-    return eta
+    return np.asarray(eta, dtype=float)
 
 
 def m_step(
@@ -333,7 +340,9 @@ def m_step(
             continue
         r_bar = min(math.hypot(s[X0], s[X1]) / s[ONE], 1.0)
         mu, kappa = math.atan2(s[X1], s[X0]), sra_kappa(r_bar, config.kappa_max)
-        if not config.safeguard or _better(vonmises_q(s, mu, kappa), vonmises_q(s, old.mu[a], old.kappa[a])):
+        if not config.safeguard or _better(
+            vonmises_q(s, mu, kappa), vonmises_q(s, old.mu[a], old.kappa[a])
+        ):
             new.mu[a], new.kappa[a] = mu, kappa
         else:
             refused += 1
@@ -342,7 +351,9 @@ def m_step(
         if HUMAN_PAIR[a]:
             m = s[H1] / s[ONE]
             alpha, beta = beta_from_moments(m, s[H2] / s[ONE] - m * m, config.beta_fallback)
-            if not config.safeguard or _better(beta_q(s, alpha, beta), beta_q(s, old.alpha[a], old.beta[a])):
+            if not config.safeguard or _better(
+                beta_q(s, alpha, beta), beta_q(s, old.alpha[a], old.beta[a])
+            ):
                 new.alpha[a], new.beta[a] = alpha, beta
             else:
                 refused += 1
@@ -360,7 +371,12 @@ def nearest_start(data: TrainingSet, rng: np.random.Generator, config: EMConfig)
     first = np.searchsorted(data.waypoint[order], np.arange(data.n_waypoints))
     resp = np.zeros(len(data.r))
     resp[order[first]] = 1.0
-    params, _ = m_step(data, resp, random_params(rng, volume=config.volume), EMConfig(**{**config.__dict__, "safeguard": False}))
+    params, _ = m_step(
+        data,
+        resp,
+        random_params(rng, volume=config.volume),
+        EMConfig(**{**config.__dict__, "safeguard": False}),
+    )
     return params
 
 
@@ -407,7 +423,7 @@ def _run(data: TrainingSet, start: PairParams, config: EMConfig) -> FitResult:
         n_rows=len(data.r),
         seconds=time.perf_counter() - began,
         refused=refused,
-        pair_weight=np.bincount(data.pair, weights=resp, minlength=N_PAIRS),
+        pair_weight=np.bincount(data.pair, weights=resp, minlength=N_PAIRS).astype(float),
     )
 
 

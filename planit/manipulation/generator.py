@@ -2,7 +2,7 @@
 
 Decisions (also in docs/manipulation.md):
 
-- The surface's centre is the origin; the robot stands on its −y side, facing
+- The surface's centre is the origin; the robot stands on its -y side, facing
   +y, :data:`ROBOT_GAP_M` from the edge. People stand or sit on the three
   other sides (never the robot's), :data:`PERSON_GAP_M` out from the edge,
   facing the surface's centre. At a counter everyone stands.
@@ -62,9 +62,13 @@ PLACEMENT_TRIES = 60
 def _surface(rng: np.random.Generator) -> Surface:
     if rng.uniform() < 0.75:
         size = (float(rng.uniform(0.9, 1.3)), float(rng.uniform(0.7, 0.9)))
-        return Surface(kind="table", center=(0.0, 0.0), size=size, height=float(rng.uniform(0.7, 0.76)))
+        return Surface(
+            kind="table", center=(0.0, 0.0), size=size, height=float(rng.uniform(0.7, 0.76))
+        )
     size = (float(rng.uniform(1.0, 1.4)), float(rng.uniform(0.6, 0.75)))
-    return Surface(kind="counter", center=(0.0, 0.0), size=size, height=float(rng.uniform(0.88, 0.94)))
+    return Surface(
+        kind="counter", center=(0.0, 0.0), size=size, height=float(rng.uniform(0.88, 0.94))
+    )
 
 
 def _objects(rng: np.random.Generator, surface: Surface) -> tuple[SceneObject, ...]:
@@ -75,8 +79,12 @@ def _objects(rng: np.random.Generator, surface: Surface) -> tuple[SceneObject, .
     for n, kind in enumerate(rng.choice(kinds, size=int(rng.integers(2, 6)), replace=True)):
         (sx, sy, sz), attributes = VOCABULARY[str(kind)]
         for _ in range(PLACEMENT_TRIES):
-            x = float(rng.uniform(-hx + sx / 2 + OBJECT_CLEARANCE_M, hx - sx / 2 - OBJECT_CLEARANCE_M))
-            y = float(rng.uniform(-hy + sy / 2 + OBJECT_CLEARANCE_M, hy - sy / 2 - OBJECT_CLEARANCE_M))
+            x = float(
+                rng.uniform(-hx + sx / 2 + OBJECT_CLEARANCE_M, hx - sx / 2 - OBJECT_CLEARANCE_M)
+            )
+            y = float(
+                rng.uniform(-hy + sy / 2 + OBJECT_CLEARANCE_M, hy - sy / 2 - OBJECT_CLEARANCE_M)
+            )
             if all(
                 abs(x - px) > sx / 2 + qx + OBJECT_CLEARANCE_M
                 or abs(y - py) > sy / 2 + qy + OBJECT_CLEARANCE_M
@@ -98,7 +106,7 @@ def _objects(rng: np.random.Generator, surface: Surface) -> tuple[SceneObject, .
 
 def _people(rng: np.random.Generator, surface: Surface) -> tuple[Person, ...]:
     hx, hy = surface.size[0] / 2, surface.size[1] / 2
-    # The sides other than the robot's (−y): +x, −x, +y; a side holds one person.
+    # The sides other than the robot's (-y): +x, -x, +y; a side holds one person.
     sides = rng.permutation(3)[: int(rng.integers(1, 3))]
     out = []
     for n, side in enumerate(sides):

@@ -55,7 +55,10 @@ class CostGrid:
 
 
 def cost_grid(
-    scene: ManipulationScene, params: PairParams, axis: Sequence[float], cell_m: float = CLOUD_CELL_M
+    scene: ManipulationScene,
+    params: PairParams,
+    axis: Sequence[float],
+    cell_m: float = CLOUD_CELL_M,
 ) -> CostGrid:
     """c(t | E) over the workspace with the held axis fixed to ``axis`` (3,) (normalised)."""
     lo, hi = (np.asarray(c, dtype=float) for c in scene.workspace)
@@ -74,8 +77,10 @@ def _colours(values: FloatArray, top: float) -> np.ndarray:
     return cv2.applyColorMap(grey.astype(np.uint8).reshape(-1, 1), COLOURMAP).reshape(-1, 3)
 
 
-def _slice(scene: ManipulationScene, grid: CostGrid, k: int, top: float, axis: FloatArray) -> np.ndarray:
-    xs, ys, zs = grid.ticks
+def _slice(
+    scene: ManipulationScene, grid: CostGrid, k: int, top: float, axis: FloatArray
+) -> np.ndarray:
+    _xs, _ys, zs = grid.ticks
     lo, hi = scene.workspace
     w = int((hi[0] - lo[0]) * PX_PER_M)
     h = int((hi[1] - lo[1]) * PX_PER_M)
@@ -90,10 +95,22 @@ def _slice(scene: ManipulationScene, grid: CostGrid, k: int, top: float, axis: F
 
     s = scene.surface
     cx, cy = s.center
-    cv2.rectangle(panel, px(cx - s.size[0] / 2, cy + s.size[1] / 2), px(cx + s.size[0] / 2, cy - s.size[1] / 2), (255, 255, 255), 1)
+    cv2.rectangle(
+        panel,
+        px(cx - s.size[0] / 2, cy + s.size[1] / 2),
+        px(cx + s.size[0] / 2, cy - s.size[1] / 2),
+        (255, 255, 255),
+        1,
+    )
     for o in scene.objects:
         x, y, _ = o.position
-        cv2.rectangle(panel, px(x - o.size[0] / 2, y + o.size[1] / 2), px(x + o.size[0] / 2, y - o.size[1] / 2), (120, 220, 120), 1)
+        cv2.rectangle(
+            panel,
+            px(x - o.size[0] / 2, y + o.size[1] / 2),
+            px(x + o.size[0] / 2, y - o.size[1] / 2),
+            (120, 220, 120),
+            1,
+        )
     z = float(zs[k])
     for person in scene.people:
         head = person.head
@@ -157,7 +174,7 @@ def _camera(scene: ManipulationScene) -> tuple[FloatArray, FloatArray]:
 
 
 def project(scene: ManipulationScene, points: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Pixel coordinates (N, 2) and depths (N,) of world ``points`` (N, 3) in :func:`cloud_image`."""
+    """Pixel coordinates (N, 2) and depths (N,) of world ``points`` (N, 3) in the cloud's view."""
     eye, rot = _camera(scene)
     cam = (np.asarray(points, dtype=float) - eye) @ rot.T
     depth = cam[:, 2]
@@ -175,11 +192,15 @@ def cloud_image(
     s = scene.surface
     cx, cy = s.center
     hx, hy = s.size[0] / 2, s.size[1] / 2
-    corners = np.array([[cx - hx, cy - hy], [cx + hx, cy - hy], [cx + hx, cy + hy], [cx - hx, cy + hy]])
+    corners = np.array(
+        [[cx - hx, cy - hy], [cx + hx, cy - hy], [cx + hx, cy + hy], [cx - hx, cy + hy]]
+    )
     uv, _ = project(scene, np.column_stack([corners, np.full(4, s.height)]))
     cv2.polylines(image, [uv.astype(np.int32)], True, (150, 150, 150), 2, cv2.LINE_AA)
     values = grid.values.ravel()
-    keep = grid.reachable.ravel() & (values >= np.quantile(values[grid.reachable.ravel()], quantile))
+    keep = grid.reachable.ravel() & (
+        values >= np.quantile(values[grid.reachable.ravel()], quantile)
+    )
     points, v = grid.points()[keep], values[keep]
     uv, depth = project(scene, points)
     top = float(v.max()) if len(v) else 0.0

@@ -77,7 +77,7 @@ def log_instance_priors(instances: Instances, p: PairParams) -> FloatArray:
 def log_terms(
     positions: FloatArray, axes: FloatArray, instances: Instances, p: PairParams
 ) -> FloatArray:
-    """log p(z_i | E) + log Ψ_i(t) of every pose (N, 3) + axis (N, 3) with every instance, (N, I)."""
+    """log p(z_i | E) + log Ψ_i(t), poses (N, 3) with axes (N, 3) by instances: (N, I)."""
     r, hbar, x = pair_features(positions, axes, instances.position, instances.height)
     return log_psi(r, hbar, x, instances.pair[None, :], p) + log_instance_priors(instances, p)
 
@@ -91,6 +91,8 @@ def log_cost(
     return np.asarray(logsumexp(log_terms(positions, axes, instances, p), axis=1), dtype=float)
 
 
-def cost(positions: FloatArray, axes: FloatArray, instances: Instances, p: PairParams) -> FloatArray:
+def cost(
+    positions: FloatArray, axes: FloatArray, instances: Instances, p: PairParams
+) -> FloatArray:
     """c(t | E) at poses (N, 3) with axes (N, 3), shape (N,); 0 with no instance."""
     return np.asarray(np.exp(log_cost(positions, axes, instances, p)), dtype=float)

@@ -12,7 +12,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from planit.affordance.densities import FloatArray
-from planit.manipulation.em import EMConfig, FitResult, TrainingSet, fit, segment_poses, training_set
+from planit.manipulation.em import (
+    EMConfig,
+    FitResult,
+    TrainingSet,
+    fit,
+    segment_poses,
+    training_set,
+)
 from planit.manipulation.generator import generate_scenes
 from planit.manipulation.model import instances_of
 from planit.manipulation.simulator import (

@@ -36,7 +36,7 @@ def workspace_cells(
     lo, hi = (np.asarray(c, dtype=float) for c in scene.workspace)
     ticks = [np.arange(a + cell_m / 2, b, cell_m) for a, b in zip(lo, hi, strict=True)]
     grid = np.stack(np.meshgrid(*ticks, indexing="ij"), axis=-1).reshape(-1, 3)
-    return grid[reachable_mask(grid, reachable or shoulder_reach(scene.robot))]
+    return np.asarray(grid[reachable_mask(grid, reachable or shoulder_reach(scene.robot))])
 
 
 def pair_values(

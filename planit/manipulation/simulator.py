@@ -5,7 +5,7 @@ Two true preferences, each mapping a scene and a path to a cost per waypoint (T,
 - ``pairs``: the attribute-pair mixture c(t | E) (:mod:`planit.manipulation.model`)
   with :data:`TRUE_PARAMS`, the family that is fitted; learning on it
   measures recovery. The truths (also in docs/manipulation.md): a knife is
-  disliked near a head (g 0.10 m, σ 0.25 m), at face height (Beta mass near
+  disliked near a head (g 0.10 m, sigma 0.25 m), at face height (Beta mass near
   h̄ = 1: just below the top of the head) and pointing at it (μ = 0, κ = 3),
   a little less near a body; a glass of water (liquid) is disliked close
   to electronics, which over a table means above them, spilling side towards
@@ -45,8 +45,10 @@ from planit.segments import Segment
 
 A = Attribute
 
-#: (g m, σ m, alpha, β, μ rad, κ, η) of the pairs with a preference; the rest get :data:`WEAK`.
-TRUTHS: dict[tuple[Attribute, Attribute], tuple[float, float, float, float, float, float, float]] = {
+#: (g m, sigma m, alpha, β, μ rad, κ, η) of the pairs with a preference; the rest get :data:`WEAK`.
+TRUTHS: dict[
+    tuple[Attribute, Attribute], tuple[float, float, float, float, float, float, float]
+] = {
     (A.sharp, A.human_head): (0.10, 0.25, 5.0, 1.5, 0.0, 3.0, 3.0),
     (A.sharp, A.human_body): (0.15, 0.25, 3.0, 2.0, 0.0, 2.0, 2.0),
     (A.sharp, A.fragile): (0.05, 0.15, np.nan, np.nan, 0.0, 1.0, 0.4),
@@ -60,7 +62,7 @@ TRUTHS: dict[tuple[Attribute, Attribute], tuple[float, float, float, float, floa
     (A.hot, A.electronic): (0.10, 0.20, np.nan, np.nan, 0.0, 0.5, 0.5),
     (A.hot, A.fragile): (0.10, 0.20, np.nan, np.nan, 0.0, 0.5, 0.3),
 }
-#: Every other pair: close (5 cm, σ 10 cm), hardly oriented, rare.
+#: Every other pair: close (5 cm, sigma 10 cm), hardly oriented, rare.
 WEAK = (0.05, 0.10, 2.0, 2.0, np.pi / 2, 0.5, 0.05)
 
 
@@ -70,7 +72,9 @@ def _true_params() -> PairParams:
         table[PAIR_INDEX[pair]] = values
     table[~HUMAN_PAIR, 2:4] = np.nan
     g, sd, alpha, beta, mu, kappa, eta = table.T
-    return PairParams(g=g, s2=sd**2, alpha=alpha, beta=beta, mu=mu, kappa=kappa, eta=eta / eta.sum())
+    return PairParams(
+        g=g, s2=sd**2, alpha=alpha, beta=beta, mu=mu, kappa=kappa, eta=eta / eta.sum()
+    )
 
 
 TRUE_PARAMS = _true_params()
@@ -87,7 +91,7 @@ CLEARANCE_RULES: dict[tuple[Attribute, Attribute], tuple[float, float, float]] =
     (A.hot, A.human_head): (0.45, 3.0, 0.0),
     (A.hot, A.human_body): (0.35, 2.0, 0.0),
 }
-#: Liquid above electronics: within this horizontal radius (m) of their top, up to this height above.
+#: Liquid above electronics: within this horizontal radius (m) of their top, at most this high.
 ABOVE_RADIUS_M = 0.20
 ABOVE_HEIGHT_M = 0.60
 ABOVE_WEIGHT = 2.0
@@ -100,7 +104,7 @@ def pair_cost(scene: ManipulationScene, path: HeldPath) -> FloatArray:
 
 
 def clearance_cost(scene: ManipulationScene, path: HeldPath) -> FloatArray:
-    """The out-of-family truth, (T,): per rule, weight · max(0, 1 − r / clearance)² ·
+    """The out-of-family truth, (T,): per rule, weight · max(0, 1 - r / clearance)² ·
     (1 + pointing weight · max(0, cos θ)), θ the angle between the held axis and the
     direction to the target; plus a liquid held within :data:`ABOVE_RADIUS_M` horizontally
     above an electronic target's top, weighted by how little above it is."""

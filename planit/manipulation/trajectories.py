@@ -57,7 +57,7 @@ AXIS_NOISE = 0.25
 MIN_AXIS_NORM = 0.2
 CANDIDATES_PER_PATH = 4
 TRIES_PER_PATH = 200
-#: Weight (m per unit of 1 − cos) of axis differences in :func:`path_distance`.
+#: Weight (m per unit of 1 - cos) of axis differences in :func:`path_distance`.
 AXIS_WEIGHT_M = 0.2
 #: Samples along each path when two paths are compared.
 COMPARE_SAMPLES = 20
@@ -66,7 +66,9 @@ COMPARE_SAMPLES = 20
 def shoulder(robot: RobotPose) -> FloatArray:
     """The robot's right shoulder, (3,)."""
     c, s = math.cos(robot.theta), math.sin(robot.theta)
-    return np.array([robot.x + SHOULDER_RIGHT_M * s, robot.y - SHOULDER_RIGHT_M * c, SHOULDER_HEIGHT_M])
+    return np.array(
+        [robot.x + SHOULDER_RIGHT_M * s, robot.y - SHOULDER_RIGHT_M * c, SHOULDER_HEIGHT_M]
+    )
 
 
 def shoulder_reach(robot: RobotPose) -> Reachable:
@@ -76,7 +78,9 @@ def shoulder_reach(robot: RobotPose) -> Reachable:
 
     def reachable(point: FloatArray) -> bool:
         d = np.asarray(point, dtype=float) - centre
-        return bool(REACH_MIN_M <= np.linalg.norm(d) <= REACH_MAX_M and d @ heading >= REACH_FORWARD_M)
+        return bool(
+            REACH_MIN_M <= np.linalg.norm(d) <= REACH_MAX_M and d @ heading >= REACH_FORWARD_M
+        )
 
     return reachable
 
@@ -115,9 +119,11 @@ def _control_point(
 def _control_axis(rng: np.random.Generator, point: FloatArray, heads: FloatArray) -> FloatArray:
     u = rng.uniform()
     if u < AT_HEAD_SHARE + AWAY_SHARE:
-        head = heads[rng.integers(len(heads))] if u < AT_HEAD_SHARE else heads[
-            np.argmin(np.linalg.norm(heads - point, axis=1))
-        ]
+        head = (
+            heads[rng.integers(len(heads))]
+            if u < AT_HEAD_SHARE
+            else heads[np.argmin(np.linalg.norm(heads - point, axis=1))]
+        )
         aim = _unit(head - point) * (1.0 if u < AT_HEAD_SHARE else -1.0)
         return _unit(aim + rng.normal(0.0, AXIS_NOISE, 3))
     return _unit(rng.normal(size=3))
@@ -138,7 +144,7 @@ def sample_path(
         control = np.array(points)
         axes = np.array([_control_axis(rng, p, heads) for p in control])
         duration = float(rng.uniform(*DURATION_S))
-        n = int(round(duration * RATE_HZ)) + 1
+        n = round(duration * RATE_HZ) + 1
         times = np.arange(n) / RATE_HZ
         knots = np.linspace(0.0, times[-1], n_control)
         positions = CubicSpline(knots, control, bc_type="clamped")(times)
@@ -146,7 +152,10 @@ def sample_path(
         norms = np.linalg.norm(raw, axis=1)
         if norms.min() < MIN_AXIS_NORM:
             continue
-        if not in_workspace(scene, positions).all() or not reachable_mask(positions, reachable).all():
+        if (
+            not in_workspace(scene, positions).all()
+            or not reachable_mask(positions, reachable).all()
+        ):
             continue
         return HeldPath(
             positions=[tuple(map(float, p)) for p in positions],
@@ -166,11 +175,12 @@ def _resampled(path: HeldPath) -> tuple[FloatArray, FloatArray]:
 
 def path_distance(a: HeldPath, b: HeldPath) -> float:
     """Mean distance (m) between two paths at equal fractions of their durations, plus
-    :data:`AXIS_WEIGHT_M` times the mean 1 − cos of their axes' angle."""
+    :data:`AXIS_WEIGHT_M` times the mean 1 - cos of their axes' angle."""
     pa, xa = _resampled(a)
     pb, xb = _resampled(b)
     return float(
-        np.linalg.norm(pa - pb, axis=1).mean() + AXIS_WEIGHT_M * (1.0 - (xa * xb).sum(axis=1)).mean()
+        np.linalg.norm(pa - pb, axis=1).mean()
+        + AXIS_WEIGHT_M * (1.0 - (xa * xb).sum(axis=1)).mean()
     )
 
 

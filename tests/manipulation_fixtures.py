@@ -1,0 +1,63 @@
+"""Small manipulation scenes and paths for the tests of planit.manipulation."""
+
+from __future__ import annotations
+
+import math
+
+from planit.manipulation.generator import HELD_KINDS, VOCABULARY
+from planit.manipulation.spec import (
+    HeldPath,
+    ManipulationScene,
+    Person,
+    Posture,
+    RobotPose,
+    SceneObject,
+    Surface,
+)
+
+
+def scene_with(
+    held: str = "knife", *, laptop: bool = True, posture: str = "seated"
+) -> ManipulationScene:
+    """A 1 m x 0.8 m table, a person on its +x side, optionally a laptop, the robot on -y."""
+    objects: tuple[SceneObject, ...] = ()
+    if laptop:
+        size, attributes = VOCABULARY["laptop"]
+        objects = (
+            SceneObject(
+                id="laptop",
+                kind="laptop",
+                position=(-0.2, 0.1, 0.74),
+                size=size,
+                attributes=attributes,
+            ),
+        )
+    attributes, length = HELD_KINDS[held]
+    from planit.manipulation.spec import HeldObject
+
+    return ManipulationScene(
+        id="fixture",
+        surface=Surface(center=(0.0, 0.0), size=(1.0, 0.8), height=0.74),
+        objects=objects,
+        people=(Person(id="p", posture=Posture(posture), position=(0.8, 0.0), yaw=math.pi),),
+        robot=RobotPose(x=0.0, y=-0.65, theta=math.pi / 2),
+        held=HeldObject(kind=held, attributes=attributes, length=length),
+        workspace=((-0.65, -0.55, 0.79), (0.65, 0.55, 1.6)),
+    )
+
+
+def straight_path(
+    start: tuple[float, float, float],
+    end: tuple[float, float, float],
+    axis: tuple[float, float, float],
+    n: int = 11,
+) -> HeldPath:
+    """A straight path at 10 Hz with one fixed axis."""
+    return HeldPath(
+        positions=[
+            tuple(s + (e - s) * i / (n - 1) for s, e in zip(start, end, strict=True))
+            for i in range(n)
+        ],
+        axes=[axis] * n,
+        times=[i / 10 for i in range(n)],
+    )
