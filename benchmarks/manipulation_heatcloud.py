@@ -72,7 +72,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--truth", action="store_true")
     ap.add_argument(
-        "--no-volume",
+        "--note-distance",
         action="store_true",
         help="the note's distance term, not the density in space",
     )
@@ -86,7 +86,7 @@ def main() -> None:
             study,
             range(len(study.scenes)),
             rng,
-            EMConfig(prior=Prior(5.0), volume=not args.no_volume),
+            EMConfig(prior=Prior(5.0), volume=not args.note_distance),
         )
         params, what = result.params, "learned"
     scene = knife_scene()

@@ -2,7 +2,7 @@
 
     python benchmarks/recovery_manipulation.py [--scenes 60] [--paths 8] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--bad-share 0.1] [--prior-strength 5]
-        [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2]
+        [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2] [--note-distance]
 
 Per seed: scenes (planit.manipulation.generator, held kinds in turn: knife,
 glass of water, hot mug) get ``--paths`` diverse paths each; simulated
@@ -51,7 +51,11 @@ def main() -> None:
     ap.add_argument("--preference", choices=sorted(PREFERENCES), default="pairs")
     ap.add_argument("--test-share", type=float, default=0.3)
     ap.add_argument("--min-share", type=float, default=0.02)
-    ap.add_argument("--volume", action="store_true", help="distance term as a density in space")
+    ap.add_argument(
+        "--note-distance",
+        action="store_true",
+        help="the note's distance term N(r), not the density in space N(r) / (4 pi r^2)",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     began = time.perf_counter()
@@ -73,7 +77,10 @@ def main() -> None:
         )
         train, test = split_scenes(len(study.scenes), args.test_share, rng)
         data, result = fit_study(
-            study, train, rng, EMConfig(prior=Prior(args.prior_strength), volume=args.volume)
+            study,
+            train,
+            rng,
+            EMConfig(prior=Prior(args.prior_strength), volume=not args.note_distance),
         )
         learned = result.params
         print(

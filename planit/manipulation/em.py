@@ -21,6 +21,11 @@ pair (:class:`Prior`): directions spread evenly (shrinks κ), distances with mea
 Beta(2, 2), a Dirichlet with ``strength / 8`` extra counts on each η. With the
 prior the objective is the log posterior; ``strength = 0`` is maximum likelihood.
 
+Beyond the note, switchable and on by default (``EMConfig.volume``): the distance
+term as a density of points in space, N(r) / (4π r²) (``densities.log_shell``); a
+thin shell around a target otherwise explains waypoints a metre away as well as a
+target next to them does (docs/manipulation.md has both measured).
+
 Sra's κ and the moment-matched Beta only approximate the maximum, so each
 factor's update (and η's) is taken only if it does not lower the expected
 objective (``EMConfig.safeguard``): a generalised EM whose objective never
@@ -95,8 +100,9 @@ class EMConfig:
     safeguard: bool = True
     nearest_start: bool = True
     prior: Prior = field(default_factory=Prior)
-    #: Beyond the note: fit Ψ with its distance term as a density in space (PairParams.volume).
-    volume: bool = False
+    #: Beyond the note (PairParams.volume, docs/manipulation.md): the distance term as a
+    #: density in space. On by default: measured to lift recovery and ranking (the docs).
+    volume: bool = True
 
 
 def segment_poses(
