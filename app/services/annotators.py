@@ -18,9 +18,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from sqlalchemy import Select, String, bindparam, func, select
+from sqlalchemy import insert as sql_insert
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
+from sqlalchemy.sql.dml import ReturningInsert
 
 from app.models import (
     Annotator,
@@ -113,18 +115,27 @@ def touch_annotator(
 ) -> int:
     """The id of the annotator with this (source, external id), created if new, seen at
     ``now``: one statement, safe under concurrency."""
-    insert = postgresql_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
-    stmt = insert(Annotator).values(
-        source=source, external_id=external_id, n_gold_scored=0, last_seen_at=now
-    )
     annotator_id: int | None = session.scalar(
-        stmt.on_conflict_do_update(
-            index_elements=["source", "external_id"],
-            set_={"last_seen_at": stmt.excluded.last_seen_at},
-        ).returning(Annotator.id)
+        _touch_statement(session.get_bind().dialect.name),
+        {"source": source, "external_id": external_id, "last_seen_at": now},
     )
     assert annotator_id is not None  # an upsert always returns its row
     return annotator_id
+
+
+@functools.cache
+def _touch_statement(dialect: str) -> ReturningInsert[int]:
+    insert = postgresql_insert if dialect == "postgresql" else sqlite_insert
+    stmt = insert(Annotator).values(
+        source=bindparam("source", type_=Annotator.source.type),
+        external_id=bindparam("external_id", type_=String),
+        n_gold_scored=0,
+        last_seen_at=bindparam("last_seen_at", type_=Annotator.last_seen_at.type),
+    )
+    return stmt.on_conflict_do_update(
+        index_elements=["source", "external_id"],
+        set_={"last_seen_at": stmt.excluded.last_seen_at},
+    ).returning(Annotator.id)
 
 
 def hash_token(token: str) -> str:
@@ -146,21 +157,32 @@ def start_session(
     """
     annotator_id = touch_annotator(session, arrival.source, arrival.external_id, now)
     token = secrets.token_urlsafe(32)
-    labeling = LabelingSession(
-        annotator_id=annotator_id,
-        n_tasks=n_tasks,
-        study_id=arrival.study_id,
-        platform_session_id=arrival.platform_session_id,
-        platform_assignment_id=arrival.platform_assignment_id,
-        consented_at=now,
-        token_hash=hash_token(token),
-        address_hash=address_hash,
-        # Generated now, shown only once the session is complete.
-        completion_code=secrets.token_hex(4).upper(),
-    )
-    session.add(labeling)
-    session.flush()
+    # An ORM INSERT ... RETURNING: the persistent row in one statement, no flush.
+    labeling = session.scalars(
+        _open_statement(),
+        [
+            {
+                "annotator_id": annotator_id,
+                "status": SessionStatus.active,
+                "n_tasks": n_tasks,
+                "study_id": arrival.study_id,
+                "platform_session_id": arrival.platform_session_id,
+                "platform_assignment_id": arrival.platform_assignment_id,
+                "consented_at": now,
+                "token_hash": hash_token(token),
+                "address_hash": address_hash,
+                # Generated now, shown only once the session is complete.
+                "completion_code": secrets.token_hex(4).upper(),
+                "created_at": now,
+            }
+        ],
+    ).one()
     return labeling, token
+
+
+@functools.cache
+def _open_statement() -> ReturningInsert[LabelingSession]:
+    return sql_insert(LabelingSession).returning(LabelingSession)
 
 
 def session_by_token(session: Session, token: str) -> LabelingSession | None:

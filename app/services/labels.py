@@ -17,13 +17,14 @@ import datetime as dt
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import Integer, Select, String, bindparam, func, select, update
+from sqlalchemy import Integer, Select, String, Table, bindparam, func, select, update
 from sqlalchemy import insert as sql_insert
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session, aliased, selectinload
+from sqlalchemy.sql.dml import Insert, ReturningInsert, Update
 
 from app.models import (
     Annotator,
@@ -231,6 +232,50 @@ def _add_gold_score(session: Session, annotator_id: int, score: float) -> None:
     )
 
 
+@functools.cache
+def _store_statement(dialect: str) -> ReturningInsert[int]:
+    """Insert a submission unless either unique index already holds one like it."""
+    insert = postgresql_insert if dialect == "postgresql" else sqlite_insert
+    columns = LabelSubmission.__table__.c
+    names = (
+        "client_submission_id",
+        "assignment_id",
+        "annotator_id",
+        "trajectory_id",
+        "source",
+        "gold_agreement",
+        "created_at",
+    )
+    return (
+        insert(LabelSubmission)
+        .values({name: bindparam(name, type_=columns[name].type) for name in names})
+        .values(excluded=False)
+        # Either unique index: a concurrent copy of this request, or another submission
+        # of this assignment, committed first. What it stored decides the answer.
+        .on_conflict_do_nothing()
+        .returning(LabelSubmission.id)
+    )
+
+
+@functools.cache
+def _segments_statement() -> Insert:
+    # The table, not the entity: a plain Core executemany, no ORM bulk machinery.
+    return sql_insert(cast(Table, LabelSegment.__table__))
+
+
+@functools.cache
+def _submitted_statement() -> Update:
+    return (
+        update(Assignment)
+        .where(Assignment.id == bindparam("assignment_id", type_=Integer))
+        .values(
+            status=AssignmentStatus.submitted,
+            submitted_at=bindparam("now", type_=Assignment.submitted_at.type),
+        )
+        .execution_options(synchronize_session=False)
+    )
+
+
 def submit_labels(
     session: Session,
     labeling: LabelingSession,
@@ -282,23 +327,17 @@ def submit_labels(
     # admin made it gold (assignment.is_gold then says False): rescoring scores those too.
     # The load row mirrors the gold segments (migration 0007), so most tasks skip the look-up.
     score = None if task.is_gold is False else _gold_score(session, trajectory_id, snapped, fps)
-    insert = postgresql_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
-    submission_id = session.scalar(
-        insert(LabelSubmission)
-        .values(
-            client_submission_id=client_submission_id,
-            assignment_id=assignment.id,
-            annotator_id=annotator_id,
-            trajectory_id=trajectory_id,
-            source=source,
-            excluded=False,
-            gold_agreement=score,
-            created_at=now,
-        )
-        # Either unique index: a concurrent copy of this request, or another submission
-        # of this assignment, committed first. What it stored decides the answer.
-        .on_conflict_do_nothing()
-        .returning(LabelSubmission.id)
+    submission_id: int | None = session.scalar(
+        _store_statement(session.get_bind().dialect.name),
+        {
+            "client_submission_id": client_submission_id,
+            "assignment_id": assignment.id,
+            "annotator_id": annotator_id,
+            "trajectory_id": trajectory_id,
+            "source": source,
+            "gold_agreement": score,
+            "created_at": now,
+        },
     )
     if submission_id is None:
         stored = stored_submission(session, client_submission_id)
@@ -306,7 +345,7 @@ def submit_labels(
             return _replay(session, stored, labeling, assignment_id)
         raise Conflict(f"assignment {assignment_id} was already submitted")
     session.execute(
-        sql_insert(LabelSegment),
+        _segments_statement(),
         [
             {
                 "submission_id": submission_id,
@@ -317,12 +356,7 @@ def submit_labels(
             for s in snapped
         ],
     )
-    session.execute(
-        update(Assignment)
-        .where(Assignment.id == assignment.id)
-        .values(status=AssignmentStatus.submitted, submitted_at=now)
-        .execution_options(synchronize_session=False)
-    )
+    session.execute(_submitted_statement(), {"assignment_id": assignment.id, "now": now})
     session.expire(assignment, ["status", "submitted_at"])
     if score is not None:
         _add_gold_score(session, annotator_id, score)
