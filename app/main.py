@@ -72,14 +72,25 @@ API_STATEMENT_TIMEOUT_S = 30.0
 SPARE_THREADS = 16
 
 
+#: SQLite: requests holding a database session at once (one writing, one ready to).
+#: Every transaction there is a writer (``BEGIN IMMEDIATE``), so more would only
+#: wait at the writer lock, and their threads' Python work would take the GIL
+#: from the one writing: at 200 annotators, 15 slots cost 7.1 ms of server CPU
+#: per label and 2 slots 5.7 ms (docs/load.md).
+SQLITE_SESSION_SLOTS = 2
+
+
 def database_slots(settings: Settings) -> anyio.CapacityLimiter:
-    """Requests allowed to hold a database session at once: one per pooled connection.
+    """Requests allowed to hold a database session at once: one per pooled connection
+    (on SQLite at most :data:`SQLITE_SESSION_SLOTS`).
 
     The thread pool is grown, if need be, to leave ``SPARE_THREADS`` beyond
     them, which is what lets the request holding a lock always get a thread
     (see :mod:`app.api.deps`). Call from inside the event loop.
     """
     n = settings.db_pool_size + settings.db_max_overflow
+    if settings.is_sqlite:
+        n = min(n, SQLITE_SESSION_SLOTS)
     threads = anyio.to_thread.current_default_thread_limiter()
     threads.total_tokens = max(threads.total_tokens, n + SPARE_THREADS)
     return anyio.CapacityLimiter(n)
