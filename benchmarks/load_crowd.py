@@ -229,11 +229,25 @@ def _lean_send(connection: LeanConnection) -> Send:
     return send
 
 
+async def _wait_for_health(args: argparse.Namespace, send: Send) -> None:
+    """Wait up to ``--wait`` seconds for ``/healthz`` to answer 200 (a server starting)."""
+    give_up = time.perf_counter() + args.wait
+    while True:
+        try:
+            health = await send("GET", "/healthz", None, None)
+            if health.status_code == 200:
+                return
+            problem = f"answered {health.status_code}"
+        except (httpx.HTTPError, LeanHTTPError) as exc:
+            problem = f"failed: {exc}"
+        if time.perf_counter() > give_up:
+            raise SystemExit(f"{args.url}/healthz {problem} (waited {args.wait:.0f} s)")
+        await asyncio.sleep(0.5)
+
+
 async def _drive(args: argparse.Namespace, run: str, senders: list[Send]) -> tuple[Tally, float]:
     tally = Tally()
-    health = await senders[0]("GET", "/healthz", None, None)
-    if health.status_code != 200:
-        raise SystemExit(f"{args.url}/healthz answered {health.status_code}")
+    await _wait_for_health(args, senders[0])
     begin = time.perf_counter()
     stop_at = begin + args.warmup + args.duration
     workers = [
@@ -257,6 +271,9 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0, help="counted seconds")
     parser.add_argument("--warmup", type=float, default=3.0, help="uncounted seconds first")
     parser.add_argument("--timeout", type=float, default=60.0, help="per request, seconds")
+    parser.add_argument(
+        "--wait", type=float, default=60.0, help="seconds to wait for the server's /healthz"
+    )
     parser.add_argument("--database-url", help="the server's database, to recount what is stored")
     parser.add_argument(
         "--client", choices=("lean", "httpx"), default="lean", help="the HTTP client (see above)"
