@@ -124,6 +124,12 @@ class Settings(BaseSettings):
         description="Give the at-a-distance activities a corridor term, a Gaussian on the "
         "offset from the human-target line (beyond the paper; docs/learning.md).",
     )
+    learn_planar_distance: bool = Field(
+        True,
+        description="Read the close-proximity terms as densities in the plane, "
+        "VM · N(r) / r (beyond the paper; without it EM pushes their distance means out to "
+        "cover the room; docs/learning.md).",
+    )
     learn_prior_strength: float = Field(
         10.0,
         ge=0,

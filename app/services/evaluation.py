@@ -59,6 +59,7 @@ def protocol_settings(
         background=settings.learn_background,
         presence=settings.learn_presence,
         corridor=settings.learn_corridor,
+        planar_distance=settings.learn_planar_distance,
     )
 
 

@@ -332,6 +332,7 @@ def prepare(
             max_iter=settings.learn_max_iter,
             background=settings.learn_background,
             corridor=settings.learn_corridor,
+            planar_distance=settings.learn_planar_distance,
             prior=Prior(settings.learn_prior_strength),
         )
         training = training_set(

@@ -17,7 +17,7 @@ column       at a distance         close proximity
 ===========  ====================  ==========================
 xh0, xh1     x_h                   x_h
 xo0, xo1     x_o                   0
-log_d        log d̄                 0
+log_d        log d̄                 log r (floored)
 log_1md      log(1 - d̄)            0
 u            d̄                     r
 u2           d̄²                    r²
@@ -27,8 +27,10 @@ one          1                     1
 
 The matching natural parameters: κ cos μ and κ sin μ for each von Mises;
 alpha - 1 and β - 1 for the Beta (u and u² get 0: they feed only the moment
-updates); g/sigma² and -1/(2sigma²) for the Gaussian; -1/(2 s2_lat) for the
-optional corridor term (0 when it is off); and the log normaliser in the
+updates); g/sigma² and -1/(2sigma²) for the Gaussian, and -1 on log r when the
+close-proximity term is a planar density (``AffordanceParams.planar``: the
+Jacobian 1/r, a fixed offset that no M-step update depends on; 0 otherwise);
+-1/(2 s2_lat) for the optional corridor term (0 when it is off); and the log normaliser in the
 ``one`` column, where the E-step also adds log η_a.
 """
 
@@ -39,7 +41,7 @@ from numpy.typing import NDArray
 from scipy.special import betaln
 
 from planit.affordance.densities import LOG_2PI, FloatArray, log_i0
-from planit.affordance.features import PairFeatures
+from planit.affordance.features import PLANAR_R_FLOOR_M, PairFeatures
 from planit.affordance.params import AT_A_DISTANCE, N_TYPES, AffordanceParams
 
 COLUMNS = ("xh0", "xh1", "xo0", "xo1", "log_d", "log_1md", "u", "u2", "lat2", "one")
@@ -59,7 +61,7 @@ def design_matrix(f: PairFeatures) -> tuple[FloatArray, NDArray[np.bool_]]:
     phi = np.zeros((len(f), N_COLUMNS))
     phi[:, XH] = f.xh
     phi[:, XO] = np.where(far[:, None], f.xo, 0.0)
-    phi[:, LOG_D] = np.where(far, np.log(d), 0.0)
+    phi[:, LOG_D] = np.where(far, np.log(d), np.log(np.maximum(f.r, PLANAR_R_FLOOR_M)))
     phi[:, LOG_1MD] = np.where(far, np.log1p(-d), 0.0)
     u = np.where(far, d, f.r)
     phi[:, U] = u
@@ -88,6 +90,7 @@ def natural_params(p: AffordanceParams) -> FloatArray:
     near = ~far
     theta[near, U] = p.g[near] / p.s2[near]
     theta[near, U2] = -0.5 / p.s2[near]
+    theta[near, LOG_D] = -1.0 if p.planar else 0.0
     log_norm[near] += -0.5 * (LOG_2PI + np.log(p.s2[near]) + p.g[near] ** 2 / p.s2[near])
     theta[:, ONE] = log_norm
     return theta

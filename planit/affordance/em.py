@@ -35,6 +35,13 @@ Beyond the paper, each switchable:
   statistics; the objective (and the trace) is then the log posterior.
   ``strength = 0`` (the default here) is the paper's maximum likelihood.
 - A uniform background component per room (``EMConfig.background``).
+- Close-proximity terms as planar densities (``EMConfig.planar_distance``):
+  Ψ = VM(x_h) N(r; g, σ²) / r, the density of a point whose direction and
+  distance from the person follow the two factors. The paper's Ψ integrates
+  over the plane to about g, so the likelihood rewards a close-proximity
+  component for moving g outwards to cover the room; with the Jacobian its
+  mass is at most 1, like the background's (docs/learning.md). The M-step
+  is unchanged: 1/r does not depend on the parameters.
 - Per-waypoint weights (``TrainingSet.weight``, e.g. annotator reliabilities)
   that scale each waypoint's responsibilities and its log-likelihood term.
 
@@ -72,7 +79,13 @@ from planit.affordance.densities import FloatArray
 from planit.affordance.design import LAT2, ONE, U2, XH, XO, U, natural_params
 from planit.affordance.params import AT_A_DISTANCE, N_TYPES, PRESENCE, AffordanceParams
 from planit.affordance.priors import Prior, log_prior, pseudo_statistics
-from planit.affordance.starts import normalised_priors, random_params, with_corridor, with_presence
+from planit.affordance.starts import (
+    normalised_priors,
+    random_params,
+    with_corridor,
+    with_planar,
+    with_presence,
+)
 from planit.affordance.training import NothingToLearn, TrainingSet, assemble, training_set
 
 __all__ = [
@@ -135,6 +148,9 @@ class EMConfig:
     #: Beyond the paper: a corridor term for the at-a-distance types, a Gaussian on the
     #: offset from the human-target line (docs/learning.md).
     corridor: bool = False
+    #: Beyond the paper: the close-proximity terms as planar densities, VM · N(r) / r
+    #: (``AffordanceParams.planar``; docs/learning.md).
+    planar_distance: bool = False
     #: Fixed-point steps of the η update towards its exact maximum (0: the paper's share).
     eta_steps: int = 3
     #: One start from the data, each waypoint given to its nearest instance (the paper
@@ -436,7 +452,11 @@ def fit(
     while len(starts) < max(config.n_restarts, 1):
         starts.append(random_params(rng))
     starts = [
-        with_corridor(with_presence(s, has_presence(data), rng), config.corridor) for s in starts
+        with_planar(
+            with_corridor(with_presence(s, has_presence(data), rng), config.corridor),
+            config.planar_distance,
+        )
+        for s in starts
     ]
     if config.background:
         share = config.background_start

@@ -3,6 +3,7 @@
 Ψ_a(t) = VM(x_h; μ_h, κ_h) · VM(x_o; μ_o, κ_o) · B(d̄; alpha, β)   (at a distance)
           [· N(y; 0, s2_lat), y the offset from the human-target line, with the corridor term]
 Ψ_a(t) = VM(x_h; μ_h, κ_h) · N(r; g, σ²)                     (close proximity)
+          [/ r, with ``AffordanceParams.planar``: a density of the point in the plane]
 c(t | E) = Σ_i p(z_i | E) Ψ_type(i)(t),  p(z_i | E) = η_type(i) / Σ_j η_type(j).
 """
 
@@ -19,7 +20,7 @@ from planit.affordance.densities import (
     log_i0,
     log_vonmises,
 )
-from planit.affordance.features import COINCIDENT_M, Instances, PairFeatures
+from planit.affordance.features import COINCIDENT_M, PLANAR_R_FLOOR_M, Instances, PairFeatures
 from planit.affordance.params import AT_A_DISTANCE, AffordanceParams
 
 
@@ -39,6 +40,8 @@ def log_psi(f: PairFeatures, p: AffordanceParams) -> FloatArray:
     if near.any():
         tn = t[near]
         out[near] += log_gaussian(f.r[near], p.g[tn], p.s2[tn])
+        if p.planar:
+            out[near] -= np.log(np.maximum(f.r[near], PLANAR_R_FLOOR_M))
     return out
 
 
@@ -94,6 +97,8 @@ def point_log_terms(points: FloatArray, instances: Instances, p: AffordanceParam
                 term = term + log_gaussian(across, 0.0, p.s2_lat[t])
         else:
             term = term + log_gaussian(r, p.g[t], p.s2[t])
+            if p.planar:
+                term = term - np.log(np.maximum(r, PLANAR_R_FLOOR_M))
         out[:, i] = term + log_prior[i]
     return out
 

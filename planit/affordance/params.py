@@ -78,6 +78,10 @@ class AffordanceParams:
     #: Beyond the paper: the variance (m²) of the corridor term of an at-a-distance type,
     #: N(lateral offset from the human-target line; 0, s2_lat); NaN where it is off.
     s2_lat: FloatArray = field(default_factory=lambda: np.full(N_TYPES, np.nan))
+    #: Beyond the paper: 1 when the close-proximity term is a density of the point in the
+    #: plane, VM(x_h) N(r; g, σ²) / r, 0 for the paper's VM(x_h) N(r; g, σ²) (shape (1,);
+    #: docs/learning.md, "Close-proximity terms as planar densities").
+    distance_jacobian: FloatArray = field(default_factory=lambda: np.zeros(1))
 
     @property
     def background(self) -> bool:
@@ -92,6 +96,11 @@ class AffordanceParams:
     def corridor(self) -> bool:
         """Whether the at-a-distance types have the corridor term."""
         return bool(np.isfinite(self.s2_lat[AT_A_DISTANCE]).all())
+
+    @property
+    def planar(self) -> bool:
+        """Whether the close-proximity terms carry the 1/r Jacobian (planar densities)."""
+        return bool(self.distance_jacobian[0] > 0)
 
     @property
     def components(self) -> list[int]:
@@ -142,6 +151,8 @@ def params_to_json(p: AffordanceParams) -> dict[str, Any]:
     }
     if p.background:
         doc["background_eta"] = float(p.eta0[0])
+    if p.planar:
+        doc["planar_distance"] = True
     return doc
 
 
@@ -153,7 +164,9 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
             f"schema_version {version!r} is not readable by this code (it reads {SCHEMA_VERSION})"
         )
     arrays = {
-        k: np.full(N_TYPES, np.nan) for k in AffordanceParams.__dataclass_fields__ if k != "eta0"
+        k: np.full(N_TYPES, np.nan)
+        for k in AffordanceParams.__dataclass_fields__
+        if k not in ("eta0", "distance_jacobian")
     }
     presence = Component.presence.value in doc.get("activities", {})
     try:
@@ -186,7 +199,13 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
     if not 0.0 <= eta0 < 1.0:
         raise ValueError(f"background_eta: {eta0} is not in [0, 1)")
     arrays["eta"] = eta / eta.sum() * (1.0 - eta0)
-    return AffordanceParams(**arrays, eta0=np.array([eta0]))
+    # Optional (absent: the paper's close-proximity term), so older documents read the same.
+    planar = doc.get("planar_distance", False)
+    if not isinstance(planar, bool):
+        raise ValueError(f"planar_distance: {planar!r} is not true or false")
+    return AffordanceParams(
+        **arrays, eta0=np.array([eta0]), distance_jacobian=np.array([float(planar)])
+    )
 
 
 def _reference() -> AffordanceParams:

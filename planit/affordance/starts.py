@@ -43,6 +43,13 @@ def with_corridor(start: AffordanceParams, on: bool) -> AffordanceParams:
     return start.replace(s2_lat=s2_lat)
 
 
+def with_planar(start: AffordanceParams, on: bool) -> AffordanceParams:
+    """``start`` with its close-proximity terms read as planar densities (the 1/r) or not."""
+    if start.planar == on:
+        return start
+    return start.replace(distance_jacobian=np.array([float(on)]))
+
+
 def with_presence(start: AffordanceParams, on: bool, rng: np.random.Generator) -> AffordanceParams:
     """``start`` with the presence component switched to ``on`` (random values when it had none)."""
     if start.presence == on:

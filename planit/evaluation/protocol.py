@@ -114,6 +114,10 @@ class Settings:
     presence: bool = True
     #: Beyond the paper: a corridor term for the at-a-distance types (docs/learning.md).
     corridor: bool = False
+    #: Beyond the paper: the close-proximity terms as planar densities, VM · N(r) / r
+    #: (EMConfig.planar_distance). On by default: without it EM moves sitting's,
+    #: reaching's and presence's g out to 2 m or more as labels grow (docs/learning.md).
+    planar_distance: bool = True
 
 
 def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
@@ -168,7 +172,12 @@ def fit_rooms(
         areas=areas if settings.background else None,
         weights=weights if settings.reliability_weights else None,
     )
-    config = replace(settings.em, background=settings.background, corridor=settings.corridor)
+    config = replace(
+        settings.em,
+        background=settings.background,
+        corridor=settings.corridor,
+        planar_distance=settings.planar_distance,
+    )
     return fit(training, np.random.default_rng(seed), config).params
 
 
