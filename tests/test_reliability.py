@@ -133,7 +133,12 @@ def test_the_reliability_weights_variant_fits_with_these_weights() -> None:
         areas=[polygon_area(ROOM.room.polygon)],
         weights=[np.concatenate(weights)],
     )
-    config = replace(settings.em, background=settings.background, corridor=settings.corridor)
+    config = replace(
+        settings.em,
+        background=settings.background,
+        corridor=settings.corridor,
+        planar_distance=settings.planar_distance,
+    )
     expected = fit(training, np.random.default_rng(0), config).params
     got = fit_rooms(rooms, settings, seed=0)
     assert params_to_json(got) == params_to_json(expected)
