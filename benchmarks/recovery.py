@@ -122,6 +122,7 @@ def learn(
         background=not args.no_background,
         prior=Prior(args.prior_strength),
         nearest_start=not args.random_starts,
+        planar_distance=args.planar,
     )
     seed = args.seed if args.crowd_seed is None else args.crowd_seed
     result = fit(data, np.random.default_rng(seed + 1), config)
@@ -224,6 +225,9 @@ def main() -> None:
     parser.add_argument("--restarts", type=int, default=3)
     parser.add_argument("--presence", action="store_true", help="Fit the presence component.")
     parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
+    parser.add_argument(
+        "--planar", action="store_true", help="Close-proximity terms as planar densities."
+    )
     parser.add_argument("--seed", type=int, default=0, help="Rooms, trajectories, crowd, EM.")
     parser.add_argument("--crowd-seed", type=int, help="Another crowd and EM on the same rooms.")
     parser.add_argument("--heatmaps", type=Path, help="Write the learned model's pictures here.")

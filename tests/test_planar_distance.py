@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import integrate, stats
 
 from planit.affordance.design import design_matrix, natural_params
 from planit.affordance.em import EMConfig, fit, training_set
@@ -73,7 +73,7 @@ def test_the_planar_term_is_the_papers_divided_by_r_and_stays_linear() -> None:
 @pytest.mark.parametrize("g", [0.5, 1.0, 2.0])
 def test_a_planar_close_proximity_term_has_mass_at_most_one(g: float) -> None:
     """Integrated over the plane the paper's term has mass about g (it grows as g moves out);
-    the planar one Φ(g/sigma) ≤ 1, whatever g."""
+    the planar one at most Φ(g/sigma) ≤ 1, whatever g."""
     sigma = 0.3
     cell = 0.01
     xs = np.arange(-5, 5, cell) + cell / 2
@@ -87,8 +87,16 @@ def test_a_planar_close_proximity_term_has_mass_at_most_one(g: float) -> None:
     mass_paper = float(np.exp(log_psi(f, paper)).sum() * cell**2)
     mass_planar = float(np.exp(log_psi(f, with_planar(paper, True))).sum() * cell**2)
     expected_paper = g * stats.norm.cdf(g / sigma) + sigma * stats.norm.pdf(g / sigma)
+    # ∫ N(r) r / max(r, floor) dr over r > 0: Φ(g/sigma) but for the floor inside the person
+    expected_planar, _ = integrate.quad(
+        lambda r: stats.norm.pdf(r, g, sigma) * r / max(r, PLANAR_R_FLOOR_M),
+        0.0,
+        g + 10 * sigma,
+        points=[PLANAR_R_FLOOR_M],
+    )
     assert mass_paper == pytest.approx(expected_paper, rel=0.01)
-    assert mass_planar == pytest.approx(stats.norm.cdf(g / sigma), rel=0.01)
+    assert mass_planar == pytest.approx(expected_planar, rel=0.01)
+    assert expected_planar <= stats.norm.cdf(g / sigma)
 
 
 def _sitter_and_idle_reacher(seed: int) -> tuple[list[tuple[np.ndarray, Instances]], list[float]]:

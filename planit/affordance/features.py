@@ -24,9 +24,10 @@ IntArray = NDArray[np.int64]
 #: Below this distance (metres) two points are the same point.
 COINCIDENT_M = 1e-9
 #: Smallest distance, metres, in the 1/r of a close-proximity term read as a planar density
-#: (``AffordanceParams.planar``): far inside a person's body (0.25 m or more), where no
-#: waypoint is, so it only keeps a cost map finite at the person's centre.
-PLANAR_R_FLOOR_M = 0.05
+#: (``AffordanceParams.planar``): a standing person's body radius (docs/environments.md).
+#: No waypoint comes that close (the PR2's centre stays 0.6 m or more from a person's), so
+#: it only keeps a cost map finite, and without a spike, inside the person.
+PLANAR_R_FLOOR_M = 0.25
 #: Where a presence instance's target sits ahead of its person, metres (only its direction
 #: matters: a close-proximity term depends on the distance to the person).
 PRESENCE_AHEAD_M = 0.5
