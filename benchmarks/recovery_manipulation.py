@@ -3,6 +3,7 @@
     python benchmarks/recovery_manipulation.py [--scenes 60] [--paths 8] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--bad-share 0.1] [--prior-strength 5]
         [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2] [--note-distance]
+        [--reach shoulder|ik]
 
 Per seed: scenes (planit.manipulation.generator, held kinds in turn: knife,
 glass of water, hot mug) get ``--paths`` diverse paths each; simulated
@@ -56,6 +57,12 @@ def main() -> None:
         action="store_true",
         help="the note's distance term N(r), not the density in space N(r) / (4 pi r^2)",
     )
+    ap.add_argument(
+        "--reach",
+        choices=["shoulder", "ik"],
+        default="shoulder",
+        help="paths (and recovery cells) reachable by the shoulder annulus or by PR2 IK",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     began = time.perf_counter()
@@ -74,6 +81,7 @@ def main() -> None:
             labels_per_path=args.labels_per,
             noise=args.noise,
             bad_share=args.bad_share,
+            reach=args.reach,
         )
         train, test = split_scenes(len(study.scenes), args.test_share, rng)
         data, result = fit_study(
@@ -91,7 +99,9 @@ def main() -> None:
         shares += result.pair_weight / result.pair_weight.sum() / len(args.seeds)
         if args.preference == "pairs":
             train_scenes = [study.scenes[i] for i in train]
-            for a, (p, s, _) in all_pair_correlations(train_scenes, learned, TRUE_PARAMS).items():
+            hooks = [study.reachable[i] for i in train]
+            correlations = all_pair_correlations(train_scenes, learned, TRUE_PARAMS, hooks)
+            for a, (p, s, _) in correlations.items():
                 pearson[a].append(p)
                 spearman[a].append(s)
         methods = {

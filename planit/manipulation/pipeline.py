@@ -6,8 +6,9 @@ What the recovery benchmark and the heat-cloud picture share
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -30,7 +31,24 @@ from planit.manipulation.simulator import (
     true_scores,
 )
 from planit.manipulation.spec import HeldPath, ManipulationScene
-from planit.manipulation.trajectories import sample_paths
+from planit.manipulation.trajectories import Reachable, sample_paths, shoulder_reach
+
+#: Where the sampler's ``reachable`` hook comes from: the shoulder annulus (cheap, the
+#: default, trajectories.shoulder_reach) or pybullet inverse kinematics on the PR2 arm
+#: through reach.py's lattice (docs/manipulation.md gives what each costs).
+ReachKind = Literal["shoulder", "ik"]
+#: Spacing of the inverse-kinematics lattice, m: about a tenth of a waypoint step's scale,
+#: and filling it for every scene of a study is about 6 300 IK calls (25 s on a free core).
+IK_GRID_STEP_M = 0.05
+
+
+def reach_hook(kind: ReachKind) -> Callable[[ManipulationScene], Reachable]:
+    """A scene's reachability hook of the named kind."""
+    if kind == "shoulder":
+        return lambda scene: shoulder_reach(scene.robot)
+    from planit.manipulation.reach import reachability_for  # pybullet: only when asked for
+
+    return lambda scene: reachability_for(scene, grid_step_m=IK_GRID_STEP_M)
 
 
 @dataclass(frozen=True)
@@ -42,6 +60,8 @@ class Study:
     labelled: list[Labelled]
     #: Noise-free scores per scene, (paths,).
     scores: list[np.ndarray]
+    #: Each scene's reachability hook, the one its paths were drawn with.
+    reachable: list[Reachable]
 
 
 def simulate_study(
@@ -54,10 +74,14 @@ def simulate_study(
     labels_per_path: int = 3,
     noise: float = 0.1,
     bad_share: float = MANIPULATION_BAD_SHARE,
+    reach: ReachKind = "shoulder",
 ) -> Study:
-    """Scenes (held kinds in turn), diverse paths, true costs, labels and noise-free scores."""
+    """Scenes (held kinds in turn), diverse paths drawn reachable by ``reach``'s hook, true
+    costs, labels and noise-free scores."""
     scenes = generate_scenes(rng, n_scenes)
-    paths = [sample_paths(rng, s, paths_per_scene) for s in scenes]
+    hook = reach_hook(reach)
+    reachable = [hook(s) for s in scenes]
+    paths = [sample_paths(rng, s, paths_per_scene, r) for s, r in zip(scenes, reachable, strict=True)]
     truth = PREFERENCES[preference]
     costs = [[truth(s, p) for p in per] for s, per in zip(scenes, paths, strict=True)]
     labelled = simulate_labels(
@@ -70,7 +94,8 @@ def simulate_study(
         noise=noise,
         bad_share=bad_share,
     )
-    return Study(scenes, paths, costs, labelled, true_scores(costs, bad_share=bad_share))
+    scores = true_scores(costs, bad_share=bad_share)
+    return Study(scenes, paths, costs, labelled, scores, reachable)
 
 
 def bad_training_set(study: Study, scenes: Sequence[int]) -> TrainingSet:

@@ -68,6 +68,9 @@ SEEDS = (
 )
 #: Then these, fixed random seeds inside the limits (the same in every process).
 RANDOM_SEEDS = tuple(np.random.default_rng(0).uniform(LOWER, UPPER, size=(16, len(LOWER))))
+#: Farther than this from the shoulder no configuration reaches: upper arm, forearm, wrist
+#: and gripper laid out straight, plus a centimetre (m).
+ARM_SPAN_M = 0.1 + 0.4 + 0.321 + 0.18 + 0.01
 #: Turns about the held object's axis tried in order (radians).
 ROLLS = (0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2, math.pi)
 
@@ -287,7 +290,7 @@ def reachable(robot: RobotPose, point: FloatArray) -> bool:
     """Whether the tool point can be at room ``point`` (3,) with the robot at ``robot``."""
     target = to_base(robot, point)[0]
     # Beyond the arm's full length from the shoulder: no need to ask the solver.
-    if np.linalg.norm(target - np.asarray(SHOULDER_M)) > 0.1 + 0.4 + 0.321 + 0.18 + 0.01:
+    if np.linalg.norm(target - np.asarray(SHOULDER_M)) > ARM_SPAN_M:
         return False
     return solver().solve(target).position_error_m <= POSITION_TOL_M
 
@@ -326,19 +329,75 @@ class ReachabilityGrid:
         return bool(self.ok[i : i + 2, j : j + 2, k : k + 2].all())
 
 
+class BaseLattice:
+    """:func:`reachable` answered from a lattice in the robot's base frame, filled lazily.
+
+    The arm's reach does not depend on where the robot stands, so one lattice of
+    points every ``step_m`` in the base frame serves every scene and every robot
+    pose: a lattice point is checked by inverse kinematics the first time a
+    query needs it, then remembered. A point counts as reachable when all eight
+    corners of its lattice cell are (as :class:`ReachabilityGrid`: it errs on the
+    side of "out of reach" at the edge of the arm's reach).
+    """
+
+    def __init__(self, step_m: float) -> None:
+        self.step = step_m
+        self.known: dict[tuple[int, int, int], bool] = {}
+        self.solved = 0  # inverse kinematics run so far, one per new lattice point
+        self.lock = threading.Lock()
+
+    def _corner(self, index: tuple[int, int, int]) -> bool:
+        with self.lock:
+            ok = self.known.get(index)
+            if ok is None:
+                point = np.asarray(index, dtype=float) * self.step
+                ok = bool(
+                    np.linalg.norm(point - np.asarray(SHOULDER_M)) <= ARM_SPAN_M
+                    and solver().solve(point).position_error_m <= POSITION_TOL_M
+                )
+                self.solved += 1
+                self.known[index] = ok
+            return ok
+
+    def base_point(self, target: FloatArray) -> bool:
+        """Whether base-frame ``target`` (3,) is reachable by the lattice's rule."""
+        lo = np.floor(np.asarray(target, dtype=float) / self.step).astype(int)
+        if np.linalg.norm(np.asarray(target) - np.asarray(SHOULDER_M)) > ARM_SPAN_M:
+            return False
+        return all(
+            self._corner((int(lo[0] + i), int(lo[1] + j), int(lo[2] + k)))
+            for i in (0, 1)
+            for j in (0, 1)
+            for k in (0, 1)
+        )
+
+
+_LATTICES: dict[float, BaseLattice] = {}
+
+
+def base_lattice(step_m: float) -> BaseLattice:
+    """This process's lattice of spacing ``step_m`` (made on first use, shared by all scenes)."""
+    with _SOLVER_LOCK:
+        return _LATTICES.setdefault(step_m, BaseLattice(step_m))
+
+
 def reachability_for(
     scene: ManipulationScene, *, grid_step_m: float | None = None
 ) -> Callable[[FloatArray], bool]:
     """``point (3,) -> bool`` for ``scene``'s robot pose: the trajectory sampler's hook.
 
-    Exact (one inverse kinematics per call, about 2 ms) by default; with
-    ``grid_step_m``, a :class:`ReachabilityGrid` over the scene's workspace
-    (built at once: one inverse kinematics per grid point), then microseconds a call.
+    Exact (one inverse kinematics per call, 1 ms reachable to 10 ms not) by default;
+    with ``grid_step_m``, the process's :class:`BaseLattice` of that spacing, cached
+    across scenes (a few microseconds a call once its corners are known).
     """
     robot = scene.robot
     if grid_step_m is not None:
-        lower, upper = scene.workspace
-        return ReachabilityGrid(robot, lower, upper, grid_step_m)
+        lattice = base_lattice(grid_step_m)
+
+        def on_lattice(point: FloatArray) -> bool:
+            return lattice.base_point(to_base(robot, point)[0])
+
+        return on_lattice
 
     def check(point: FloatArray) -> bool:
         return reachable(robot, point)

@@ -46,17 +46,19 @@ def pair_values(
     *,
     max_scenes: int = 10,
     cell_m: float = CELL_M,
+    reachable: Sequence[Reachable] | None = None,
 ) -> list[FloatArray]:
     """Ψ_pair under each of ``params`` over the (cell, axis, target) rows of the first
-    ``max_scenes`` scenes with an instance of ``pair``; one (N,) array per params."""
+    ``max_scenes`` scenes with an instance of ``pair``; one (N,) array per params. Cells
+    are kept where the scene's ``reachable[i]`` says (default: the shoulder annulus)."""
     out: list[list[FloatArray]] = [[] for _ in params]
     used = 0
-    for scene in scenes:
+    for i, scene in enumerate(scenes):
         inst = instances_of(scene)
         mine = inst.pair == pair
         if not mine.any():
             continue
-        cells = workspace_cells(scene, cell_m=cell_m)
+        cells = workspace_cells(scene, None if reachable is None else reachable[i], cell_m)
         positions = np.repeat(cells, len(FIXED_AXES), axis=0)
         axes = np.tile(FIXED_AXES, (len(cells), 1))
         r, hbar, x = pair_features(positions, axes, inst.position[mine], inst.height[mine])
@@ -69,16 +71,28 @@ def pair_values(
 
 
 def pair_correlations(
-    scenes: Sequence[ManipulationScene], learned: PairParams, truth: PairParams, pair: int
+    scenes: Sequence[ManipulationScene],
+    learned: PairParams,
+    truth: PairParams,
+    pair: int,
+    reachable: Sequence[Reachable] | None = None,
 ) -> tuple[float, float, int]:
     """(Pearson, Spearman, number of rows) of learned and true Ψ_pair (module docstring)."""
-    a, b = pair_values(scenes, [learned, truth], pair)
+    a, b = pair_values(scenes, [learned, truth], pair, reachable=reachable)
     return correlation(a, b), correlation(a, b, rank=True), len(a)
 
 
 def all_pair_correlations(
-    scenes: Sequence[ManipulationScene], learned: PairParams, truth: PairParams
+    scenes: Sequence[ManipulationScene],
+    learned: PairParams,
+    truth: PairParams,
+    reachable: Sequence[Reachable] | None = None,
 ) -> dict[int, tuple[float, float, int]]:
-    """:func:`pair_correlations` of every pair with an instance in ``scenes``."""
+    """:func:`pair_correlations` of every pair with an instance in ``scenes`` (each scene's
+    cells kept where ``reachable[i]`` says; default: the shoulder annulus)."""
     present = {int(i) for s in scenes for i in instances_of(s).pair}
-    return {a: pair_correlations(scenes, learned, truth, a) for a in range(N_PAIRS) if a in present}
+    return {
+        a: pair_correlations(scenes, learned, truth, a, reachable)
+        for a in range(N_PAIRS)
+        if a in present
+    }
