@@ -9,16 +9,20 @@ import numpy as np
 import pybullet
 import pytest
 
+from planit.manipulation.generator import generate_scene
+from planit.manipulation.pipeline import reach_hook
 from planit.manipulation.reach import (
     AXIS_TOL_RAD,
     POSITION_TOL_M,
     UnreachableError,
+    base_lattice,
     reachability_for,
     reachable,
     solve_path,
     solver,
 )
 from planit.manipulation.spec import HeldPath, ManipulationScene, RobotPose
+from planit.manipulation.trajectories import sample_path
 from planit.render.pr2 import pr2_urdf_path
 from planit.render.pr2_arm import (
     FOREARM_M,
@@ -213,3 +217,36 @@ def test_the_grid_agrees_with_exact_reachability() -> None:
     assert not np.any(answers[:, 0] & ~answers[:, 1])  # never reachable where it is not
     assert answers[:, 0].sum() >= 0.8 * answers[:, 1].sum()
     assert 0 < answers[:, 1].sum() < len(points)  # the box has both kinds of point
+
+
+def test_the_lattice_is_shared_by_robot_poses_and_never_more_generous_than_exact() -> None:
+    step = 0.05
+    here, there = RobotPose(x=0.0, y=0.0, theta=0.0), RobotPose(x=1.5, y=-0.5, theta=1.2)
+    lattice = base_lattice(step)
+    first = reachability_for(_scene(here), grid_step_m=step)
+    points = np.random.default_rng(5).uniform([0.1, -0.9, 0.5], [1.1, 0.5, 1.5], size=(30, 3))
+    answers = np.array([[first(p), reachable(here, p)] for p in points])
+    assert not np.any(answers[:, 0] & ~answers[:, 1])
+    assert answers[:, 0].sum() >= 0.7 * answers[:, 1].sum() > 0
+    solved = lattice.solved
+    # The same base-frame points seen from another robot pose need no new inverse kinematics.
+    c, s = math.cos(there.theta), math.sin(there.theta)
+    x, y = points[:, 0], points[:, 1]
+    moved = np.column_stack([there.x + c * x - s * y, there.y + s * x + c * y, points[:, 2]])
+    second = reachability_for(_scene(there), grid_step_m=step)
+    assert [second(p) for p in moved] == answers[:, 0].tolist()
+    assert lattice.solved == solved
+
+
+def test_paths_drawn_with_the_ik_hook_are_solvable() -> None:
+    rng = np.random.default_rng(3)
+    scene = generate_scene(rng, "hot_mug")
+    path = sample_path(rng, scene, reach_hook("ik")(scene))
+    # Every 4th waypoint: solve_path searches every seed and roll where a held axis is out
+    # of reach (about a third of a random path's), 0.7 s a waypoint; the positions are
+    # what the hook answers for.
+    keep = slice(0, None, 4)
+    short = HeldPath(positions=path.positions[keep], axes=path.axes[keep], times=path.times[keep])
+    arm = solve_path(scene, short)  # raises UnreachableError naming any missed waypoint
+    assert arm.angles.shape == (len(short.times), 7)
+    assert np.all(arm.position_error_m <= POSITION_TOL_M)

@@ -173,7 +173,8 @@ def crowd_lines(crowd: str, result: CrowdResult, settings: StudySettings) -> lis
             "| method | misclassification (se) | nDCG (se) |",
             "|---|---|---|",
             *[
-                f"| {DISPLAY.get(m, m)} | {_cell(r['misclassification'])} | {_cell(r['ndcg@all'])} |"
+                f"| {DISPLAY.get(m, m)} | {_cell(r['misclassification'])} "
+                f"| {_cell(r['ndcg@all'])} |"
                 for m, r in by_method.items()
             ],
             "",
@@ -183,9 +184,10 @@ def crowd_lines(crowd: str, result: CrowdResult, settings: StudySettings) -> lis
         best = min(baselines, key=lambda m: rates[m].mean)
         to_distance = _margin(rates[LEARNED], rates["distance"])
         verdict = "meets" if to_distance.mean >= BAR else "does not meet"
+        low = to_distance.mean - 2 * to_distance.se
         lines += [
-            f"- Over distance-only: {_margin_text(to_distance)}; {verdict} the issue's bar "
-            f"(≥ {BAR}).",
+            f"- Over distance-only: {_margin_text(to_distance)}; in the mean it {verdict} the "
+            f"issue's bar (≥ {BAR}); mean - 2 paired se = {low:+.3f}.",
             f"- Over the best baseline ({DISPLAY.get(best, best)}): "
             f"{_margin_text(_margin(rates[LEARNED], rates[best]))}.",
         ]
@@ -229,7 +231,7 @@ def report_lines(results: Mapping[str, CrowdResult], settings: StudySettings) ->
 
 
 def write_manipulation_report(directory: Path, settings: StudySettings) -> Path:
-    """Run :func:`run_crowd` for each of ``settings.crowds``; write ``directory/manipulation.md``."""
+    """:func:`run_crowd` for each of ``settings.crowds``, written to ``directory/manipulation.md``."""
     results = {crowd: run_crowd(crowd, settings) for crowd in settings.crowds}
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / "manipulation.md"

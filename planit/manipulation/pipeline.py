@@ -81,7 +81,9 @@ def simulate_study(
     scenes = generate_scenes(rng, n_scenes)
     hook = reach_hook(reach)
     reachable = [hook(s) for s in scenes]
-    paths = [sample_paths(rng, s, paths_per_scene, r) for s, r in zip(scenes, reachable, strict=True)]
+    paths = [
+        sample_paths(rng, s, paths_per_scene, r) for s, r in zip(scenes, reachable, strict=True)
+    ]
     truth = PREFERENCES[preference]
     costs = [[truth(s, p) for p in per] for s, per in zip(scenes, paths, strict=True)]
     labelled = simulate_labels(
