@@ -231,7 +231,7 @@ def report_lines(results: Mapping[str, CrowdResult], settings: StudySettings) ->
 
 
 def write_manipulation_report(directory: Path, settings: StudySettings) -> Path:
-    """:func:`run_crowd` for each of ``settings.crowds``, written to ``directory/manipulation.md``."""
+    """Every crowd of ``settings`` (:func:`run_crowd`), written to ``directory/manipulation.md``."""
     results = {crowd: run_crowd(crowd, settings) for crowd in settings.crowds}
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / "manipulation.md"
