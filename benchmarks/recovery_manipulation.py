@@ -3,7 +3,7 @@
     python benchmarks/recovery_manipulation.py [--scenes 60] [--paths 8] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--bad-share 0.1] [--prior-strength 5]
         [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2] [--note-distance]
-        [--reach shoulder|ik] [--close-share 0.0]
+        [--reach shoulder|ik]
 
 Per seed: scenes (planit.manipulation.generator, held kinds in turn: knife,
 glass of water, hot mug) get ``--paths`` diverse paths each; simulated
@@ -38,7 +38,6 @@ from planit.manipulation.params import N_PAIRS, pair_name
 from planit.manipulation.pipeline import fit_study, simulate_study
 from planit.manipulation.recovery import all_pair_correlations
 from planit.manipulation.simulator import MANIPULATION_BAD_SHARE, PREFERENCES, TRUE_PARAMS
-from planit.manipulation.trajectories import CLOSE_APPROACH_SHARE
 
 
 def main() -> None:
@@ -64,12 +63,6 @@ def main() -> None:
         default="shoulder",
         help="paths (and recovery cells) reachable by the shoulder annulus or by PR2 IK",
     )
-    ap.add_argument(
-        "--close-share",
-        type=float,
-        default=CLOSE_APPROACH_SHARE,
-        help="share of control points that are close approaches to a random target",
-    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     began = time.perf_counter()
@@ -89,7 +82,6 @@ def main() -> None:
             noise=args.noise,
             bad_share=args.bad_share,
             reach=args.reach,
-            close_share=args.close_share,
         )
         train, test = split_scenes(len(study.scenes), args.test_share, rng)
         data, result = fit_study(

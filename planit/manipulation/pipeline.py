@@ -31,12 +31,7 @@ from planit.manipulation.simulator import (
     true_scores,
 )
 from planit.manipulation.spec import HeldPath, ManipulationScene
-from planit.manipulation.trajectories import (
-    CLOSE_APPROACH_SHARE,
-    Reachable,
-    sample_paths,
-    shoulder_reach,
-)
+from planit.manipulation.trajectories import Reachable, sample_paths, shoulder_reach
 
 #: Where the sampler's ``reachable`` hook comes from: the shoulder annulus (cheap, the
 #: default, trajectories.shoulder_reach) or pybullet inverse kinematics on the PR2 arm
@@ -80,7 +75,6 @@ def simulate_study(
     noise: float = 0.1,
     bad_share: float = MANIPULATION_BAD_SHARE,
     reach: ReachKind = "shoulder",
-    close_share: float = CLOSE_APPROACH_SHARE,
 ) -> Study:
     """Scenes (held kinds in turn), diverse paths drawn reachable by ``reach``'s hook, true
     costs, labels and noise-free scores."""
@@ -88,8 +82,7 @@ def simulate_study(
     hook = reach_hook(reach)
     reachable = [hook(s) for s in scenes]
     paths = [
-        sample_paths(rng, s, paths_per_scene, r, close_share=close_share)
-        for s, r in zip(scenes, reachable, strict=True)
+        sample_paths(rng, s, paths_per_scene, r) for s, r in zip(scenes, reachable, strict=True)
     ]
     truth = PREFERENCES[preference]
     costs = [[truth(s, p) for p in per] for s, per in zip(scenes, paths, strict=True)]

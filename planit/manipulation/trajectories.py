@@ -48,11 +48,6 @@ REACH_MAX_M = 0.95
 REACH_FORWARD_M = 0.10
 NEAR_TARGET_SHARE = 0.5
 NEAR_TARGET_M = (0.08, 0.35)
-#: Share of control points that are close approaches (below): 0 draws no close approach.
-CLOSE_APPROACH_SHARE = 0.0
-#: A close approach is the nearest to a random target of this many uniform workspace points
-#: that are reachable (and at least NEAR_TARGET_M[0] from it).
-CLOSE_CANDIDATES = 24
 #: Shares of control-point axes at a head and away from the nearest person (the rest uniform).
 AT_HEAD_SHARE = 0.35
 AWAY_SHARE = 0.25
@@ -106,30 +101,10 @@ def _unit(v: FloatArray) -> FloatArray:
     return np.asarray(v / np.linalg.norm(v, axis=-1, keepdims=True), dtype=float)
 
 
-def _close_approach(
+def _control_point(
     rng: np.random.Generator, scene: ManipulationScene, reachable: Reachable, near: FloatArray
 ) -> FloatArray | None:
-    """The reachable workspace point nearest a random target among CLOSE_CANDIDATES draws."""
     lo, hi = (np.asarray(c, dtype=float) for c in scene.workspace)
-    centre = near[rng.integers(len(near))]
-    points = rng.uniform(lo, hi, size=(CLOSE_CANDIDATES, 3))
-    points = points[reachable_mask(points, reachable)]
-    d = np.linalg.norm(points - centre, axis=1)
-    points, d = points[d >= NEAR_TARGET_M[0]], d[d >= NEAR_TARGET_M[0]]
-    return np.asarray(points[np.argmin(d)], dtype=float) if len(points) else None
-
-
-def _control_point(
-    rng: np.random.Generator,
-    scene: ManipulationScene,
-    reachable: Reachable,
-    near: FloatArray,
-    close_share: float = CLOSE_APPROACH_SHARE,
-) -> FloatArray | None:
-    lo, hi = (np.asarray(c, dtype=float) for c in scene.workspace)
-    # Only with close approaches asked for is the extra draw made (the same paths otherwise).
-    if close_share > 0 and len(near) and rng.uniform() < close_share:
-        return _close_approach(rng, scene, reachable, near)
     for _ in range(40):
         if len(near) and rng.uniform() < NEAR_TARGET_SHARE:
             centre = near[rng.integers(len(near))]
@@ -155,22 +130,15 @@ def _control_axis(rng: np.random.Generator, point: FloatArray, heads: FloatArray
 
 
 def sample_path(
-    rng: np.random.Generator,
-    scene: ManipulationScene,
-    reachable: Reachable | None = None,
-    *,
-    close_share: float = CLOSE_APPROACH_SHARE,
+    rng: np.random.Generator, scene: ManipulationScene, reachable: Reachable | None = None
 ) -> HeldPath:
-    """One reachable, smooth held-object path in ``scene`` (the module docstring), a
-    ``close_share`` of its control points close approaches."""
+    """One reachable, smooth held-object path in ``scene`` (the module docstring)."""
     reachable = reachable or shoulder_reach(scene.robot)
     near = np.array([t.position for t in targets(scene)], dtype=float).reshape(-1, 3)
     heads = np.array([p.head for p in scene.people])
     for _ in range(TRIES_PER_PATH):
         n_control = 2 + int(rng.integers(1, 4))
-        points = [
-            _control_point(rng, scene, reachable, near, close_share) for _ in range(n_control)
-        ]
+        points = [_control_point(rng, scene, reachable, near) for _ in range(n_control)]
         if any(p is None for p in points):
             continue
         control = np.array(points)
@@ -221,14 +189,9 @@ def sample_paths(
     scene: ManipulationScene,
     n: int,
     reachable: Reachable | None = None,
-    *,
-    close_share: float = CLOSE_APPROACH_SHARE,
 ) -> list[HeldPath]:
     """``n`` diverse paths: farthest-point selection from ``CANDIDATES_PER_PATH * n`` candidates."""
-    pool = [
-        sample_path(rng, scene, reachable, close_share=close_share)
-        for _ in range(CANDIDATES_PER_PATH * n)
-    ]
+    pool = [sample_path(rng, scene, reachable) for _ in range(CANDIDATES_PER_PATH * n)]
     chosen = [0]
     nearest = np.array([path_distance(pool[0], p) for p in pool])
     while len(chosen) < min(n, len(pool)):
