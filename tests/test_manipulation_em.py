@@ -16,6 +16,7 @@ from planit.manipulation.em import (
     _run,
     e_step,
     fit,
+    fit_from,
     log_posterior,
     m_step,
     segment_poses,
@@ -171,3 +172,15 @@ def test_em_learns_a_pair_from_waypoints_drawn_near_its_target() -> None:
     person_pairs = w[PAIR_INDEX[(A.liquid, A.human_head)]] + w[PAIR_INDEX[(A.liquid, A.human_body)]]
     assert laptop_pairs == pytest.approx(300, rel=0.05)
     assert person_pairs == pytest.approx(100, rel=0.15)
+
+
+def test_fit_from_starts_where_it_is_told() -> None:
+    instances, positions, axes, scene_of = _random_data(5, n=150)
+    data = training_set(instances, positions, axes, scene_of)
+    config = EMConfig(prior=Prior(5.0), max_iter=20, tol=0.0)
+    start = random_params(np.random.default_rng(9), volume=True)
+    run = fit_from(data, start, config)
+    assert run.trace[0] == pytest.approx(
+        log_posterior(data, start, config.prior) / data.n_waypoints
+    )
+    assert run.trace[-1] >= run.trace[0]

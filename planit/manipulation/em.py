@@ -433,6 +433,11 @@ def _run(data: TrainingSet, start: PairParams, config: EMConfig) -> FitResult:
     )
 
 
+def fit_from(data: TrainingSet, start: PairParams, config: EMConfig | None = None) -> FitResult:
+    """EM from the one start ``start`` (e.g. the truth, to ask whether EM keeps it)."""
+    return _run(data, start, config or EMConfig())
+
+
 def fit(data: TrainingSet, rng: np.random.Generator, config: EMConfig | None = None) -> FitResult:
     """EM from ``config.n_restarts`` starts (one nearest-instance start when configured); the best
     final objective wins. :class:`ConvergenceWarning` if the best did not converge."""
