@@ -37,7 +37,9 @@ def test_pool_keeps_every_scene_in_order() -> None:
 
 
 def test_the_pooled_margin_is_the_per_scene_paired_difference() -> None:
-    settings = StudySettings(seeds=(0, 1), n_scenes=9, paths_per_scene=4, crowds=("planit",))
+    settings = StudySettings(
+        seeds=(0, 1), n_scenes=9, paths_per_scene=4, reach="shoulder", crowds=("planit",)
+    )
     result = run_crowd("planit", settings)
     rates = result.pooled["noise-free"]
     ours, distance = rates[LEARNED]["misclassification"], rates["distance"]["misclassification"]

@@ -61,6 +61,11 @@ DISPLAY: dict[str, str] = {
     "distance_people": "distance to people only",
     "rules": "hand-written rules (waypoints breaking a rule)",
 }
+#: How the report names each reachability hook.
+REACH_NAMES: dict[str, str] = {
+    "ik": "reachable by the PR2 arm's inverse kinematics",
+    "shoulder": "reachable by the shoulder annulus",
+}
 #: The issue's bar: the learned cost beats distance-only by this much misclassification.
 BAR = 0.05
 
@@ -74,7 +79,9 @@ class StudySettings:
     paths_per_scene: int = 8
     test_share: float = 0.3
     prior_strength: float = 5.0
-    reach: ReachKind = "shoulder"
+    #: The paths the PR2's arm can follow (pybullet IK lattice), not the shoulder annulus:
+    #: the report is about paths a robot could carry; the lattice costs a minute or two once.
+    reach: ReachKind = "ik"
     crowds: tuple[str, ...] = tuple(CROWDS)
 
 
@@ -213,13 +220,14 @@ def report_lines(results: Mapping[str, CrowdResult], settings: StudySettings) ->
         "",
         f"Simulated studies (`planit.manipulation.evaluation`, {seconds:.0f} s): per crowd and "
         f"seed ({', '.join(map(str, settings.seeds))}), {settings.n_scenes} scenes x "
-        f"{settings.paths_per_scene} paths ({settings.reach} reachability), 30 annotators, "
+        f"{settings.paths_per_scene} paths ({REACH_NAMES[settings.reach]}), 30 annotators, "
         f"3 labels a path, 10 % label noise; EM (prior strength {settings.prior_strength:g}) "
         f"on the bad waypoints of {settings.n_scenes - n_test} training scenes, every method "
         f"scored on the other {n_test}. Misclassification (lower is better, chance 0.5) and "
         "nDCG over the full list, within each held-out scene, then the mean over the "
         f"{n_test * len(settings.seeds)} held-out scenes of all seeds with its standard error "
-        "over scenes. Margins: per scene the baseline's misclassification minus the learned "
+        "over scenes (a scene whose paths all score alike has no misclassification and is "
+        "left out, hence n below). Margins: per scene the baseline's misclassification minus the learned "
         "one's, their mean and paired se over the same scenes. The best baseline is picked on "
         "the scenes its margin is measured on, which flatters it a little (and so makes the "
         "margin over it conservative).",
