@@ -227,10 +227,10 @@ def report_lines(results: Mapping[str, CrowdResult], settings: StudySettings) ->
         "nDCG over the full list, within each held-out scene, then the mean over the "
         f"{n_test * len(settings.seeds)} held-out scenes of all seeds with its standard error "
         "over scenes (a scene whose paths all score alike has no misclassification and is "
-        "left out, hence n below). Margins: per scene the baseline's misclassification minus the learned "
-        "one's, their mean and paired se over the same scenes. The best baseline is picked on "
-        "the scenes its margin is measured on, which flatters it a little (and so makes the "
-        "margin over it conservative).",
+        "left out, hence n below). Margins: per scene the baseline's misclassification minus "
+        "the learned one's, their mean and paired se over the same scenes. The best baseline "
+        "is picked on the scenes its margin is measured on, which flatters it a little (and "
+        "so makes the margin over it conservative).",
         "",
     ]
     for crowd, result in results.items():
