@@ -250,3 +250,17 @@ def test_paths_drawn_with_the_ik_hook_are_solvable() -> None:
     arm = solve_path(scene, short)  # raises UnreachableError naming any missed waypoint
     assert arm.angles.shape == (len(short.times), 7)
     assert np.all(arm.position_error_m <= POSITION_TOL_M)
+
+
+def test_generated_glasses_and_mugs_are_held_upright_and_knives_along_the_gripper() -> None:
+    from planit.manipulation.generator import HELD_KINDS
+    from planit.manipulation.reach import grip_axis
+    from planit.manipulation.spec import HeldObject
+
+    axes = {
+        kind: grip_axis(HeldObject(kind=kind, attributes=attributes, length=length))
+        for kind, (attributes, length) in HELD_KINDS.items()
+    }
+    assert axes["glass_of_water"] == 2
+    assert axes["hot_mug"] == 2
+    assert axes["knife"] == 0

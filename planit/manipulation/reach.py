@@ -105,9 +105,14 @@ class ArmPath:
     axis_error_rad: FloatArray  # (T,)
 
 
+def kind_words(kind: str) -> frozenset[str]:
+    """The words of an object kind: ``glass_of_water`` is a glass, ``hot_mug`` a mug."""
+    return frozenset(kind.lower().replace("-", "_").split("_"))
+
+
 def grip_axis(held: HeldObject) -> int:
     """Which column of the gripper frame the held object's axis is: 2 (z) or 0 (x)."""
-    return 2 if held.kind in UPRIGHT_KINDS else 0
+    return 2 if kind_words(held.kind) & UPRIGHT_KINDS else 0
 
 
 def to_base(robot: RobotPose, points: FloatArray) -> FloatArray:

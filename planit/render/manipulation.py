@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pybullet
 
-from planit.manipulation.reach import ArmPath, grip_axis, solve_poses
+from planit.manipulation.reach import ArmPath, grip_axis, kind_words, solve_poses
 from planit.manipulation.spec import HeldObject, HeldPath, ManipulationScene, Posture
 from planit.render.camera import Camera
 from planit.render.furniture import BUILDERS, DARK_WOOD, WOOD
@@ -95,7 +95,7 @@ def _object_parts(kind: str, attributes: list[str], size: tuple[float, float, fl
     if kind == "plant":
         return BUILDERS[ObjectType.plant](sx, sy, sz)
     colour = ATTRIBUTE_COLOURS.get(attributes[0], (0.6, 0.6, 0.6, 1.0))
-    if kind in ROUND_KINDS:
+    if kind_words(kind) & ROUND_KINDS:
         return [Part("cylinder", (min(sx, sy) / 2, sz), colour, (0.0, 0.0, sz / 2))]
     return [box(0.0, 0.0, sz / 2, sx, sy, sz, colour)]
 
