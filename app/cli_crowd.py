@@ -212,6 +212,13 @@ def learn_command(seed: int) -> None:
     "a preference (e.g. 'planit') for the same rooms relabelled in memory by a simulated "
     "crowd with that preference and 10% spammers.",
 )
+@click.option(
+    "--manipulation/--no-manipulation",
+    default=False,
+    show_default=True,
+    help="Also evaluate the manipulation model on simulated scenes (manipulation.md, "
+    "linked from report.md; two to three minutes).",
+)
 def evaluate_command(
     report_dir: Path,
     dataset_dir: Path | None,
@@ -220,6 +227,7 @@ def evaluate_command(
     aggregate: Aggregate,
     compare_options: bool,
     crowd_names: tuple[str, ...],
+    manipulation: bool,
 ) -> None:
     """The paper's protocols on the labels (of the database, or of --dataset): baselines,
     ours within and across categories, nDCG, a learning curve; written as a report."""
@@ -250,6 +258,11 @@ def evaluate_command(
         crowds = evaluation.crowds_of(rooms, crowd_names, seed)
     except (TooFewRooms, ValueError) as exc:  # too few rooms per fold; an unknown crowd
         raise click.ClickException(str(exc)) from None
+    if manipulation:
+        from planit.manipulation.evaluation import StudySettings, write_manipulation_report
+
+        click.echo("evaluating the manipulation model (simulated scenes and crowds) ...")
+        click.echo(f"wrote {write_manipulation_report(report_dir, StudySettings())}")
     with click.progressbar(length=steps, label="evaluating", show_pos=True) as bar:
         path = evaluation.write_report(
             rooms,

@@ -134,3 +134,13 @@ def test_evaluate_refuses_fewer_rooms_than_folds_and_unknown_crowds(
     for result in (too_many, unknown):
         assert "Traceback" not in result.stderr
     assert not (tmp_path / "r" / "report.md").exists()
+
+
+def test_the_report_links_the_manipulation_table_only_when_it_was_written(tmp_path: Path) -> None:
+    from app.services.evaluation import _manipulation_lines
+
+    assert _manipulation_lines(tmp_path) == []
+    (tmp_path / "manipulation.md").write_text("# Evaluation: manipulation\n")
+    lines = _manipulation_lines(tmp_path)
+    assert lines[0] == "## Manipulation"
+    assert "[manipulation.md](manipulation.md)" in "\n".join(lines)

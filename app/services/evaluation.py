@@ -261,6 +261,20 @@ def _settings_lines(settings: Settings, crowds: list[str], curve_seeds: Sequence
     ]
 
 
+def _manipulation_lines(directory: Path) -> list[str]:
+    """A link to the manipulation table, when ``planit evaluate --manipulation`` wrote it."""
+    if not (directory / "manipulation.md").exists():
+        return []
+    return [
+        "## Manipulation",
+        "",
+        "Carrying a knife, a glass of water or a hot mug near people: the learned "
+        "attribute-pair cost against distance-only and hand-written-rule baselines on "
+        "held-out simulated scenes, in [manipulation.md](manipulation.md).",
+        "",
+    ]
+
+
 def write_report(
     rooms: list[Room],
     directory: Path,
@@ -309,6 +323,7 @@ def write_report(
         "",
         *_curve_lines(curves, directory, curve_seeds),
         *option_lines,
+        *_manipulation_lines(directory),
         "## The evaluated model (fit on every room)",
         "",
         *[f"![{p}]({p})" for p in pictures],
