@@ -23,6 +23,7 @@ from app.cli_admins import admins_group
 from app.cli_crowd import crowd_group, evaluate_command, gold_group, learn_command
 from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
 from app.cli_keys import keys_group
+from app.cli_manipulation import manipulation_group
 from app.cli_plan import plan_command
 from app.cli_support import cli_settings, one_transaction, require_migrated
 from app.db import build_engine
@@ -179,6 +180,7 @@ cli.add_command(evaluate_command)
 cli.add_command(keys_group)
 cli.add_command(plan_command)
 cli.add_command(admins_group)
+cli.add_command(manipulation_group)
 
 
 @cli.group("jobs")

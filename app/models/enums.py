@@ -9,8 +9,15 @@ from sqlalchemy import Enum
 
 
 class EnvironmentCategory(StrEnum):
+    """A navigation room (bedroom, living room) or a manipulation scene (docs/manipulation.md)."""
+
     bedroom = "bedroom"
     living_room = "living_room"
+    manipulation = "manipulation"
+
+
+#: The categories whose ``Environment.spec`` is a navigation ``EnvironmentSpec``.
+NAVIGATION_CATEGORIES = (EnvironmentCategory.bedroom, EnvironmentCategory.living_room)
 
 
 class SegmentLabel(StrEnum):

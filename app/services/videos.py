@@ -19,8 +19,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
-from app.models import Environment, Trajectory, Video
-from app.services import jobs, world
+from app.models import Environment, EnvironmentCategory, Trajectory, Video
+from app.services import jobs, manipulation, world
 from app.services.jobs import Effects
 from app.settings import Settings
 
@@ -107,14 +107,25 @@ def render(
         ):
             return RenderOutcome(trajectory_id, rendered=False), None
         environment = session.get_one(Environment, trajectory.environment_id)
-        spec = world.environment_spec(environment)
-        waypoints = np.asarray(trajectory.waypoints, dtype=float)
+        if environment.category is EnvironmentCategory.manipulation:
+            scene = manipulation.scene_of(environment)
+            path = manipulation.held_path(trajectory.waypoints)
+        else:
+            spec = world.environment_spec(environment)
+            waypoints = np.asarray(trajectory.waypoints, dtype=float)
     # Rendering takes seconds: no transaction is held open meanwhile. pybullet is
     # imported here, not at start-up: it prints a banner and every CLI command would show it.
-    from planit.render.video import render_video
-
     video_path, poster_path = media_paths(settings, trajectory_id)
-    info = render_video(spec, waypoints, video_path, poster_path, video_settings(settings))
+    if environment.category is EnvironmentCategory.manipulation:
+        from planit.render.manipulation import render_manipulation_video
+
+        info = render_manipulation_video(
+            scene, path, video_path, poster_path, video_settings(settings)
+        )
+    else:
+        from planit.render.video import render_video
+
+        info = render_video(spec, waypoints, video_path, poster_path, video_settings(settings))
     values = {
         "path": str(video_path.relative_to(settings.media_root)),
         "poster_path": str(poster_path.relative_to(settings.media_root)),

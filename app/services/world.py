@@ -4,16 +4,31 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from sqlalchemy import select
+from sqlalchemy import ColumnElement, select
 from sqlalchemy.orm import Session
 
 from app.models import Environment, EnvironmentCategory, GoldSegment, SegmentLabel, Trajectory
+from app.models.enums import NAVIGATION_CATEGORIES
 from planit.dataset import EnvironmentRecord, SegmentRecord, TrajectoryRecord
 from planit.world.spec import EnvironmentSpec
 
 
 class AlreadyExists(ValueError):
     pass
+
+
+class NotNavigation(ValueError):
+    """A navigation reader was handed a manipulation scene (docs/manipulation.md)."""
+
+
+def is_navigation() -> ColumnElement[bool]:
+    """The filter on ``Environment`` of the rooms whose spec is a navigation ``EnvironmentSpec``.
+
+    Every reader that parses ``Environment.spec`` as a room (learning, room maps,
+    evaluation, exports, the admin's and the research API's room views) asks it;
+    manipulation scenes share the table for the crowd flow's sake only.
+    """
+    return Environment.category.in_(NAVIGATION_CATEGORIES)
 
 
 def existing_environment_ids(session: Session, ids: Iterable[str]) -> set[str]:
@@ -79,6 +94,9 @@ def add_trajectories(session: Session, records: Sequence[TrajectoryRecord]) -> N
 
 
 def environment_spec(env: Environment) -> EnvironmentSpec:
+    """``env``'s room; :class:`NotNavigation` for a manipulation scene."""
+    if env.category not in NAVIGATION_CATEGORIES:
+        raise NotNavigation(f"{env.id} is a {env.category.value} scene, not a navigation room")
     return EnvironmentSpec.model_validate(env.spec)
 
 
@@ -106,9 +124,12 @@ def trajectory_record(traj: Trajectory, gold: Sequence[GoldSegment] = ()) -> Tra
 
 
 def environments_without_trajectories(session: Session) -> list[Environment]:
+    """Navigation rooms with no trajectory (manipulation scenes get theirs when generated)."""
     has = select(Trajectory.environment_id).distinct()
     return list(
         session.scalars(
-            select(Environment).where(Environment.id.not_in(has)).order_by(Environment.id)
+            select(Environment)
+            .where(Environment.id.not_in(has), is_navigation())
+            .order_by(Environment.id)
         )
     )
