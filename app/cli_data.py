@@ -9,7 +9,7 @@ from sqlalchemy import func, select
 
 from app.cli_support import one_transaction, session_factory
 from app.db import transaction
-from app.models import Environment, Trajectory
+from app.models import Environment, EnvironmentCategory, Trajectory
 from app.services import data_jobs, datasets, simulation, videos, world
 from app.settings import get_settings
 from planit.dataset import DatasetError, EnvironmentRecord, generate_rooms, sample_room
@@ -72,7 +72,7 @@ def _echo_activity_means(rooms: list[EnvironmentRecord]) -> None:
 
 @envs.command("list")
 def envs_list() -> None:
-    """One line per room: id, activities, trajectories, description."""
+    """One line per room: id, activities (or ``manipulation``), trajectories, description."""
     with one_transaction() as session:
         paths = dict(
             session.execute(
@@ -80,10 +80,12 @@ def envs_list() -> None:
             ).all()
         )
         for env in session.scalars(select(Environment).order_by(Environment.id)):
-            click.echo(
-                f"{env.id:<24} {len(env.spec['activities'])} activities "
-                f"{paths.get(env.id, 0):>3} paths  {env.description}"
+            kind = (
+                "manipulation"
+                if env.category is EnvironmentCategory.manipulation
+                else f"{len(env.spec['activities'])} activities"
             )
+            click.echo(f"{env.id:<24} {kind} {paths.get(env.id, 0):>3} paths  {env.description}")
 
 
 @envs.command("draw")
@@ -98,7 +100,10 @@ def envs_draw(env_id: str, out: Path, trajectories: bool) -> None:
         env = session.get(Environment, env_id)
         if env is None:
             raise click.BadParameter(f"no environment {env_id!r}", param_hint="ENV_ID")
-        spec = world.environment_spec(env)
+        try:
+            spec = world.environment_spec(env)
+        except world.NotNavigation as exc:
+            raise click.BadParameter(str(exc), param_hint="ENV_ID") from None
         paths = [np.asarray(t.waypoints) for t in env.trajectories] if trajectories else []
     write_png(draw_environment(spec, paths), out)
     click.echo(f"wrote {out}")

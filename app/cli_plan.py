@@ -117,7 +117,10 @@ def plan_command(
         env = session.get(Environment, env_id)
         if env is None:
             raise click.BadParameter(f"no environment {env_id!r}", param_hint="ENV_ID")
-        spec = world.environment_spec(env)
+        try:
+            spec = world.environment_spec(env)
+        except world.NotNavigation as exc:
+            raise click.BadParameter(str(exc), param_hint="ENV_ID") from None
         params = learning.current_params(session)
     if params is None:
         raise click.ClickException(

@@ -10,10 +10,11 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.models import Environment, Trajectory, Video
+from app.models.enums import NAVIGATION_CATEGORIES
 from app.services import room_maps
 from app.services.errors import NotFound
 from app.services.learning import current_version
-from app.services.world import environment_spec
+from app.services.world import environment_spec, is_navigation
 from planit.world.spec import EnvironmentSpec
 
 
@@ -45,9 +46,15 @@ class EnvironmentPage:
 
 def list_environments(session: Session, *, page: int = 1, per_page: int = 50) -> EnvironmentPage:
     """Page ``page`` (1-based) of the rooms, each with its activities, trajectories, videos."""
-    total = int(session.scalar(select(func.count()).select_from(Environment)) or 0)
+    total = int(
+        session.scalar(select(func.count()).select_from(Environment).where(is_navigation())) or 0
+    )
     envs = session.scalars(
-        select(Environment).order_by(Environment.id).offset((page - 1) * per_page).limit(per_page)
+        select(Environment)
+        .where(is_navigation())
+        .order_by(Environment.id)
+        .offset((page - 1) * per_page)
+        .limit(per_page)
     ).all()
     ids = [e.id for e in envs]
     paths: dict[str, int] = {}
@@ -124,10 +131,13 @@ class EnvironmentDetail:
 
 
 def get_environment(session: Session, env_id: str) -> Environment:
-    """The room ``env_id``; :class:`NotFound` if there is none."""
+    """The room ``env_id``; :class:`NotFound` if there is none or it is a manipulation scene
+    (the admin's room pages draw navigation rooms only)."""
     env = session.get(Environment, env_id)
     if env is None:
         raise NotFound(f"no environment {env_id}")
+    if env.category not in NAVIGATION_CATEGORIES:
+        raise NotFound(f"{env_id} is a manipulation scene; the room pages show navigation rooms")
     return env
 
 

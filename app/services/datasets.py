@@ -31,21 +31,29 @@ from planit.dataset import (
 
 
 def export_dataset(session: Session, directory: Path) -> dict[str, int]:
-    """Write every environment, trajectory and label to ``directory``; returns counts."""
+    """Write every navigation room, trajectory and label to ``directory``; returns counts.
+
+    Manipulation scenes are not in the dataset format (docs/dataset.md) and are left out.
+    """
     environments = [
         world.environment_record(e)
-        for e in session.scalars(select(Environment).order_by(Environment.id))
+        for e in session.scalars(
+            select(Environment).where(world.is_navigation()).order_by(Environment.id)
+        )
     ]
     gold: dict[str, list[GoldSegment]] = defaultdict(list)
     for segment in session.scalars(select(GoldSegment)):
         gold[segment.trajectory_id].append(segment)
     trajectories = [
         world.trajectory_record(t, gold[t.id])
-        for t in session.scalars(select(Trajectory).order_by(Trajectory.id))
+        for t in session.scalars(
+            select(Trajectory).where(world.on_navigation()).order_by(Trajectory.id)
+        )
     ]
     annotators = {a.id: a for a in session.scalars(select(Annotator))}
     submissions = session.scalars(
         select(LabelSubmission)
+        .where(world.labels_on_navigation())
         .options(selectinload(LabelSubmission.segments))
         .order_by(LabelSubmission.client_submission_id)
     )

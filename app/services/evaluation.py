@@ -20,6 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
 from app.models import Environment, LabelSubmission, Trajectory
+from app.services import world
 from app.settings import Settings as AppSettings
 from planit.affordance import heatmaps
 from planit.affordance.em import EMConfig
@@ -63,12 +64,15 @@ def protocol_settings(
 
 
 def load_rooms(session: Session) -> list[Room]:
-    """Every room with its labelled trajectories, from the database."""
-    specs = [EnvironmentSpec.model_validate(e.spec) for e in session.scalars(select(Environment))]
+    """Every navigation room with its labelled trajectories, from the database."""
+    specs = [
+        EnvironmentSpec.model_validate(e.spec)
+        for e in session.scalars(select(Environment).where(world.is_navigation()))
+    ]
     labels: dict[str, list[tuple[str, list[Segment]]]] = {}
     submissions = session.scalars(
         select(LabelSubmission)
-        .where(LabelSubmission.excluded.is_(False))
+        .where(LabelSubmission.excluded.is_(False), world.labels_on_navigation())
         .options(selectinload(LabelSubmission.segments))
         .order_by(LabelSubmission.id)
     )

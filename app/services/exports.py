@@ -73,7 +73,8 @@ def environment_lines(factory: SessionFactory, *, chunk_rows: int = CHUNK_ROWS) 
     def lines(_session: Session, rows: Sequence[Environment]) -> list[str]:
         return [encode_line(world.environment_record(e)) for e in rows]
 
-    return _chunks(factory, Environment.id, select(Environment), lines, chunk_rows)
+    query = select(Environment).where(world.is_navigation())
+    return _chunks(factory, Environment.id, query, lines, chunk_rows)
 
 
 def trajectory_lines(factory: SessionFactory, *, chunk_rows: int = CHUNK_ROWS) -> Iterator[bytes]:
@@ -87,7 +88,8 @@ def trajectory_lines(factory: SessionFactory, *, chunk_rows: int = CHUNK_ROWS) -
             gold[segment.trajectory_id].append(segment)
         return [encode_line(world.trajectory_record(t, gold[t.id])) for t in rows]
 
-    return _chunks(factory, Trajectory.id, select(Trajectory), lines, chunk_rows)
+    query = select(Trajectory).where(world.on_navigation())
+    return _chunks(factory, Trajectory.id, query, lines, chunk_rows)
 
 
 def label_lines(factory: SessionFactory, *, chunk_rows: int = CHUNK_ROWS) -> Iterator[bytes]:
@@ -102,7 +104,9 @@ def label_lines(factory: SessionFactory, *, chunk_rows: int = CHUNK_ROWS) -> Ite
     return _chunks(
         factory,
         LabelSubmission.client_submission_id,
-        select(LabelSubmission).options(selectinload(LabelSubmission.segments)),
+        select(LabelSubmission)
+        .where(world.labels_on_navigation())
+        .options(selectinload(LabelSubmission.segments)),
         lines,
         chunk_rows,
     )

@@ -42,7 +42,7 @@ from app.models import (
     Trajectory,
     utcnow,
 )
-from app.services import annotator_stats, jobs, room_maps
+from app.services import annotator_stats, jobs, room_maps, world
 from app.settings import Settings
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.em import NothingToLearn as NothingToLearn  # raised by learn()
@@ -160,7 +160,8 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         )
         .join(LabelSegment, LabelSegment.submission_id == LabelSubmission.id)
         .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
-        .where(*learnable, LabelSegment.label == SegmentLabel.bad)
+        # The navigation fit: a manipulation path's waypoints are not base poses.
+        .where(*learnable, LabelSegment.label == SegmentLabel.bad, world.labels_on_navigation())
     ).all()
     trajectory_ids = {r.trajectory_id for r in rows}
     trajectories = {

@@ -31,7 +31,8 @@ class NotManipulation(ValueError):
 def waypoint_rows(path: HeldPath) -> list[list[float]]:
     """``path`` as stored rows, shape (T, 7): position, axis, time."""
     positions, axes, times = path.arrays()
-    return np.column_stack([positions, axes, times]).tolist()
+    rows: list[list[float]] = np.column_stack([positions, axes, times]).tolist()
+    return rows
 
 
 def held_path(rows: Sequence[Sequence[float]]) -> HeldPath:

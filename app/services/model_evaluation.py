@@ -44,6 +44,7 @@ from app.models import (
     Trajectory,
     utcnow,
 )
+from app.services import world
 from app.services.errors import Invalid, NotFound
 from app.services.learning import learnable_submissions
 from planit.affordance.features import instances_of
@@ -99,7 +100,9 @@ def _split_labels(session: Session, version: ModelVersion) -> dict[str, Labels]:
 
 def _rooms(session: Session, labels: dict[str, Labels]) -> dict[str, list[Room]]:
     ids = {t for split in labels.values() for t in split}
-    trajectories = list(session.scalars(select(Trajectory).where(Trajectory.id.in_(ids))))
+    trajectories = list(
+        session.scalars(select(Trajectory).where(Trajectory.id.in_(ids), world.on_navigation()))
+    )
     env_ids = {t.environment_id for t in trajectories}
     specs = [
         EnvironmentSpec.model_validate(e.spec)

@@ -22,8 +22,10 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.models import Environment, EnvironmentCategory, ModelVersion, Trajectory
+from app.models.enums import NAVIGATION_CATEGORIES
 from app.services.errors import Invalid, NotFound
 from app.services.learning import current_version
+from app.services.world import is_navigation
 from planit.affordance.params import AffordanceParams, params_from_json
 from planit.world.spec import EnvironmentSpec
 
@@ -132,9 +134,14 @@ class ResearchCache:
 
 
 def get_environment(session: Session, environment_id: str) -> Environment:
+    """The navigation room ``environment_id``; 404 for none and for a manipulation scene."""
     environment = session.get(Environment, environment_id)
     if environment is None:
         raise NotFound(f"environment {environment_id!r} does not exist")
+    if environment.category not in NAVIGATION_CATEGORIES:
+        raise NotFound(
+            f"environment {environment_id!r} is a manipulation scene, not a navigation room"
+        )
     return environment
 
 
@@ -197,7 +204,7 @@ def environment_page(
     session: Session, *, limit: int, cursor: str | None, category: EnvironmentCategory | None
 ) -> tuple[list[Environment], str | None]:
     """Up to ``limit`` rooms in id order after ``cursor``, and the cursor of the next page."""
-    query = select(Environment).order_by(Environment.id).limit(limit + 1)
+    query = select(Environment).where(is_navigation()).order_by(Environment.id).limit(limit + 1)
     if cursor is not None:
         query = query.where(Environment.id > decode_cursor(cursor))
     if category is not None:

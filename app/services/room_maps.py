@@ -27,6 +27,7 @@ from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
 from app.models import Annotator, Artefact, Environment, LabelSubmission, ModelVersion, Trajectory
+from app.services import world
 from app.services.errors import NotFound
 from app.settings import Settings
 from planit.affordance.params import AffordanceParams, params_from_json
@@ -60,14 +61,23 @@ def rooms_to_publish(session: Session, limit: int) -> list[str]:
             select(Trajectory.environment_id)
             .join(LabelSubmission, LabelSubmission.trajectory_id == Trajectory.id)
             .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
-            .where(LabelSubmission.excluded.is_(False), Annotator.banned_at.is_(None))
+            .where(
+                LabelSubmission.excluded.is_(False),
+                Annotator.banned_at.is_(None),
+                world.on_navigation(),
+            )
             .group_by(Trajectory.environment_id)
             .order_by(latest.desc(), Trajectory.environment_id)
             .limit(limit)
         ).scalars()
     )
     if len(labelled) < limit:
-        query = select(Environment.id).order_by(Environment.id).limit(limit - len(labelled))
+        query = (
+            select(Environment.id)
+            .where(world.is_navigation())
+            .order_by(Environment.id)
+            .limit(limit - len(labelled))
+        )
         if labelled:
             query = query.where(Environment.id.not_in(labelled))
         labelled += list(session.scalars(query))
@@ -131,9 +141,11 @@ def _inputs(session: Session, version_id: int, env_id: str) -> _Inputs:
     version = session.get(ModelVersion, version_id)
     if version is None or version.published_at is None:
         raise NotFound(f"no published model version {version_id}")
-    spec_doc = session.scalar(select(Environment.spec).where(Environment.id == env_id))
+    spec_doc = session.scalar(
+        select(Environment.spec).where(Environment.id == env_id, world.is_navigation())
+    )
     if spec_doc is None:
-        raise NotFound(f"no environment {env_id!r}")
+        raise NotFound(f"no navigation room {env_id!r}")
     return _Inputs(params_from_json(version.parameters), spec_doc)
 
 
@@ -176,6 +188,6 @@ def version_pictures(session: Session, version: ModelVersion) -> list[tuple[str,
     if version.published_at is not None:
         stored += [
             (COST_MAP_KIND, env_id, artefact_path(version.id, COST_MAP_KIND, env_id))
-            for env_id in session.scalars(select(Environment.id))
+            for env_id in session.scalars(select(Environment.id).where(world.is_navigation()))
         ]
     return sorted(stored)

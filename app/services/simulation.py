@@ -28,7 +28,7 @@ from app.models import (
     Trajectory,
     utcnow,
 )
-from app.services import annotators, labels, learning
+from app.services import annotators, labels, learning, world
 from app.settings import Settings
 from planit.crowd_sim import Crowd, make_crowd
 from planit.preferences import DEFAULT_PREFERENCE, get_preference
@@ -76,11 +76,13 @@ def simulate_crowd(
     with session_factory() as session:
         specs = {
             e.id: EnvironmentSpec.model_validate(e.spec)
-            for e in session.scalars(select(Environment))
+            for e in session.scalars(select(Environment).where(world.is_navigation()))
         }
         trajectories = [
             (t.id, t.environment_id, np.asarray(t.waypoints, dtype=float), t.duration_s)
-            for t in session.scalars(select(Trajectory).order_by(Trajectory.id))
+            for t in session.scalars(
+                select(Trajectory).where(world.on_navigation()).order_by(Trajectory.id)
+            )
         ]
     if not trajectories:
         raise ValueError("no trajectories to label: run `planit trajectories sample` first")

@@ -7,7 +7,14 @@ from collections.abc import Iterable, Sequence
 from sqlalchemy import ColumnElement, select
 from sqlalchemy.orm import Session
 
-from app.models import Environment, EnvironmentCategory, GoldSegment, SegmentLabel, Trajectory
+from app.models import (
+    Environment,
+    EnvironmentCategory,
+    GoldSegment,
+    LabelSubmission,
+    SegmentLabel,
+    Trajectory,
+)
 from app.models.enums import NAVIGATION_CATEGORIES
 from planit.dataset import EnvironmentRecord, SegmentRecord, TrajectoryRecord
 from planit.world.spec import EnvironmentSpec
@@ -29,6 +36,16 @@ def is_navigation() -> ColumnElement[bool]:
     manipulation scenes share the table for the crowd flow's sake only.
     """
     return Environment.category.in_(NAVIGATION_CATEGORIES)
+
+
+def on_navigation() -> ColumnElement[bool]:
+    """The filter on ``Trajectory`` of the robot base paths (those of navigation rooms)."""
+    return Trajectory.environment_id.in_(select(Environment.id).where(is_navigation()))
+
+
+def labels_on_navigation() -> ColumnElement[bool]:
+    """The filter on ``LabelSubmission`` of the labels of navigation trajectories."""
+    return LabelSubmission.trajectory_id.in_(select(Trajectory.id).where(on_navigation()))
 
 
 def existing_environment_ids(session: Session, ids: Iterable[str]) -> set[str]:
