@@ -61,3 +61,31 @@ def straight_path(
         axes=[axis] * n,
         times=[i / 10 for i in range(n)],
     )
+
+
+def reachable_scene(held: str = "knife", scene_id: str = "manip-web") -> ManipulationScene:
+    """A table with a laptop and a seated person; the robot at its -x end, the PR2's right
+    arm able to carry the held object along :func:`reachable_carry` (inverse kinematics)."""
+    attributes, length = HELD_KINDS[held]
+    from planit.manipulation.spec import HeldObject
+
+    size, laptop = VOCABULARY["laptop"]
+    return ManipulationScene(
+        id=scene_id,
+        surface=Surface(center=(1.0, 0.0), size=(0.8, 1.4), height=0.75),
+        objects=(
+            SceneObject(
+                id="laptop", kind="laptop", position=(1.1, 0.35, 0.75), size=size, attributes=laptop
+            ),
+        ),
+        people=(Person(id="p", posture=Posture.seated, position=(1.75, 0.2), yaw=math.pi),),
+        robot=RobotPose(x=0.2, y=0.0, theta=0.0),
+        held=HeldObject(kind=held, attributes=attributes, length=length),
+        workspace=((0.5, -0.7, 0.8), (1.3, 0.5, 1.4)),
+    )
+
+
+def reachable_carry(duration_s: float = 2.0) -> HeldPath:
+    """A straight carry over the table of :func:`reachable_scene` at 10 Hz, the axis ahead."""
+    n = round(duration_s * 10) + 1
+    return straight_path((0.65, -0.45, 0.95), (0.95, 0.05, 1.1), (1.0, 0.0, 0.0), n=n)
