@@ -171,7 +171,8 @@ def test_navigation_readers_leave_manipulation_scenes_out(
             admin_envs.environment_detail(session, "manip-web")
         # The dataset export: rooms, their trajectories, their labels only.
         counts = datasets.export_dataset(session, tmp_path / "export")
-    assert counts["environments"] == 1 and counts["trajectories"] == len(rooms)
+    assert counts["environments"] == 1
+    assert counts["trajectories"] == len(rooms)
     assert counts["labels"] == 0
     exported = (tmp_path / "export" / "trajectories.jsonl").read_text().splitlines()
     assert {json.loads(line)["id"] for line in exported} == set(rooms)
@@ -179,16 +180,15 @@ def test_navigation_readers_leave_manipulation_scenes_out(
     add_submission(session_factory, annotator, rooms[0], [(0.0, 1.0, "bad")])
     with session_factory() as session:
         snap = learning.snapshot(session, 10)
-    assert len(snap.rooms) == 1 and len(snap.rooms[0][0]) == 10
+    assert len(snap.rooms) == 1
+    assert len(snap.rooms[0][0]) == 10
 
     # The simulated (navigation) crowd labels the room's trajectories, not the carries.
     crowd = simulation.CrowdSpec(n_annotators=2, labels_per_trajectory=1, seed=0)
     simulation.simulate_crowd(session_factory, settings, crowd)
     with session_factory() as session:
         labelled = session.scalars(
-            select(LabelSubmission.trajectory_id).where(
-                LabelSubmission.trajectory_id.in_(carries)
-            )
+            select(LabelSubmission.trajectory_id).where(LabelSubmission.trajectory_id.in_(carries))
         ).all()
         n = session.scalar(select(func.count()).select_from(LabelSubmission))
     assert labelled == [carries[0]]  # only the one added by hand
@@ -230,12 +230,16 @@ def test_the_cli_generates_scenes_and_the_navigation_commands_refuse_them(
             for t in env.trajectories:
                 positions, _, _ = manipulation.held_path(t.waypoints).arrays()
                 lo, hi = (np.asarray(c) for c in scene.workspace)
-                assert np.all(positions >= lo) and np.all(positions <= hi)
+                assert np.all(positions >= lo)
+                assert np.all(positions <= hi)
     again = run_planit(settings, "manipulation", "generate", "--seed", "4", "--grid-step", "0.3")
-    assert again.returncode == 1 and "already exists" in again.stderr
+    assert again.returncode == 1
+    assert "already exists" in again.stderr
 
     listed = run_planit(settings, "envs", "list")
     assert listed.returncode == 0, listed.stderr
-    assert "manip-s4-000" in listed.stdout and "manipulation" in listed.stdout
+    assert "manip-s4-000" in listed.stdout
+    assert "manipulation" in listed.stdout
     drawn = run_planit(settings, "envs", "draw", "manip-s4-000", "--out", "/dev/null")
-    assert drawn.returncode == 2 and "not a navigation room" in drawn.stderr
+    assert drawn.returncode == 2
+    assert "not a navigation room" in drawn.stderr
