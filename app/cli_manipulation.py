@@ -5,10 +5,12 @@ from __future__ import annotations
 import click
 import numpy as np
 
-from app.cli_support import session_factory
+from app.cli_support import cli_settings, session_factory
 from app.db import transaction
 from app.services import manipulation, world
+from app.services.manipulation_sim import ManipulationCrowdSpec, simulate_manipulation_crowd
 from planit.manipulation.generator import generate_scene
+from planit.manipulation.simulator import PREFERENCES
 from planit.manipulation.spec import HeldPath, ManipulationScene
 from planit.manipulation.trajectories import sample_paths
 
@@ -75,3 +77,45 @@ def manipulation_generate(
     for kind in sorted({s.held.kind for s, _ in generated}):
         n = sum(s.held.kind == kind for s, _ in generated)
         click.echo(f"{kind.replace('_', ' ')}: {n} scenes")
+
+
+@manipulation_group.command("simulate")
+@click.option("--annotators", default=30, show_default=True, type=click.IntRange(1, 10_000))
+@click.option("--labels-per-path", default=3, show_default=True, type=click.IntRange(1, 100))
+@click.option("--noise", default=0.1, show_default=True, type=click.FloatRange(0.0, 0.5))
+@click.option("--spammers", default=0.0, show_default=True, type=click.FloatRange(0.0, 1.0))
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option(
+    "--preference",
+    default="pairs",
+    show_default=True,
+    type=click.Choice(sorted(PREFERENCES)),
+    help="The crowd's true preference: the attribute-pair model or a clearance rule.",
+)
+def manipulation_simulate(
+    annotators: int,
+    labels_per_path: int,
+    noise: float,
+    spammers: float,
+    seed: int,
+    preference: str,
+) -> None:
+    """Label every manipulation path with simulated annotators, through the labels service."""
+    crowd = ManipulationCrowdSpec(
+        n_annotators=annotators,
+        labels_per_path=labels_per_path,
+        noise=noise,
+        spammers=spammers,
+        seed=seed,
+        preference=preference,
+    )
+    with session_factory() as factory:
+        try:
+            outcome = simulate_manipulation_crowd(factory, cli_settings(), crowd)
+        except ValueError as exc:
+            raise click.ClickException(str(exc)) from None
+    segments = ", ".join(f"{k} {v}" for k, v in sorted(outcome.labels.items()))
+    click.echo(
+        f"stored {outcome.stored} labels on {outcome.trajectories} manipulation paths "
+        f"({outcome.replayed} already stored); segments: {segments or 'none'}"
+    )

@@ -15,10 +15,19 @@ import pytest
 import sqlalchemy as sa
 from sqlalchemy import Engine, func, select
 from sqlalchemy.exc import DataError, IntegrityError
+from sqlalchemy.orm import selectinload
 
 from app import migrate
 from app.db import SessionFactory, transaction
-from app.models import Environment, EnvironmentCategory, LabelSubmission, Trajectory
+from app.models import (
+    Annotator,
+    Assignment,
+    Environment,
+    EnvironmentCategory,
+    LabelSource,
+    LabelSubmission,
+    Trajectory,
+)
 from app.models.base import JSONDoc
 from app.services import (
     admin_envs,
@@ -31,6 +40,7 @@ from app.services import (
     world,
 )
 from app.services.errors import NotFound
+from app.services.manipulation_sim import ManipulationCrowdSpec, simulate_manipulation_crowd
 from app.settings import Settings
 from tests.crowd_fixtures import add_annotator, add_submission, seed_trajectories
 from tests.helpers import run_planit
@@ -236,6 +246,12 @@ def test_the_cli_generates_scenes_and_the_navigation_commands_refuse_them(
     assert again.returncode == 1
     assert "already exists" in again.stderr
 
+    simulated = run_planit(
+        settings, "manipulation", "simulate", "--annotators", "3", "--labels-per-path", "1"
+    )
+    assert simulated.returncode == 0, simulated.stderr
+    assert "stored 4 labels on 4 manipulation paths (0 already stored)" in simulated.stdout
+
     listed = run_planit(settings, "envs", "list")
     assert listed.returncode == 0, listed.stderr
     assert "manip-s4-000" in listed.stdout
@@ -243,3 +259,43 @@ def test_the_cli_generates_scenes_and_the_navigation_commands_refuse_them(
     drawn = run_planit(settings, "envs", "draw", "manip-s4-000", "--out", "/dev/null")
     assert drawn.returncode == 2
     assert "not a navigation room" in drawn.stderr
+
+
+def test_a_simulated_crowd_labels_the_carries_through_the_labels_service(
+    session_factory: SessionFactory, settings: Settings
+) -> None:
+    rooms, carries = _seed(session_factory)
+    crowd = ManipulationCrowdSpec(n_annotators=4, labels_per_path=2, noise=0.0, seed=1)
+    first = simulate_manipulation_crowd(session_factory, settings, crowd)
+    assert (first.stored, first.replayed, first.trajectories) == (4, 0, 2)
+    with session_factory() as session:
+        subs = session.scalars(
+            select(LabelSubmission).options(selectinload(LabelSubmission.segments))
+        ).all()
+        sources = {s.source for s in subs}
+        ids = {a.external_id for a in session.scalars(select(Annotator))}
+        assignments = session.scalar(select(func.count()).select_from(Assignment))
+    assert sorted(s.trajectory_id for s in subs) == sorted(carries * 2)
+    assert sources == {LabelSource.simulated}
+    assert all(i.startswith("manip-pairs-") for i in ids)
+    assert assignments == 4
+    # What was judged is what was stored: the segments cover each video, in order.
+    for sub in subs:
+        spans = [(s.start_s, s.end_s) for s in sub.segments]
+        assert spans == sorted(spans)
+    assert sum(first.labels.values()) == sum(len(s.segments) for s in subs)
+    assert first.labels["bad"] > 0  # the costliest tenth of the pooled waypoints is bad
+    again = simulate_manipulation_crowd(session_factory, settings, crowd)
+    assert (again.stored, again.replayed) == (0, 4)
+    with pytest.raises(ValueError, match="unknown preference"):
+        simulate_manipulation_crowd(
+            session_factory, settings, ManipulationCrowdSpec(preference="nope")
+        )
+    assert rooms  # the navigation room's trajectories were not labelled
+    with session_factory() as session:
+        on_rooms = session.scalar(
+            select(func.count())
+            .select_from(LabelSubmission)
+            .where(LabelSubmission.trajectory_id.in_(rooms))
+        )
+    assert on_rooms == 0

@@ -11,12 +11,14 @@ A crowd with another preference than ``planit`` is another set of annotators
 
 from __future__ import annotations
 
+import datetime as dt
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from sqlalchemy import select
+from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, transaction
 from app.models import (
@@ -30,8 +32,9 @@ from app.models import (
 )
 from app.services import annotators, labels, learning, world
 from app.settings import Settings
-from planit.crowd_sim import Crowd, make_crowd
+from planit.crowd_sim import Crowd, SimulatedAnnotator, make_crowd
 from planit.preferences import DEFAULT_PREFERENCE, get_preference
+from planit.segments import Segment
 from planit.world.spec import EnvironmentSpec
 
 
@@ -112,43 +115,63 @@ def simulate_crowd(
                     fps=settings.video_fps,
                     rng=rng,
                 )
-                for person, segments in judged:
-                    client_id = f"sim{crowd.seed}-{person.id}-{tid}"[:64]
-                    if labels.stored_submission(session, client_id) is not None:
-                        replayed += 1  # this simulation ran before
-                        continue
-                    labeling, _token = annotators.start_session(
-                        session,
-                        annotators.Arrival(AnnotatorSource.simulated, person.id),
-                        n_tasks=1,
-                        now=now,
-                    )
-                    task = Assignment(
-                        session_id=labeling.id,
-                        annotator_id=labeling.annotator_id,
-                        trajectory_id=tid,
-                        position=0,
-                        status=AssignmentStatus.reserved,
-                        reserved_at=now,
-                        expires_at=now,
-                    )
-                    session.add(task)
-                    session.flush()
-                    outcome = labels.submit_labels(
-                        session,
-                        labeling,
-                        client_submission_id=client_id,
-                        assignment_id=task.id,
-                        trajectory_id=tid,
-                        segments=segments,
-                        max_segments=settings.crowd_max_segments,
-                        now=now,
-                        source=LabelSource.simulated,
-                        fallback_fps=settings.video_fps,
-                    )
-                    stored += 1
-                    tally.update(s.label for s in outcome.submission.segments)
+                n_stored, n_replayed = store_judged(
+                    session, settings, f"sim{crowd.seed}", tid, judged, now, tally
+                )
+                stored += n_stored
+                replayed += n_replayed
             learning.request_relearn(session, settings)
         if progress:
             progress(min(first + batch, len(trajectories)), len(trajectories))
     return SimulationOutcome(stored, replayed, len(trajectories), tally)
+
+
+def store_judged(
+    session: Session,
+    settings: Settings,
+    prefix: str,
+    trajectory_id: str,
+    judged: list[tuple[SimulatedAnnotator, list[Segment]]],
+    now: dt.datetime,
+    tally: Counter[str],
+) -> tuple[int, int]:
+    """Store each simulated annotator's segments on ``trajectory_id`` through the labels
+    service (a one-task session, an assignment, a submission); (stored, replayed)."""
+    stored = replayed = 0
+    for person, segments in judged:
+        client_id = f"{prefix}-{person.id}-{trajectory_id}"[:64]
+        if labels.stored_submission(session, client_id) is not None:
+            replayed += 1  # this simulation ran before
+            continue
+        labeling, _token = annotators.start_session(
+            session,
+            annotators.Arrival(AnnotatorSource.simulated, person.id),
+            n_tasks=1,
+            now=now,
+        )
+        task = Assignment(
+            session_id=labeling.id,
+            annotator_id=labeling.annotator_id,
+            trajectory_id=trajectory_id,
+            position=0,
+            status=AssignmentStatus.reserved,
+            reserved_at=now,
+            expires_at=now,
+        )
+        session.add(task)
+        session.flush()
+        outcome = labels.submit_labels(
+            session,
+            labeling,
+            client_submission_id=client_id,
+            assignment_id=task.id,
+            trajectory_id=trajectory_id,
+            segments=segments,
+            max_segments=settings.crowd_max_segments,
+            now=now,
+            source=LabelSource.simulated,
+            fallback_fps=settings.video_fps,
+        )
+        stored += 1
+        tally.update(s.label for s in outcome.submission.segments)
+    return stored, replayed
