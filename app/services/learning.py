@@ -42,7 +42,7 @@ from app.models import (
     Trajectory,
     utcnow,
 )
-from app.services import annotator_stats, jobs, room_maps, world
+from app.services import annotator_stats, jobs, manipulation_learning, room_maps, world
 from app.settings import Settings
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.em import NothingToLearn as NothingToLearn  # raised by learn()
@@ -323,6 +323,9 @@ def prepare(
         data = snapshot(
             session, settings.learn_waypoints_per_segment, presence=settings.learn_presence
         )
+        manipulation_data = manipulation_learning.snapshot(
+            session, settings.learn_waypoints_per_segment, learnable_submissions()
+        )
         warm = current_params(session)
         weights = annotator_weights(session, settings)
     if version is None:
@@ -339,11 +342,16 @@ def prepare(
             data.rooms, areas=data.areas, weights=waypoint_weights(data, weights)
         )
         result = fit(training, np.random.default_rng(seed), config, init=warm)
+        parameters = params_to_json(result.params)
+        if manipulation_data is not None:
+            parameters[manipulation_learning.KEY] = manipulation_learning.document(
+                manipulation_data, seed
+            )
         with transaction(session_factory) as session:
             version = ModelVersion(
                 job_id=job_id,
                 schema_version=SCHEMA_VERSION,
-                parameters=params_to_json(result.params),
+                parameters=parameters,
                 log_likelihood_trace=result.trace,
                 n_iter=result.n_iter,
                 converged=result.converged,

@@ -119,3 +119,23 @@ def params_to_json(p: PairParams) -> dict[str, dict[str, float | None]]:
             for name in _array_fields()
         }
     return out
+
+
+def params_from_json(doc: dict[str, Any], *, volume: bool) -> PairParams:
+    """Parameters from :func:`params_to_json`'s document (``volume`` is not in it);
+    ValueError naming the pair or number that is missing or not finite."""
+    arrays = {name: np.full(N_PAIRS, np.nan) for name in _array_fields()}
+    for i in range(N_PAIRS):
+        name = pair_name(i)
+        entry = doc.get(name)
+        if not isinstance(entry, dict):
+            raise ValueError(f"{name}: missing")
+        for field_name in _array_fields():
+            value = entry.get(field_name)
+            optional = field_name in ("alpha", "beta") and not HUMAN_PAIR[i]
+            if value is None and optional:
+                continue
+            if not isinstance(value, int | float) or not np.isfinite(value):
+                raise ValueError(f"{name}.{field_name}: expected a finite number, got {value!r}")
+            arrays[field_name][i] = float(value)
+    return PairParams(**arrays, volume=volume)
