@@ -21,6 +21,7 @@ from app.api import (
     heatmaps,
     knowledge_graph,
     labels,
+    manipulation,
     models,
     plans,
 )
@@ -145,6 +146,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # The researchers' read API (docs/api.md).
     app.include_router(environments.router)
     app.include_router(costs.router)
+    app.include_router(manipulation.router)
     app.include_router(heatmaps.router)
     app.include_router(heatmaps.media_router)  # before the /media mount below
     app.include_router(knowledge_graph.router)
