@@ -9,6 +9,7 @@ unbounded or malformed input with a 422 naming the field.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator
 from typing import Any
@@ -79,7 +80,7 @@ def test_the_learn_job_keeps_the_manipulation_model_in_the_version(
     assert len(doc["pairs"]) == N_PAIRS
     assert math.isclose(float(params.eta.sum()), 1.0, rel_tol=1e-9)
     trace = doc["log_likelihood_trace"]
-    assert all(b >= a - 1e-9 for a, b in zip(trace, trace[1:], strict=False))
+    assert all(b >= a - 1e-9 for a, b in itertools.pairwise(trace))
 
 
 @pytest.fixture
