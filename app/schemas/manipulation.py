@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -19,10 +19,38 @@ MAX_WAYPOINTS = 2000
 MAX_COORDINATE_M = 50.0
 
 
+#: A small valid scene: a knife over a table with a laptop, a person seated at its end.
+EXAMPLE_SCENE: dict[str, Any] = {
+    "id": "knife-at-table",
+    "surface": {"kind": "table", "center": [1.0, 0.0], "size": [0.8, 1.4], "height": 0.75},
+    "objects": [
+        {
+            "id": "laptop",
+            "kind": "laptop",
+            "position": [1.1, 0.35, 0.75],
+            "size": [0.32, 0.24, 0.22],
+            "attributes": ["electronic", "fragile"],
+        }
+    ],
+    "people": [{"id": "p", "posture": "seated", "position": [1.75, 0.2], "yaw": 3.1416}],
+    "robot": {"x": 0.2, "y": 0.0, "theta": 0.0},
+    "held": {"kind": "knife", "attributes": ["sharp"], "length": 0.25},
+    "workspace": [[0.5, -0.7, 0.8], [1.3, 0.5, 1.4]],
+}
+EXAMPLE_PATH: dict[str, Any] = {
+    "positions": [[0.7, -0.3, 1.0], [1.0, -0.05, 1.1], [1.25, 0.2, 1.2]],
+    "axes": [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
+    "times": [0.0, 1.0, 2.0],
+}
+
+
 class ManipulationCostIn(BaseModel):
     """A scene and a held-object path to score with a version's manipulation model."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"scene": EXAMPLE_SCENE, "path": EXAMPLE_PATH}]},
+    )
 
     scene: ManipulationScene = Field(
         description="The scene: surface, objects and people with attributes, the robot, "
@@ -66,6 +94,24 @@ class WaypointCost(BaseModel):
 
 
 class ManipulationCostOut(BaseModel):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "model_version": 3,
+                    "scene_id": "knife-at-table",
+                    "waypoints": [
+                        {"cost": 0.02, "pair": "sharp-fragile", "owner": "laptop"},
+                        {"cost": 0.4, "pair": "sharp-human_body", "owner": "p"},
+                        {"cost": 2.7, "pair": "sharp-human_head", "owner": "p"},
+                    ],
+                    "cost_max": 2.7,
+                    "cost_mean": 1.04,
+                }
+            ]
+        }
+    )
+
     model_version: int
     scene_id: str
     waypoints: list[WaypointCost]
