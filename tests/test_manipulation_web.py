@@ -43,6 +43,7 @@ from app.services.errors import NotFound
 from app.services.manipulation_sim import ManipulationCrowdSpec, simulate_manipulation_crowd
 from app.settings import Settings
 from tests.crowd_fixtures import add_annotator, add_submission, seed_trajectories
+from tests.admin_fixtures import logged_in
 from tests.helpers import run_planit
 from tests.manipulation_fixtures import reachable_carry, reachable_scene
 
@@ -299,3 +300,32 @@ def test_a_simulated_crowd_labels_the_carries_through_the_labels_service(
             .where(LabelSubmission.trajectory_id.in_(rooms))
         )
     assert on_rooms == 0
+
+
+def test_the_pages_and_the_api_refuse_a_scene_by_name_and_show_its_paths(
+    session_factory: SessionFactory, settings: Settings
+) -> None:
+    _, carries = _seed(session_factory)
+    with logged_in(settings) as client:
+        listing = client.get("/admin/environments")
+        assert listing.status_code == 200
+        assert "test-room" in listing.text
+        assert "manip-web" not in listing.text
+        page = client.get("/admin/environments/manip-web")
+        assert page.status_code == 404
+        assert "manipulation scene" in page.text
+        assert client.get("/admin/environments/manip-web/drawing.png").status_code == 404
+        # The trajectory pages are the crowd flow's and show a carry like any path.
+        carry = client.get(f"/admin/trajectories/{carries[0]}")
+        assert carry.status_code == 200, carry.text
+        assert "knife at a table" in carry.text
+        api = client.get("/api/v1/environments/manip-web")
+        assert api.status_code == 404
+        assert "manipulation scene, not a navigation room" in api.json()["detail"]
+        rooms = client.get("/api/v1/environments").json()["items"]
+        assert [r["id"] for r in rooms] == ["test-room"]
+        cost = client.post(
+            "/api/v1/cost", json={"environment_id": "manip-web", "waypoints": [[0.5, 0.5]]}
+        )
+        assert cost.status_code == 404
+        assert "manipulation scene" in cost.json()["detail"]
