@@ -42,8 +42,8 @@ from app.services import (
 from app.services.errors import NotFound
 from app.services.manipulation_sim import ManipulationCrowdSpec, simulate_manipulation_crowd
 from app.settings import Settings
-from tests.crowd_fixtures import add_annotator, add_submission, seed_trajectories
 from tests.admin_fixtures import logged_in
+from tests.crowd_fixtures import add_annotator, add_submission, seed_trajectories
 from tests.helpers import run_planit
 from tests.manipulation_fixtures import reachable_carry, reachable_scene
 
