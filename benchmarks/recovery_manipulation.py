@@ -3,7 +3,7 @@
     python benchmarks/recovery_manipulation.py [--scenes 60] [--paths 8] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--bad-share 0.1] [--prior-strength 5]
         [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2] [--note-distance]
-        [--reach shoulder|ik]
+        [--reach shoulder|ik] [--coverage]
 
 Per seed: scenes (planit.manipulation.generator, held kinds in turn: knife,
 glass of water, hot mug) get ``--paths`` diverse paths each; simulated
@@ -19,6 +19,10 @@ are fitted by EM (planit.manipulation.pipeline). Printed:
   (max, mean and logsum1p aggregations) and of the baselines
   (planit.manipulation.baselines) against the noise-free truth; with the
   learned (max) minus distance-only difference, paired over scenes.
+
+``--coverage`` weights each bad row by 1 / the coverage density of its pair
+(planit.manipulation.coverage); with it the principled distance term is the
+note's N(r) (``--note-distance``), since the coverage already counts the volume.
 
 Each seed's row, then the mean over seeds. About 15 s per seed at the defaults.
 """
@@ -63,6 +67,11 @@ def main() -> None:
         default="shoulder",
         help="paths (and recovery cells) reachable by the shoulder annulus or by PR2 IK",
     )
+    ap.add_argument(
+        "--coverage",
+        action="store_true",
+        help="weight bad rows by 1 / the coverage density of all labelled waypoints",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     began = time.perf_counter()
@@ -70,6 +79,7 @@ def main() -> None:
     spearman: dict[int, list[float]] = defaultdict(list)
     shares = np.zeros(N_PAIRS)
     ranking: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    per_seed_pearson: list[dict[int, float]] = []
     for seed in args.seeds:
         rng = np.random.default_rng(seed)
         study = simulate_study(
@@ -89,6 +99,7 @@ def main() -> None:
             train,
             rng,
             EMConfig(prior=Prior(args.prior_strength), volume=not args.note_distance),
+            coverage=args.coverage,
         )
         learned = result.params
         print(
@@ -104,6 +115,7 @@ def main() -> None:
             for a, (p, s, _) in correlations.items():
                 pearson[a].append(p)
                 spearman[a].append(s)
+            per_seed_pearson.append({a: v[0] for a, v in correlations.items()})
         methods = {
             "learned (max)": learned_method(learned, "max"),
             "learned (mean)": learned_method(learned, "mean"),
@@ -125,12 +137,16 @@ def main() -> None:
         )
         ranking["distance - learned (max)"].append((gap.mean, float("nan")))
     if args.preference == "pairs":
-        print(f"\n{'pair':22s} {'share':>6s} {'pearson':>8s} {'spearman':>9s}   (mean over seeds)")
+        print(
+            f"\n{'pair':22s} {'share':>6s} {'pearson':>8s} {'spearman':>9s} "
+            f"{'pearson per seed':>22s}   (mean over seeds)"
+        )
         for a in sorted(pearson):
             mark = "" if shares[a] >= args.min_share else "   (little data)"
+            per = " ".join(f"{s.get(a, float('nan')):6.3f}" for s in per_seed_pearson)
             print(
                 f"{pair_name(a):22s} {shares[a]:6.3f} {np.nanmean(pearson[a]):8.3f} "
-                f"{np.nanmean(spearman[a]):9.3f}{mark}"
+                f"{np.nanmean(spearman[a]):9.3f} {per:>22s}{mark}"
             )
     print(f"\n{'method':26s} {'misclass. per seed':>28s} {'mean':>6s} {'nDCG@all':>9s}")
     for name, rows in ranking.items():

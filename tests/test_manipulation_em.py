@@ -3,11 +3,13 @@ M-step's closed forms, the bookkeeping, and recovery on a small simulated crowd.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
+from planit.manipulation.coverage import coverage_weights, log_kde, pair_columns, scott_bandwidths
 from planit.manipulation.em import (
     ConvergenceWarning,
     EMConfig,
@@ -24,7 +26,8 @@ from planit.manipulation.em import (
 )
 from planit.manipulation.generator import generate_scenes
 from planit.manipulation.model import Instances, instances_of, log_cost
-from planit.manipulation.params import N_PAIRS, PAIR_INDEX, random_params
+from planit.manipulation.params import HUMAN_PAIR, N_PAIRS, PAIR_INDEX, random_params
+from planit.manipulation.pipeline import bad_training_set, fit_study, simulate_study
 from planit.manipulation.spec import Attribute
 from tests.manipulation_fixtures import scene_with, straight_path
 
@@ -184,3 +187,116 @@ def test_fit_from_starts_where_it_is_told() -> None:
         log_posterior(data, start, config.prior) / data.n_waypoints
     )
     assert run.trace[-1] >= run.trace[0]
+
+
+# ---- coverage weights (planit.manipulation.coverage) --------------------------------
+
+
+def test_log_kde_matches_a_naive_sum_of_gaussians() -> None:
+    rng = np.random.default_rng(11)
+    sample = rng.normal(size=(700, 3))  # more than one chunk of KDE_CHUNK rows
+    points = rng.normal(size=(600, 3))
+    bw = np.array([0.3, 0.5, 0.2])
+    got = log_kde(points, sample, bw)
+    for j in (0, 1, 599):
+        kernels = [
+            math.prod(
+                math.exp(-0.5 * ((points[j, d] - s[d]) / bw[d]) ** 2)
+                / (bw[d] * math.sqrt(2 * math.pi))
+                for d in range(3)
+            )
+            for s in sample
+        ]
+        assert got[j] == pytest.approx(math.log(sum(kernels) / len(sample)), rel=1e-10)
+
+
+def test_scott_bandwidths_share_one_for_the_direction() -> None:
+    rng = np.random.default_rng(12)
+    sample = np.column_stack(
+        [rng.normal(0, 0.2, 500), rng.normal(0, 1.0, 500), rng.normal(0, 3.0, 500)]
+    )
+    bw = scott_bandwidths(sample)
+    factor = 500 ** (-1 / 6)  # d = 3 columns, an angle in the last two: 2 dimensions
+    sd = sample.std(axis=0, ddof=1)
+    assert bw[0] == pytest.approx(sd[0] * factor)
+    assert bw[1] == bw[2] == pytest.approx(math.sqrt((sd[1] ** 2 + sd[2] ** 2) / 2) * factor)
+
+
+def test_coverage_weights_match_a_naive_reference() -> None:
+    instances, positions, axes, scene_of = _random_data(13, n=200)
+    cover = training_set(instances, positions, axes, scene_of)
+    bad = training_set(instances, positions[:60], axes[:60], scene_of[:60])
+    w = coverage_weights(bad, cover)
+    naive = np.empty(len(bad.r))
+    for row in range(len(bad.r)):
+        a = bad.pair[row]
+        ref = np.flatnonzero(cover.pair == a)
+        human = bool(HUMAN_PAIR[a])
+        sample = pair_columns(cover, ref, human)
+        point = pair_columns(bad, np.array([row]), human)
+        density = math.exp(float(log_kde(point, sample, scott_bandwidths(sample))[0]))
+        naive[row] = 1.0 / (len(ref) * density)
+    np.testing.assert_allclose(w, naive / naive.mean(), rtol=1e-8)
+    assert w.mean() == pytest.approx(1.0)
+
+
+def test_coverage_weights_undo_where_the_waypoints_went() -> None:
+    # One head; waypoints crowd in close to it (coverage ∝ exp(-r / 0.15)), and the bad ones
+    # are kept with probability N(r; 0.35, 0.1²) (unnormalised): the bad rows' plain mean
+    # distance is pulled in by the coverage, the weighted one is near 0.35.
+    scene = scene_with("knife", laptop=False)
+    inst = instances_of(scene)
+    head = scene.people[0].head
+    rng = np.random.default_rng(14)
+    n = 6000
+    r = rng.exponential(0.15, n) + 0.05
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    positions = np.asarray(head) + r[:, None] * u
+    axes = np.tile([0.0, 0.0, 1.0], (n, 1))
+    keep = rng.random(n) < np.exp(-0.5 * ((r - 0.35) / 0.1) ** 2)
+    cover = training_set([inst], positions, axes, np.zeros(n, dtype=int))
+    bad = training_set([inst], positions[keep], axes[keep], np.zeros(int(keep.sum()), dtype=int))
+    head_rows = bad.pair == PAIR_INDEX[(A.sharp, A.human_head)]
+    w = coverage_weights(bad, cover)[head_rows]
+    r_bad = bad.r[head_rows]
+    assert r_bad.mean() < 0.30
+    assert np.average(r_bad, weights=w) == pytest.approx(0.35, abs=0.03)
+
+
+def test_integer_weights_equal_repeated_waypoints() -> None:
+    instances, positions, axes, scene_of = _random_data(15, n=120)
+    repeats = np.random.default_rng(16).integers(1, 4, len(positions))
+    data = training_set(instances, positions, axes, scene_of)
+    # The weight of a waypoint's rows: how often it is repeated (rows come scene by scene).
+    order = np.concatenate([np.flatnonzero(scene_of == s) for s in np.unique(scene_of)])
+    weighted = dataclasses.replace(data, weight=repeats[order][data.waypoint].astype(float))
+    idx = np.repeat(np.arange(len(positions)), repeats)
+    repeated = training_set(instances, positions[idx], axes[idx], scene_of[idx])
+    start = random_params(np.random.default_rng(17), volume=True)
+    config = EMConfig(prior=Prior(5.0), safeguard=False)
+    a, _ = m_step(weighted, e_step(weighted, start)[0], start, config)
+    b, _ = m_step(repeated, e_step(repeated, start)[0], start, config)
+    for name in ("g", "s2", "mu", "kappa", "eta"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=1e-12)
+
+
+def test_unit_weights_and_the_switch_off_reproduce_the_plain_fit() -> None:
+    rng = np.random.default_rng(18)
+    study = simulate_study(rng, n_scenes=6, paths_per_scene=3)
+    config = EMConfig(prior=Prior(5.0), n_restarts=2)
+    data, off = fit_study(study, range(6), np.random.default_rng(19), config)
+    assert data.weight is None
+    plain = fit(bad_training_set(study, range(6)), np.random.default_rng(19), config)
+    ones = fit(
+        dataclasses.replace(data, weight=np.ones(len(data.r))), np.random.default_rng(19), config
+    )
+    for name in ("g", "s2", "mu", "kappa", "eta"):
+        np.testing.assert_array_equal(getattr(off.params, name), getattr(plain.params, name))
+        np.testing.assert_allclose(
+            getattr(ones.params, name), getattr(plain.params, name), rtol=1e-9
+        )
+    weighted, on = fit_study(study, range(6), np.random.default_rng(19), config, coverage=True)
+    assert weighted.weight is not None
+    assert weighted.weight.mean() == pytest.approx(1.0)
+    assert not np.allclose(on.params.g, off.params.g)

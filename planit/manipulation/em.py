@@ -123,7 +123,8 @@ class TrainingSet:
 
     ``pair`` (R,) the row's pair index; ``waypoint`` (R,); ``r``, ``hbar`` (R,), ``x`` (R, 2)
     its features; ``starts`` (W,) each waypoint's first row; ``scene`` (W,) each waypoint's
-    scene; ``counts`` (S, P) how many instances of each pair every scene has.
+    scene; ``counts`` (S, P) how many instances of each pair every scene has; ``weight`` (R,)
+    optional row weights of the M-step (:mod:`planit.manipulation.coverage`), None: all 1.
     """
 
     pair: IntArray
@@ -134,6 +135,7 @@ class TrainingSet:
     starts: IntArray
     scene: IntArray
     counts: FloatArray
+    weight: FloatArray | None = None
 
     @property
     def n_waypoints(self) -> int:
@@ -217,7 +219,10 @@ N_STATS = 9
 
 
 def statistics(data: TrainingSet, resp: FloatArray) -> FloatArray:
-    """Σ over each pair's rows of responsibility times features, (P, 9)."""
+    """Σ over each pair's rows of responsibility (times the row's weight, if any) times
+    features, (P, 9)."""
+    if data.weight is not None:
+        resp = resp * data.weight
     columns = (
         np.ones_like(data.r),
         data.x[:, 0],
@@ -307,14 +312,22 @@ def _eta_q(
     )
 
 
+def _scene_weight(data: TrainingSet, resp: FloatArray) -> FloatArray:
+    """ω_E, (S,): each scene's waypoints (its rows' weighted responsibilities with weights)."""
+    if data.weight is None:
+        return np.bincount(data.scene, minlength=len(data.counts)).astype(float)
+    per_waypoint = np.add.reduceat(resp * data.weight, data.starts)
+    return np.bincount(data.scene, weights=per_waypoint, minlength=len(data.counts))
+
+
 def _update_eta(
-    data: TrainingSet, stats: FloatArray, old: FloatArray, config: EMConfig
+    data: TrainingSet, stats: FloatArray, old: FloatArray, config: EMConfig, resp: FloatArray
 ) -> FloatArray:
     """η maximising its part of Q on the simplex (PLANIT_MODEL.md's share, then fixed-point
     steps: C_a / η_a = Σ_E ω_E c_Ea / N_E(η) + λ, λ = Σ C - Σ ω)."""
     present = data.present
     counts = np.where(present, stats[:, ONE] + config.prior.eta_count, 0.0)
-    scene_weight = np.bincount(data.scene, minlength=len(data.counts)).astype(float)
+    scene_weight = _scene_weight(data, resp)
     lam = max(float(counts.sum() - scene_weight.sum()), 0.0)
     # A pair in no scene of the data has no say in the likelihood: it keeps the floor, so
     # it still has a cost in other scenes and takes no share from the pairs that are here.
@@ -363,7 +376,7 @@ def m_step(
                 new.alpha[a], new.beta[a] = alpha, beta
             else:
                 refused += 1
-    eta = _update_eta(data, data_stats, old.eta, config)
+    eta = _update_eta(data, data_stats, old.eta, config, resp)
     refused += int(eta is old.eta)
     return new.replace(eta=eta.copy()), refused
 

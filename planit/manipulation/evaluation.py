@@ -83,6 +83,9 @@ class StudySettings:
     #: the report is about paths a robot could carry; the lattice costs a minute or two once.
     reach: ReachKind = "ik"
     crowds: tuple[str, ...] = tuple(CROWDS)
+    #: Weight bad rows by 1 / their pair's coverage density (planit.manipulation.coverage);
+    #: off by default (docs/manipulation.md). With it the distance term is the note's N(r).
+    coverage: bool = False
 
 
 @dataclass
@@ -135,7 +138,8 @@ def run_crowd(crowd: str, settings: StudySettings) -> CrowdResult:
             reach=settings.reach,
         )
         train, test = split_scenes(len(study.scenes), settings.test_share, rng)
-        _, fitted = fit_study(study, train, rng, EMConfig(prior=Prior(settings.prior_strength)))
+        config = EMConfig(prior=Prior(settings.prior_strength), volume=not settings.coverage)
+        _, fitted = fit_study(study, train, rng, config, coverage=settings.coverage)
         methods = {LEARNED: learned_method(fitted.params, "max"), **BASELINES}
         result.per_seed.append(evaluate_study(study, test, methods))
     for truth in TRUTHS:
@@ -221,7 +225,8 @@ def report_lines(results: Mapping[str, CrowdResult], settings: StudySettings) ->
         f"Simulated studies (`planit.manipulation.evaluation`, {seconds:.0f} s): per crowd and "
         f"seed ({', '.join(map(str, settings.seeds))}), {settings.n_scenes} scenes x "
         f"{settings.paths_per_scene} paths ({REACH_NAMES[settings.reach]}), 30 annotators, "
-        f"3 labels a path, 10 % label noise; EM (prior strength {settings.prior_strength:g}) "
+        f"3 labels a path, 10 % label noise; EM (prior strength {settings.prior_strength:g}"
+        f"{', coverage weights, the note N(r)' if settings.coverage else ''}) "
         f"on the bad waypoints of {settings.n_scenes - n_test} training scenes, every method "
         f"scored on the other {n_test}. Misclassification (lower is better, chance 0.5) and "
         "nDCG over the full list, within each held-out scene, then the mean over the "
@@ -257,6 +262,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--paths", type=int, default=defaults.paths_per_scene)
     ap.add_argument("--reach", choices=["shoulder", "ik"], default=defaults.reach)
     ap.add_argument("--crowd", choices=list(CROWDS), action="append", dest="crowds")
+    ap.add_argument(
+        "--coverage", action="store_true", help="coverage-weighted EM (the note's N(r))"
+    )
     args = ap.parse_args(argv)
     settings = StudySettings(
         seeds=tuple(args.seeds),
@@ -264,6 +272,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         paths_per_scene=args.paths,
         reach=args.reach,
         crowds=tuple(args.crowds or CROWDS),
+        coverage=args.coverage,
     )
     print(f"wrote {write_manipulation_report(args.report, settings)}")
 

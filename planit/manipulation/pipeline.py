@@ -7,7 +7,7 @@ What the recovery benchmark and the heat-cloud picture share
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -123,9 +123,36 @@ def bad_training_set(study: Study, scenes: Sequence[int]) -> TrainingSet:
     )
 
 
+def coverage_training_set(study: Study, scenes: Sequence[int]) -> TrainingSet:
+    """The rows of every waypoint of every labelled path of ``scenes``, bad or not: where the
+    paths went (:mod:`planit.manipulation.coverage`)."""
+    keep = set(scenes)
+    positions, axes, scene_of = [], [], []
+    for item in study.labelled:
+        if item.scene in keep:
+            p, a, _ = item.path.arrays()
+            positions.append(p)
+            axes.append(a)
+            scene_of += [item.scene] * len(p)
+    return training_set([instances_of(s) for s in study.scenes], np.concatenate(positions),
+                        np.concatenate(axes), scene_of)  # fmt: skip
+
+
 def fit_study(
-    study: Study, scenes: Sequence[int], rng: np.random.Generator, config: EMConfig
+    study: Study,
+    scenes: Sequence[int],
+    rng: np.random.Generator,
+    config: EMConfig,
+    *,
+    coverage: bool = False,
 ) -> tuple[TrainingSet, FitResult]:
-    """EM on the bad waypoints of ``scenes``."""
+    """EM on the bad waypoints of ``scenes``; with ``coverage`` each bad row weighted by
+    1 / the coverage density of its pair (:func:`planit.manipulation.coverage.coverage_weights`,
+    off by default: docs/manipulation.md has both measured)."""
     data = bad_training_set(study, scenes)
+    if coverage:
+        from planit.manipulation.coverage import coverage_weights
+
+        weights = coverage_weights(data, coverage_training_set(study, scenes))
+        data = replace(data, weight=weights)
     return data, fit(data, rng, config)
