@@ -60,7 +60,7 @@ def scott_bandwidths(sample: FloatArray) -> FloatArray:
     factor = n ** (-1.0 / ((d - 1) + 4))
     sd = sample.std(axis=0, ddof=1) if n > 1 else np.ones(d)
     sd[-2:] = math.sqrt(float(np.mean(sd[-2:] ** 2)))
-    return np.maximum(sd * factor, MIN_BANDWIDTH)
+    return np.asarray(np.maximum(sd * factor, MIN_BANDWIDTH), dtype=float)
 
 
 def log_kde(points: FloatArray, sample: FloatArray, bandwidth: FloatArray) -> FloatArray:

@@ -317,7 +317,7 @@ def _scene_weight(data: TrainingSet, resp: FloatArray) -> FloatArray:
     if data.weight is None:
         return np.bincount(data.scene, minlength=len(data.counts)).astype(float)
     per_waypoint = np.add.reduceat(resp * data.weight, data.starts)
-    return np.bincount(data.scene, weights=per_waypoint, minlength=len(data.counts))
+    return np.bincount(data.scene, weights=per_waypoint, minlength=len(data.counts)).astype(float)
 
 
 def _update_eta(
