@@ -31,6 +31,11 @@ factor's update (and η's) is taken only if it does not lower the expected
 objective (``EMConfig.safeguard``): a generalised EM whose objective never
 decreases. Several starts (one from the nearest instance of every waypoint,
 the others random); the best final objective wins.
+
+Optional row weights (``TrainingSet.weight``, :mod:`planit.manipulation.coverage`) scale
+each row's responsibility in the M-step's statistics and in η's scene totals; the trace
+and the restarts' comparison stay the unweighted log posterior (a stopping rule then:
+a row-weighted M-step climbs no single likelihood). None (the default) is the plain fit.
 """
 
 from __future__ import annotations
