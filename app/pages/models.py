@@ -1,13 +1,21 @@
-"""``/models``: the current model's heatmaps, for people who would rather look than read."""
+"""``/models``: the current model's heatmaps, for people who would rather look than read;
+``/models/heatcloud``: a manipulation scene's learned cost in 3-D (rotate and slice)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse
 
 from app.api.deps import SessionDep
 from app.api.models import version_out
+from app.schemas.manipulation import HEAT_CLOUD_AXES, HEAT_CLOUD_CELL_M
+from app.schemas.research import ModelVersionId
 from app.services.learning import current_version
+from app.services.manipulation_learning import KEY
+from app.services.manipulation_pictures import CLOUD_KIND
+from app.services.manipulation_views import viewer_choices
 from app.web import templates
 
 router = APIRouter(include_in_schema=False)
@@ -17,4 +25,30 @@ router = APIRouter(include_in_schema=False)
 def models_page(request: Request, session: SessionDep) -> HTMLResponse:
     version = current_version(session)
     model = None if version is None else version_out(session, version)
-    return templates.TemplateResponse(request, "models.html", {"model": model})
+    manipulation = None if model is None else model.parameters.get(KEY)
+    return templates.TemplateResponse(
+        request,
+        "models.html",
+        {"model": model, "manipulation": manipulation, "cloud_kind": CLOUD_KIND},
+    )
+
+
+@router.get("/models/heatcloud", response_class=HTMLResponse)
+def heat_cloud_page(
+    request: Request,
+    session: SessionDep,
+    scene: Annotated[str | None, Query(max_length=64)] = None,
+    version: Annotated[ModelVersionId | None, Query()] = None,
+) -> HTMLResponse:
+    """The viewer: static HTML and ``static/heatcloud.js``, which reads
+    ``GET /api/v1/manipulation/scenes/{id}/heatcloud``."""
+    scenes, versions = viewer_choices(session)
+    config = {
+        "scenes": scenes,
+        "versions": [{"id": v, "current": current} for v, current in versions],
+        "scene": scene if scene is not None else (scenes[0] if scenes else None),
+        "version": version,
+        "axes": list(HEAT_CLOUD_AXES),
+        "cell_m": HEAT_CLOUD_CELL_M,
+    }
+    return templates.TemplateResponse(request, "heatcloud.html", {"config": config})

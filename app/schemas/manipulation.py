@@ -119,3 +119,42 @@ class ManipulationCostOut(BaseModel):
         float, Field(description="The path's cost for ranking: max over waypoints.")
     ]
     cost_mean: Annotated[float, Field(description="The mean over waypoints.")]
+
+
+#: Held axes the heat cloud may be drawn for: a name, the unit vector.
+HEAT_CLOUD_AXES: dict[str, tuple[float, float, float]] = {
+    "x": (1.0, 0.0, 0.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "y": (0.0, 1.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "z": (0.0, 0.0, 1.0),
+    "-z": (0.0, 0.0, -1.0),
+}
+#: Cell side of a heat cloud, m: the default and the bounds of the ``cell_m`` query.
+HEAT_CLOUD_CELL_M = 0.05
+HEAT_CLOUD_MIN_CELL_M = 0.02
+HEAT_CLOUD_MAX_CELL_M = 0.25
+#: Most cells of one heat cloud: c(t) is O(cells x instances), the JSON about 12 bytes a cell.
+MAX_HEAT_CLOUD_CELLS = 60_000
+
+
+class HeatCloudOut(BaseModel):
+    """A scene's learned cost on its workspace grid for one fixed held axis."""
+
+    model_version: int
+    scene_id: str
+    axis: tuple[float, float, float] = Field(description="The held object's unit axis.")
+    cell_m: float = Field(description="Cell side, m.")
+    shape: tuple[int, int, int] = Field(description="Cells along x, y, z: (nx, ny, nz).")
+    ticks: tuple[list[float], list[float], list[float]] = Field(
+        description="The cell centres along x, y and z, m."
+    )
+    values: list[float] = Field(
+        description="c(t | E) of each cell, flat in C order: cell (i, j, k) at (i·ny + j)·nz + k."
+    )
+    reachable: list[bool] = Field(
+        description="Whether the robot's arm reaches each cell (the shoulder annulus), same order."
+    )
+    max: float = Field(description="The largest value over the reachable cells (0 if none).")
+    heads: list[tuple[float, float, float]] = Field(description="Each person's head centre, m.")
+    scene: ManipulationScene = Field(description="The scene, to draw it beside the cost.")

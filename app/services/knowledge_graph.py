@@ -2,7 +2,10 @@
 
 Nodes: the activity types, the current model's planning affordances (their
 parameters, prior and heatmaps), object types and their attributes, a person
-(what ``interacting`` targets), the heatmap images and the model versions.
+(what ``interacting`` targets), the heatmap images and the model versions; when
+the current model has a manipulation model, its attribute pairs (held attribute
+→ target attribute, their parameters and prior, the held attribute's heat
+cloud), the attributes they name and the person's parts.
 Edges are properties whose value is a node's ``@id`` (``@type: @id`` in the
 context). Every term is documented in docs/api.md ("Knowledge graph").
 """
@@ -16,7 +19,12 @@ from sqlalchemy.orm import Session
 
 from app.models import Artefact, ModelVersion
 from app.services.learning import current_version
+from app.services.manipulation_learning import version_pair_params
+from app.services.manipulation_pictures import CLOUD_KIND
 from planit.affordance.params import Component, params_from_json, params_to_json
+from planit.manipulation.params import PAIRS, pair_name
+from planit.manipulation.params import params_to_json as pairs_to_json
+from planit.manipulation.spec import HUMAN_ATTRIBUTES
 from planit.world.vocabulary import ACTIVITY_TARGETS, OBJECT_KINDS, ActivityType, ObjectType
 
 #: Most model versions listed (the newest); a graph is a summary, /api/v1/models has them all.
@@ -31,6 +39,9 @@ EDGE_TERMS = (
     "heatmap",
     "hasAttribute",
     "ofModel",
+    "heldAttribute",
+    "targetAttribute",
+    "partOf",
 )
 PERSON_ID = "person"
 #: The artefacts that picture one affordance (app.services.learning.publish_heatmaps).
@@ -175,6 +186,74 @@ def _affordance_nodes(
     return nodes, by_activity
 
 
+def _manipulation_nodes(
+    session: Session, version: ModelVersion, base: str, known_attributes: set[str]
+) -> list[dict[str, Any]]:
+    """The current version's manipulation pairs, the attributes they name that the navigation
+    vocabulary lacks (a person's parts with ``partOf``), and the reference heat clouds."""
+    try:
+        params = version_pair_params(version.parameters)
+    except ValueError:
+        return []  # unreadable: nothing to show, as for the affordances
+    if params is None:
+        return []
+    model_id = _id("model", version.id)
+    clouds = {
+        a.key: a
+        for a in session.scalars(
+            select(Artefact).where(
+                Artefact.model_version_id == version.id, Artefact.kind == CLOUD_KIND
+            )
+        )
+    }
+    doc = pairs_to_json(params)
+    nodes: list[dict[str, Any]] = []
+    for i, (held, target) in enumerate(PAIRS):
+        name = pair_name(i)
+        numbers = doc[name]
+        cloud = clouds.get(held.value)
+        nodes.append(
+            {
+                "@id": f"manipulation/{name}/v{version.id}",
+                "@type": "ManipulationPreference",
+                "name": name,
+                "heldAttribute": [_id("attribute", held.value)],
+                "targetAttribute": [_id("attribute", target.value)],
+                "parameters": {k: v for k, v in numbers.items() if k != "eta"},
+                "prior": numbers["eta"],
+                "learnedIn": [model_id],
+                "heatmap": [] if cloud is None else [f"{base}/media/{cloud.path}"],
+            }
+        )
+    named = sorted({a.value for pair in PAIRS for a in pair} - known_attributes)
+    for attribute in named:
+        if attribute in {a.value for a in HUMAN_ATTRIBUTES}:
+            nodes.append(
+                {
+                    "@id": _id("attribute", attribute),
+                    "@type": "PersonPart",
+                    "name": attribute,
+                    "partOf": [PERSON_ID],
+                }
+            )
+        else:
+            nodes.append(
+                {"@id": _id("attribute", attribute), "@type": "ObjectAttribute", "name": attribute}
+            )
+    nodes += [
+        {
+            "@id": f"{base}/media/{a.path}",
+            "@type": "Heatmap",
+            "kind": a.kind,
+            "key": a.key,
+            "encodingFormat": a.media_type,
+            "ofModel": [model_id],
+        }
+        for a in sorted(clouds.values(), key=lambda a: a.key)
+    ]
+    return nodes
+
+
 def knowledge_graph(session: Session, public_base_url: str) -> dict[str, Any]:
     """The whole graph as one JSON-LD document: ``{"@context": …, "@graph": [nodes]}``."""
     base = public_base_url.rstrip("/")
@@ -190,10 +269,14 @@ def knowledge_graph(session: Session, public_base_url: str) -> dict[str, Any]:
     by_activity: dict[str, str] = {}
     if current is not None:
         affordances, by_activity = _affordance_nodes(session, current, base)
+    objects = _object_nodes()
+    known = {n["name"] for n in objects if n["@type"] == "ObjectAttribute"}
+    manipulation = [] if current is None else _manipulation_nodes(session, current, base, known)
     graph = [
         *_activity_nodes(by_activity),
         *affordances,
-        *_object_nodes(),
+        *objects,
+        *manipulation,
         *_model_nodes(versions, base),
     ]
     return {"@context": context(public_base_url), "@graph": graph}

@@ -42,7 +42,14 @@ from app.models import (
     Trajectory,
     utcnow,
 )
-from app.services import annotator_stats, jobs, manipulation_learning, room_maps, world
+from app.services import (
+    annotator_stats,
+    jobs,
+    manipulation_learning,
+    manipulation_pictures,
+    room_maps,
+    world,
+)
 from app.settings import Settings
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.em import NothingToLearn as NothingToLearn  # raised by learn()
@@ -386,6 +393,7 @@ def prepare(
         )
     params = params_from_json(version.parameters)
     artefacts = publish_heatmaps(session_factory, settings, version.id, params)
+    artefacts += manipulation_pictures.publish_clouds(settings, version.id, version.parameters)
     rows = [_artefact_row(a) for a in artefacts]
     version_id = version.id
 

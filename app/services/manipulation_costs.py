@@ -6,8 +6,7 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from app.schemas.manipulation import ManipulationCostIn, ManipulationCostOut, WaypointCost
-from app.services.errors import Invalid, NotFound
-from app.services.manipulation_learning import version_pair_params
+from app.services.manipulation_views import manipulation_params
 from app.services.research import resolve_version
 from planit.manipulation.model import cost, instances_of, log_terms
 from planit.manipulation.params import pair_name
@@ -18,15 +17,7 @@ def score_path(session: Session, body: ManipulationCostIn) -> ManipulationCostOu
     contributes most, and the path's max and mean (the numbers of
     :func:`planit.manipulation.model.cost`)."""
     version = resolve_version(session, body.model_version)
-    try:
-        params = version_pair_params(version.parameters)
-    except ValueError as exc:
-        raise Invalid(f"model version {version.id} cannot be read by this server: {exc}") from exc
-    if params is None:
-        raise NotFound(
-            f"model version {version.id} has no manipulation model: label manipulation videos "
-            "(or `planit manipulation simulate`) and learn again"
-        )
+    params = manipulation_params(version)
     positions, axes, _ = body.path.arrays()
     instances = instances_of(body.scene)
     if len(instances) == 0:
