@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from planit.manipulation.generator import HELD_KINDS, VOCABULARY
 from planit.manipulation.spec import (
@@ -89,3 +90,31 @@ def reachable_carry(duration_s: float = 2.0) -> HeldPath:
     """A straight carry over the table of :func:`reachable_scene` at 10 Hz, the axis ahead."""
     n = round(duration_s * 10) + 1
     return straight_path((0.65, -0.45, 0.95), (0.95, 0.05, 1.1), (1.0, 0.0, 0.0), n=n)
+
+
+def store_manipulation_model(factory: Any, params: Any, *, current: bool = True) -> int:
+    """A model version with the reference navigation model and ``params`` (PairParams) as its
+    manipulation model, in the document the learn job writes; its id."""
+    from app.db import transaction
+    from app.models import ModelVersion
+    from app.services.manipulation_learning import KEY
+    from planit.affordance.params import REFERENCE_PARAMS
+    from planit.manipulation.params import params_to_json
+    from tests.research_fixtures import store_model
+
+    version_id = store_model(factory, REFERENCE_PARAMS, current=current)
+    with transaction(factory) as session:
+        version = session.get_one(ModelVersion, version_id)
+        version.parameters = {
+            **version.parameters,
+            KEY: {
+                "volume": params.volume,
+                "pairs": params_to_json(params),
+                "n_iter": 7,
+                "converged": True,
+                "n_waypoints": 120,
+                "n_labels": 12,
+                "log_likelihood_trace": [-2.0, -1.5],
+            },
+        }
+    return version_id
