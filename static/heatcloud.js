@@ -185,6 +185,7 @@
       ctx.lineWidth = 2;
       ctx.stroke();
     }
+    drawAxes(ctx);
     const robot = project([d.scene.robot.x, d.scene.robot.y, s.height]);
     ctx.fillStyle = "#333333";
     ctx.beginPath();
@@ -193,6 +194,28 @@
     ctx.lineTo(robot[0] + 7, robot[1] + 6);
     ctx.closePath();
     ctx.fill();
+  }
+
+  // The world's x, y and z as short arrows in the corner, turned as the cloud is.
+  function drawAxes(ctx) {
+    const { yaw, pitch } = state;
+    const r = [Math.cos(yaw), -Math.sin(yaw), 0];
+    const u = [Math.sin(yaw) * Math.sin(pitch), Math.cos(yaw) * Math.sin(pitch), Math.cos(pitch)];
+    const origin = [40, cloud.height - 40];
+    const names = ["x", "y", "z"];
+    ctx.font = "13px sans-serif";
+    ctx.lineWidth = 2;
+    for (let n = 0; n < 3; n++) {
+      const e = [0, 0, 0];
+      e[n] = 1;
+      const tip = [origin[0] + 28 * (e[0] * r[0] + e[1] * r[1]), origin[1] - 28 * (e[0] * u[0] + e[1] * u[1] + e[2] * u[2])];
+      ctx.strokeStyle = ctx.fillStyle = "#555555";
+      ctx.beginPath();
+      ctx.moveTo(origin[0], origin[1]);
+      ctx.lineTo(tip[0], tip[1]);
+      ctx.stroke();
+      ctx.fillText(names[n], tip[0] + 3, tip[1] - 3);
+    }
   }
 
   // -- the slice at height index k, from above, +y up ----------------------------------------

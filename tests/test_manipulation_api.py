@@ -17,15 +17,17 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import select
 
 from app.db import SessionFactory, transaction
-from app.models import ModelVersion
+from app.models import Artefact, ModelVersion
 from app.services import learning, manipulation, simulation
 from app.services.manipulation_learning import KEY, version_pair_params
+from app.services.manipulation_pictures import CLOUD_KIND
 from app.services.manipulation_sim import ManipulationCrowdSpec, simulate_manipulation_crowd
 from app.settings import Settings
 from planit.manipulation.model import cost, instances_of
-from planit.manipulation.params import N_PAIRS
+from planit.manipulation.params import HELD_ATTRIBUTES, N_PAIRS
 from tests.crowd_fixtures import seed_sampled_rooms
 from tests.manipulation_fixtures import reachable_carry, reachable_scene, straight_path
 from tests.research_fixtures import research_app
@@ -81,6 +83,21 @@ def test_the_learn_job_keeps_the_manipulation_model_in_the_version(
     assert math.isclose(float(params.eta.sum()), 1.0, rel_tol=1e-9)
     trace = doc["log_likelihood_trace"]
     assert all(b >= a - 1e-9 for a, b in itertools.pairwise(trace))
+
+
+def test_the_learn_job_draws_the_reference_heat_clouds(
+    session_factory: SessionFactory, settings: Settings, learned: int
+) -> None:
+    """One heat cloud per held attribute, stored with the version like its heatmaps."""
+    with session_factory() as session:
+        clouds = session.scalars(
+            select(Artefact)
+            .where(Artefact.model_version_id == learned, Artefact.kind == CLOUD_KIND)
+            .order_by(Artefact.id)
+        ).all()
+        assert sorted(a.key for a in clouds) == sorted(h.value for h in HELD_ATTRIBUTES)
+        for a in clouds:
+            assert (settings.media_root / a.path).stat().st_size == a.size_bytes
 
 
 @pytest.fixture

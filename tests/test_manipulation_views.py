@@ -170,6 +170,7 @@ def test_publish_clouds_draws_one_png_per_held_attribute(
         data = (settings.media_root / a.path).read_bytes()
         assert len(data) == a.size_bytes
         image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        assert image is not None
         assert image.shape == (520, 640, 3)
         # Something is drawn beyond the white background and the grey table outline.
         coloured = (image.max(axis=2).astype(int) - image.min(axis=2)) > 60
