@@ -69,7 +69,8 @@ def test_the_viewer_rotates_and_slices(browser: Browser, base_url: str, shots: P
     page.mouse.down()
     page.mouse.move(cx + 120, cy + 40, steps=6)
     page.mouse.up()
-    page.wait_for_function(f"document.querySelector('#cloud').dataset.yaw !== '{yaw}'")
+    # Selectors, not wait_for_function: its polling evaluates strings, which the CSP forbids.
+    page.wait_for_selector(f'#cloud:not([data-yaw="{yaw}"])', timeout=10_000)
     assert pixels(page, "#cloud") != before
     page.screenshot(path=str(shots / "heatcloud-1280.png"), full_page=True)
 
@@ -78,7 +79,7 @@ def test_the_viewer_rotates_and_slices(browser: Browser, base_url: str, shots: P
     cloud_before = pixels(page, "#cloud")
     k = int(page.get_attribute("#slice", "data-k") or "0")
     page.locator("#height").fill(str(k + 2))
-    page.wait_for_function(f"document.querySelector('#slice').dataset.k === '{k + 2}'")
+    page.wait_for_selector(f'#slice[data-k="{k + 2}"]', timeout=10_000)
     assert page.locator("#slice-title").inner_text() != title
     assert "Slice at z = " in page.locator("#slice-title").inner_text()
     assert pixels(page, "#slice") != slice_before
