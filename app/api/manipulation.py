@@ -1,4 +1,5 @@
-"""The learned manipulation cost of a held-object path (docs/manipulation.md)."""
+"""The manipulation routes: the learned cost of a held-object path, and a stored scene's heat
+cloud (docs/manipulation.md)."""
 
 from __future__ import annotations
 

@@ -141,6 +141,26 @@ MAX_HEAT_CLOUD_CELLS = 60_000
 class HeatCloudOut(BaseModel):
     """A scene's learned cost on its workspace grid for one fixed held axis."""
 
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "model_version": 3,
+                    "scene_id": "knife-at-table",
+                    "axis": [1.0, 0.0, 0.0],
+                    "cell_m": 0.4,
+                    "shape": [2, 3, 1],
+                    "ticks": [[0.7, 1.1], [-0.5, -0.1, 0.3], [1.0]],
+                    "values": [0.0012, 0.0031, 0.0107, 0.0009, 0.0154, 0.0862],
+                    "reachable": [True, True, True, False, True, True],
+                    "max": 0.0862,
+                    "heads": [[1.75, 0.2, 1.2]],
+                    "scene": EXAMPLE_SCENE,
+                }
+            ]
+        }
+    )
+
     model_version: int
     scene_id: str
     axis: tuple[float, float, float] = Field(description="The held object's unit axis.")
