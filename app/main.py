@@ -73,25 +73,32 @@ API_STATEMENT_TIMEOUT_S = 30.0
 SPARE_THREADS = 16
 
 
-#: SQLite: requests holding a database session at once (one writing, one ready to).
-#: Every transaction there is a writer (``BEGIN IMMEDIATE``), so more would only
-#: wait at the writer lock, and their threads' Python work would take the GIL
-#: from the one writing: at 200 annotators, 15 slots cost 7.1 ms of server CPU
-#: per label and 2 slots 5.7 ms (docs/load.md).
+#: Requests of one server process holding a database session at once, unless
+#: ``PLANIT_DB_SESSION_SLOTS`` says otherwise. A process runs Python one thread at
+#: a time (the GIL): requests beyond a few only queue, and their threads' work takes
+#: the GIL from the one whose transaction holds the locks. On SQLite every
+#: transaction is a writer (``BEGIN IMMEDIATE``), so two suffice (one writing, one
+#: ready); on PostgreSQL a few overlap their waits on the server. Measured at 200
+#: annotators (docs/load.md): SQLite 7.1 ms of server CPU per label with 15 slots,
+#: 5.7 ms with 2; PostgreSQL ``--workers 2`` 123 labels/s with 15, 170 with 4.
 SQLITE_SESSION_SLOTS = 2
+POSTGRESQL_SESSION_SLOTS = 4
 
 
 def database_slots(settings: Settings) -> anyio.CapacityLimiter:
-    """Requests allowed to hold a database session at once: one per pooled connection
-    (on SQLite at most :data:`SQLITE_SESSION_SLOTS`).
+    """Requests allowed to hold a database session at once: ``db_session_slots`` (by
+    default :data:`SQLITE_SESSION_SLOTS` or :data:`POSTGRESQL_SESSION_SLOTS`), at
+    most one per pooled connection.
 
     The thread pool is grown, if need be, to leave ``SPARE_THREADS`` beyond
     them, which is what lets the request holding a lock always get a thread
-    (see :mod:`app.api.deps`). Call from inside the event loop.
+    (see :mod:`app.api.deps`). Connections beyond the slots stay for what opens a
+    session of its own while its request holds one (API-key checks). Call from
+    inside the event loop.
     """
-    n = settings.db_pool_size + settings.db_max_overflow
-    if settings.is_sqlite:
-        n = min(n, SQLITE_SESSION_SLOTS)
+    default = SQLITE_SESSION_SLOTS if settings.is_sqlite else POSTGRESQL_SESSION_SLOTS
+    wanted = settings.db_session_slots or default
+    n = min(wanted, settings.db_pool_size + settings.db_max_overflow)
     threads = anyio.to_thread.current_default_thread_limiter()
     threads.total_tokens = max(threads.total_tokens, n + SPARE_THREADS)
     return anyio.CapacityLimiter(n)

@@ -60,6 +60,13 @@ class Settings(BaseSettings):
 
     db_pool_size: int = Field(5, ge=1, description="Database connections kept per process.")
     db_max_overflow: int = Field(10, ge=0, description="Extra database connections on bursts.")
+    db_session_slots: int | None = Field(
+        None,
+        ge=1,
+        le=1000,
+        description="Requests of one server process holding a database session at once "
+        "(at most pool size + overflow); unset: 2 on SQLite, 4 on PostgreSQL.",
+    )
     sqlite_busy_timeout_s: float = Field(30.0, gt=0, description="SQLite wait for a lock.")
 
     video_width: int = Field(480, ge=64, le=1920, description="Rendered video width, pixels.")
