@@ -27,7 +27,7 @@ from planit.render.camera import Camera
 from planit.render.furniture import BUILDERS, DARK_WOOD, WOOD
 from planit.render.humans import Look, placed_mannequin
 from planit.render.pr2_arm import JOINT_NAMES, REST_ANGLES, TOOL_LINK, pr2_arm_urdf_path
-from planit.render.scene import FLOOR_COLOUR, GROUND_COLOUR, Renderer, egl_wanted
+from planit.render.scene import FLOOR_COLOUR, GROUND_COLOUR, Renderer, capture, egl_wanted
 from planit.render.shapes import RGBA, Part, box, place, yaw_quaternion
 from planit.render.video import (
     VideoInfo,
@@ -228,20 +228,7 @@ class ManipulationStage:
 
     def render(self, camera: Camera) -> np.ndarray:
         """One frame as a BGR image (H, W, 3) uint8."""
-        view, projection = camera.gl_matrices()
-        _, _, rgba, _, _ = pybullet.getCameraImage(
-            camera.width,
-            camera.height,
-            view,
-            projection,
-            renderer=self.renderer.flag,
-            lightDirection=[-0.4, -0.6, 1.0],
-            shadow=0,
-            flags=pybullet.ER_NO_SEGMENTATION_MASK,
-            physicsClientId=self.client,
-        )
-        image = np.asarray(rgba, dtype=np.uint8).reshape(camera.height, camera.width, 4)
-        return np.ascontiguousarray(image[..., 2::-1])
+        return capture(self.client, self.renderer, camera)
 
     def close(self) -> None:
         if pybullet.isConnected(self.client):

@@ -269,20 +269,7 @@ class Scene:
 
     def render(self, camera: Camera) -> np.ndarray:
         """One frame as a BGR image (H, W, 3) uint8."""
-        view, projection = camera.gl_matrices()
-        _, _, rgba, _, _ = pybullet.getCameraImage(
-            camera.width,
-            camera.height,
-            view,
-            projection,
-            renderer=self.renderer.flag,
-            lightDirection=[-0.4, -0.6, 1.0],
-            shadow=0,
-            flags=pybullet.ER_NO_SEGMENTATION_MASK,
-            physicsClientId=self.client,
-        )
-        image = np.asarray(rgba, dtype=np.uint8).reshape(camera.height, camera.width, 4)
-        return np.ascontiguousarray(image[..., 2::-1])
+        return capture(self.client, self.renderer, camera)
 
     def visible_share(self, camera: Camera, bodies: list[int]) -> float:
         """Share of the image (segmentation render) in which ``bodies`` are seen."""
@@ -318,3 +305,21 @@ def pose_at(waypoints: FloatArray, t: float) -> tuple[float, float, float]:
     y = float(np.interp(t, times, waypoints[:, 1]))
     theta = float(np.interp(t, times, np.unwrap(waypoints[:, 2])))
     return x, y, theta
+
+
+def capture(client: int, renderer: Renderer, camera: Camera) -> np.ndarray:
+    """One frame of ``client``'s scene through ``camera``, as a BGR image (H, W, 3) uint8."""
+    view, projection = camera.gl_matrices()
+    _, _, rgba, _, _ = pybullet.getCameraImage(
+        camera.width,
+        camera.height,
+        view,
+        projection,
+        renderer=renderer.flag,
+        lightDirection=[-0.4, -0.6, 1.0],
+        shadow=0,
+        flags=pybullet.ER_NO_SEGMENTATION_MASK,
+        physicsClientId=client,
+    )
+    image = np.asarray(rgba, dtype=np.uint8).reshape(camera.height, camera.width, 4)
+    return np.ascontiguousarray(image[..., 2::-1])
