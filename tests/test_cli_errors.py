@@ -52,6 +52,8 @@ DATABASE_COMMANDS: dict[str, list[str]] = {
     "admins remove": ["ann"],
     "jobs enqueue": ["ping"],
     "jobs list": [],
+    "manipulation generate": [],
+    "manipulation simulate": [],
 }
 #: Commands that need no migrated database, and why.
 NO_CHECK = {
