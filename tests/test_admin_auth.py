@@ -284,7 +284,10 @@ def test_forged_or_expired_cookies_are_refused(
     forged = issue_session("not the key", "admin", time.time())
     expired = issue_session(secret, "admin", time.time() - SESSION_TTL_S - 5)
     good = issue_session(secret, "admin", time.time())
-    for token in (forged, expired, good[:-2] + "00", "garbage"):
+    # One hex digit of the MAC changed (to another digit: a fixed "00" was the MAC itself
+    # once in 256 tokens).
+    tampered = good[:-1] + ("1" if good[-1] == "0" else "0")
+    for token in (forged, expired, tampered, "garbage"):
         client.cookies.set(SESSION_COOKIE, token, path="/admin")
         assert client.get("/admin/probe", headers=JSON).status_code == 401
         client.cookies.clear()
