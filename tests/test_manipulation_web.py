@@ -118,7 +118,7 @@ def test_migration_admits_the_category_and_keeps_every_trajectory(bare_engine: E
     with pytest.raises(REFUSED):
         _insert_environment(bare_engine, "scene", "manipulation")
     migrate.upgrade(bare_engine)
-    assert migrate.current_revision(bare_engine) == "0009"
+    assert migrate.current_revision(bare_engine) == "0010"
 
 
 def _seed(factory: SessionFactory) -> tuple[list[str], list[str]]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
@@ -11,17 +13,46 @@ from app import migrate
 from app.migrate import SchemaState, render_item
 from app.models import Base
 
+#: Indexes on expressions, which autogenerate cannot compare (SQLite does not reflect
+#: them): :func:`test_expression_indexes_exist` checks them instead.
+EXPRESSION_INDEXES = {"ix_trajectory_loads_active": "load + band"}
+
+
+def _comparable(obj: object, name: str | None, kind: str, reflected: bool, _to: object) -> bool:
+    return not (kind == "index" and name in EXPRESSION_INDEXES)
+
 
 def _schema_diff(engine: Engine) -> list[object]:
     with engine.connect() as conn:
         context = MigrationContext.configure(
-            conn, opts={"compare_type": True, "render_item": render_item}
+            conn,
+            opts={
+                "compare_type": True,
+                "render_item": render_item,
+                "include_object": _comparable,
+            },
         )
-        return list(compare_metadata(context, Base.metadata))
+        with warnings.catch_warnings():
+            # SQLite's reflection skips expression indexes with a warning; they are
+            # excluded from the comparison above and checked below.
+            warnings.filterwarnings("ignore", "Skipped unsupported reflection of expression")
+            warnings.filterwarnings("ignore", "autogenerate skipping metadata-specified expr")
+            return list(compare_metadata(context, Base.metadata))
 
 
 def test_models_match_migrations(engine: Engine) -> None:
     assert _schema_diff(engine) == []
+
+
+def test_expression_indexes_exist(engine: Engine) -> None:
+    for name, expression in EXPRESSION_INDEXES.items():
+        if engine.dialect.name == "sqlite":
+            query = "SELECT sql FROM sqlite_master WHERE type = 'index' AND name = :name"
+        else:
+            query = "SELECT indexdef FROM pg_indexes WHERE indexname = :name"
+        with engine.connect() as conn:
+            definition = conn.execute(text(query), {"name": name}).scalar_one()
+        assert expression in definition.replace("(", "").replace(")", "")
 
 
 def test_every_table_is_created(engine: Engine) -> None:

@@ -22,7 +22,7 @@ from app.models.enums import (
     SessionStatus,
 )
 from app.models.job import Job
-from app.models.learning import ModelVersion, ModelVersionAnnotator
+from app.models.learning import ModelVersion, ModelVersionAnnotator, TrajectoryInformativeness
 from app.models.media import Artefact, Video
 from app.models.world import Environment, Trajectory
 
@@ -49,6 +49,7 @@ __all__ = [
     "SegmentLabel",
     "SessionStatus",
     "Trajectory",
+    "TrajectoryInformativeness",
     "TrajectoryLoad",
     "Video",
     "utcnow",

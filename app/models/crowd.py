@@ -213,3 +213,21 @@ class TrajectoryLoad(Base):
     is_gold: Mapped[bool] = mapped_column(default=False)
     has_video: Mapped[bool] = mapped_column(default=False)
     rank: Mapped[int] = mapped_column(BigInteger)
+    band: Mapped[int] = mapped_column(
+        default=0,
+        server_default="0",
+        doc="Informativeness band under the current model, 0 the most informative "
+        "(app.services.informativeness); 0 for every trajectory until a model has scored "
+        "them. The active hand-out orders by load + band (migration 0010).",
+    )
+
+
+#: The active hand-out's order (``PLANIT_CROWD_ASSIGNMENT=active``, docs/crowd.md): least
+#: ``load + band`` first, ties by ``rank``, read in index order like the balanced one.
+Index(
+    "ix_trajectory_loads_active",
+    TrajectoryLoad.has_video,
+    TrajectoryLoad.is_gold,
+    TrajectoryLoad.load + TrajectoryLoad.band,
+    TrajectoryLoad.rank,
+)

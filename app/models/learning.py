@@ -75,3 +75,23 @@ class ModelVersionAnnotator(Base):
     weight: Mapped[float] = mapped_column(
         default=1.0, doc="Weight of their waypoints in the fit (1 unless reliability-weighted)."
     )
+
+
+class TrajectoryInformativeness(Base):
+    """What labelling a trajectory would teach a model version (docs/active.md).
+
+    Written by the learn job for every trajectory with a video when the version is
+    made current; ``band`` is the score's quantile band (0 the most informative),
+    copied to ``trajectory_loads.band`` for the active hand-out.
+    """
+
+    __tablename__ = "trajectory_informativeness"
+
+    model_version_id: Mapped[int] = mapped_column(
+        ForeignKey("model_versions.id", ondelete="CASCADE"), primary_key=True
+    )
+    trajectory_id: Mapped[str] = mapped_column(
+        ForeignKey("trajectories.id", ondelete="CASCADE"), primary_key=True
+    )
+    score: Mapped[float]
+    band: Mapped[int]

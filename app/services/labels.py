@@ -123,7 +123,7 @@ class _Task:
 
 
 @functools.cache
-def _task_query() -> Select[Any]:
+def _task_query() -> Select[Assignment, float, int, bool, Any]:
     """The assignment ``:assignment_id`` with its video's frame grid, its trajectory's gold
     flag and its session's submitted count. Built once: building and keying a statement
     costs more than running it."""

@@ -76,7 +76,8 @@ def cost_levels(cost: FloatArray, scale: float) -> np.ndarray:
     if not scale > 0:
         raise ValueError(f"scale must be positive, got {scale}")
     ratio = np.clip(np.nan_to_num(np.asarray(cost, dtype=float) / scale), 0.0, 1.0)
-    return np.rint(ratio * MAX_LEVEL).astype(np.int64)
+    levels: np.ndarray = np.rint(ratio * MAX_LEVEL).astype(np.int64)
+    return levels
 
 
 def to_ros_map(

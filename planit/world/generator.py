@@ -103,7 +103,8 @@ class Wall:
         return math.atan2(n[1], n[0])
 
     def point(self, u: float) -> np.ndarray:
-        return self.start + self.along * u
+        point: np.ndarray = self.start + self.along * u
+        return point
 
 
 @dataclass

@@ -58,7 +58,8 @@ def rect_corners(
     c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
     x = local[..., 0] * c - local[..., 1] * s
     y = local[..., 0] * s + local[..., 1] * c
-    return np.stack([x, y], axis=-1) + centers[:, None, :]
+    corners: np.ndarray = np.stack([x, y], axis=-1) + centers[:, None, :]
+    return corners
 
 
 def _rect_axes(corners: FloatArray) -> FloatArray:
