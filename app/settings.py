@@ -101,6 +101,26 @@ class Settings(BaseSettings):
         description="Where a finished annotator is sent; {code} is the completion code "
         "(Prolific: https://app.prolific.com/submissions/complete?cc={code}).",
     )
+    crowd_assignment: Literal["balanced", "active"] = Field(
+        "balanced",
+        description="How the next task is chosen: balanced (least labels first) or active "
+        "(docs/active.md)",
+    )
+    crowd_active_method: Literal["committee", "coverage"] = Field(
+        "committee",
+        description="Informativeness under active assignment: committee (bootstrap EM fits' "
+        "disagreement on cost ranks, plus coverage) or coverage alone (docs/active.md).",
+    )
+    crowd_active_bands: int = Field(
+        3,
+        ge=1,
+        le=100,
+        description="Quantile bands of informativeness; band b is handed out as if it had b "
+        "more labels (docs/active.md).",
+    )
+    crowd_active_committee: int = Field(
+        4, ge=2, le=50, description="Committee members (bootstrap EM fits) per learn."
+    )
     max_request_bytes: int = Field(
         1_048_576, ge=1024, description="Largest request body accepted, bytes (413 above)."
     )

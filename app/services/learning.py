@@ -44,6 +44,7 @@ from app.models import (
 )
 from app.services import (
     annotator_stats,
+    informativeness,
     jobs,
     manipulation_learning,
     manipulation_pictures,
@@ -138,6 +139,8 @@ class Snapshot:
     waypoint_annotators: list[np.ndarray] = field(default_factory=list)
     #: Ids of every learnable submission the snapshot saw (marked ``learned_in`` on publish).
     submission_ids: tuple[int, ...] = ()
+    #: The room of each entry of ``rooms``.
+    environment_ids: tuple[str, ...] = ()
 
 
 def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
@@ -203,6 +206,7 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         by_annotator,
         [np.concatenate(owners[env_id]) for env_id, _ in ordered],
         tuple(int(submission_id) for submission_id, _ in taken),
+        tuple(env_id for env_id, _ in ordered),
     )
 
 
@@ -338,18 +342,10 @@ def prepare(
     if version is None:
         if not data.rooms:
             raise NothingToLearn("no bad-labelled segments yet: label some videos first")
-        config = EMConfig(
-            n_restarts=settings.learn_restarts,
-            max_iter=settings.learn_max_iter,
-            background=settings.learn_background,
-            corridor=settings.learn_corridor,
-            planar_distance=settings.learn_planar_distance,
-            prior=Prior(settings.learn_prior_strength),
-        )
         training = training_set(
             data.rooms, areas=data.areas, weights=waypoint_weights(data, weights)
         )
-        result = fit(training, np.random.default_rng(seed), config, init=warm)
+        result = fit(training, np.random.default_rng(seed), em_config(settings), init=warm)
         parameters = params_to_json(result.params)
         if manipulation_data is not None:
             parameters[manipulation_learning.KEY] = manipulation_learning.document(
@@ -396,11 +392,25 @@ def prepare(
     artefacts += manipulation_pictures.publish_clouds(settings, version.id, version.parameters)
     rows = [_artefact_row(a) for a in artefacts]
     version_id = version.id
+    scores = None
+    if settings.crowd_assignment == "active":
+        scores = score(session_factory, settings, params, data, weights, seed)
+        log.info(
+            "model version %d: informativeness of %d trajectories (%s) in %.2fs",
+            version_id,
+            len(scores.by_trajectory),
+            settings.crowd_active_method,
+            scores.seconds,
+        )
 
     def switch(session: Session) -> None:
         make_current(session, version_id, rows, taken)
+        if scores is not None:  # with the version, so bands and the current model agree
+            informativeness.store_scores(
+                session, version_id, scores.by_trajectory, settings.crowd_active_bands
+            )
 
-    summary = {
+    summary: dict[str, Any] = {
         "model_version": version.id,
         "n_iter": version.n_iter,
         "converged": version.converged,
@@ -408,7 +418,40 @@ def prepare(
         "n_waypoints": version.n_waypoints,
         "heatmaps": len(artefacts),
     }
+    if scores is not None:
+        summary["scored"] = len(scores.by_trajectory)
+        summary["scoring_seconds"] = round(scores.seconds, 3)
     return jobs.Outcome(summary, switch)
+
+
+def em_config(settings: Settings) -> EMConfig:
+    """The EM settings of a fit (PLANIT_LEARN_*)."""
+    return EMConfig(
+        n_restarts=settings.learn_restarts,
+        max_iter=settings.learn_max_iter,
+        background=settings.learn_background,
+        corridor=settings.learn_corridor,
+        planar_distance=settings.learn_planar_distance,
+        prior=Prior(settings.learn_prior_strength),
+    )
+
+
+def score(
+    session_factory: SessionFactory,
+    settings: Settings,
+    params: AffordanceParams,
+    data: Snapshot,
+    weights: dict[int, float] | None,
+    seed: int,
+) -> informativeness.Scores:
+    """Every candidate trajectory's informativeness under ``params``, fitted to ``data``
+    (:func:`app.services.informativeness.score_trajectories`; no transaction held)."""
+    training = informativeness.Training(
+        data.rooms, data.areas, data.environment_ids, waypoint_weights(data, weights)
+    )
+    return informativeness.score_trajectories(
+        session_factory, settings, params, training, em_config(settings), seed=seed
+    )
 
 
 #: Submission ids per ``UPDATE … WHERE id IN (…)`` when marking them learned.

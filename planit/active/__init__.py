@@ -1,0 +1,1 @@
+"""Choosing what the crowd labels next: how much a trajectory's label would teach the model."""
