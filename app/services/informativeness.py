@@ -11,9 +11,12 @@ trajectory not scored), so bands and the current model change together.
 
 from __future__ import annotations
 
+import functools
+import json
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from sqlalchemy import delete, func, insert, select, update
@@ -25,7 +28,7 @@ from app.services import world
 from app.settings import Settings
 from planit.active.informativeness import CandidateRoom, TrainingRoom, bands, informativeness
 from planit.affordance.em import EMConfig
-from planit.affordance.features import instances_of
+from planit.affordance.features import Instances, instances_of
 from planit.affordance.params import AffordanceParams
 from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
@@ -48,6 +51,19 @@ class Scores:
 
     by_trajectory: dict[str, float]
     seconds: float
+
+
+@functools.lru_cache(maxsize=4096)
+def _room(spec_json: str, presence: bool) -> tuple[Instances, float]:
+    """A room's instances and floor area, m², from its spec's JSON (the key is the content,
+    so a changed spec is parsed again). Validating a spec is most of the cost of loading
+    the candidates (measured: 7 s of 14 for 1,000 rooms, docs/active.md)."""
+    spec = EnvironmentSpec.model_validate_json(spec_json)
+    return instances_of(spec, presence=presence), polygon_area(spec.room.polygon)
+
+
+def _spec_key(spec_doc: dict[str, Any]) -> str:
+    return json.dumps(spec_doc, sort_keys=True, separators=(",", ":"))
 
 
 def candidates(session: Session, *, presence: bool) -> list[tuple[str, CandidateRoom, list[str]]]:
@@ -73,12 +89,8 @@ def candidates(session: Session, *, presence: bool) -> list[tuple[str, Candidate
     )
     out = []
     for env_id, paths in sorted(by_room.items()):
-        spec = EnvironmentSpec.model_validate(specs[env_id])
-        room = CandidateRoom(
-            instances_of(spec, presence=presence),
-            polygon_area(spec.room.polygon),
-            [np.asarray(w, dtype=float) for _, w in paths],
-        )
+        instances, area = _room(_spec_key(specs[env_id]), presence)
+        room = CandidateRoom(instances, area, [np.asarray(w, dtype=float) for _, w in paths])
         out.append((env_id, room, [t for t, _ in paths]))
     return out
 
