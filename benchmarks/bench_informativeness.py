@@ -25,7 +25,12 @@ import time
 
 import numpy as np
 
-from planit.active.informativeness import CandidateRoom, informativeness
+from planit.active.informativeness import (
+    CandidateRoom,
+    committee_params,
+    informativeness,
+    rank_disagreement,
+)
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.features import instances_of
 from planit.affordance.params import REFERENCE_PARAMS
@@ -44,7 +49,9 @@ def layouts(n: int, per_room: int) -> list[tuple[EnvironmentRecord, list[Traject
     return [(r, sample_room(r.spec, 7, SamplerConfig(n_trajectories=per_room))) for r in rooms]
 
 
-def science(args: argparse.Namespace, made: list[tuple[EnvironmentRecord, list[TrajectoryRecord]]]):
+def science(
+    args: argparse.Namespace, made: list[tuple[EnvironmentRecord, list[TrajectoryRecord]]]
+) -> None:
     training, areas, rooms = [], [], []
     for i in range(args.rooms):
         record, trajectories = made[i % len(made)]
@@ -74,15 +81,21 @@ def science(args: argparse.Namespace, made: list[tuple[EnvironmentRecord, list[T
     )
     for method in ("coverage", "committee"):
         began = time.perf_counter()
-        informativeness(
+        scores = informativeness(
             method, training, params, rooms, np.random.default_rng(1), CONFIG, areas=areas
         )
-        print(f"  {method:9s} {time.perf_counter() - began:6.2f}s")
+        seconds = time.perf_counter() - began
+        q = np.quantile(np.concatenate(scores), [0.1, 0.5, 0.9])
+        print(f"  {method:9s} {seconds:6.2f}s  score p10/p50/p90 {q[0]:.3f} {q[1]:.3f} {q[2]:.3f}")
+    members = committee_params(training, params, np.random.default_rng(1), CONFIG, areas=areas)
+    d = np.concatenate(rank_disagreement(members, rooms))
+    q = np.quantile(d, [0.1, 0.5, 0.9])
+    print(f"  D alone: p10/p50/p90 {q[0]:.3f} {q[1]:.3f} {q[2]:.3f}, max {d.max():.3f}")
 
 
 def database(
     args: argparse.Namespace, made: list[tuple[EnvironmentRecord, list[TrajectoryRecord]]]
-):
+) -> None:
     from sqlalchemy import insert
 
     from app import migrate
