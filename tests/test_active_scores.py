@@ -133,3 +133,24 @@ def test_store_scores_resets_the_bands_of_trajectories_not_scored(
     }
     assert {t: b for t, b in loads.items() if t not in scores} == dict.fromkeys(rooms[4:], 0)
     assert {t: loads[t] for t in scores} == {t: b for t, (_, b) in stored.items()}
+
+
+def test_the_bands_change_with_the_current_model(
+    session_factory: SessionFactory, settings: Settings, rooms: list[str]
+) -> None:
+    """prepare scores; only its switch (the job's completion transaction) stores them."""
+    active = _settings(settings, "active")
+    simulation.simulate_crowd(session_factory, active, simulation.CrowdSpec(n_annotators=3, seed=4))
+    outcome = learning.prepare(session_factory, active)
+    assert outcome.result["scored"] == len(rooms) - 2
+    assert _stored(session_factory)[0] == {}
+    with session_factory() as session:
+        assert learning.current_version(session) is None
+    assert outcome.effects is not None
+    with transaction(session_factory) as session:
+        outcome.effects(session)
+    with session_factory() as session:
+        current = learning.current_version(session)
+    assert current is not None
+    assert current.id == outcome.result["model_version"]
+    _check_bands(session_factory, current.id, rooms[2:])
