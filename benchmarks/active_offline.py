@@ -11,7 +11,7 @@ nothing when no waypoint is bad. Every policy starts from the same random
 (at most one label each) and EM refits warm. Policies: ``random`` (what the
 balanced hand-out does while every trajectory has the same load), ``coverage``
 and ``committee`` (top scores). Reported: the misclassification rate (``max``
-aggregation) on the held-out rooms after each round, mean over seeds.
+aggregation) on the held-out rooms after each round, mean and standard error over seeds.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def main() -> None:
                 rates.append(rate)
         return float(np.mean(rates))
 
-    curves = {p: np.zeros(args.rounds + 1) for p in POLICIES}
+    curves = {p: np.zeros((args.seeds, args.rounds + 1)) for p in POLICIES}
     candidates = [(room, j) for room in pool for j in range(len(paths[room]))]
     for seed in range(args.seeds):
         rng = np.random.default_rng(seed)
@@ -100,7 +100,7 @@ def main() -> None:
                     params = fit(
                         training_set(training, areas=areas), policy_rng, CONFIG, init=params
                     ).params
-                curves[policy][round_] += evaluate(params) / args.seeds
+                curves[policy][seed, round_] = evaluate(params)
                 if round_ == args.rounds:
                     break
                 free = [c for c in candidates if c not in labelled]
@@ -137,7 +137,11 @@ def main() -> None:
     print(f"{len(pool)} pool rooms, {len(held)} held out, {args.seeds} seeds; misclassification:")
     print("labels    " + " ".join(f"{n:6d}" for n in labels))
     for policy in POLICIES:
-        print(f"{policy:9s} " + " ".join(f"{v:6.3f}" for v in curves[policy]))
+        print(f"{policy:9s} " + " ".join(f"{v:6.3f}" for v in curves[policy].mean(axis=0)))
+    print("standard errors over seeds:")
+    for policy in POLICIES:
+        se = curves[policy].std(axis=0, ddof=1) / np.sqrt(args.seeds) if args.seeds > 1 else 0
+        print(f"{policy:9s} " + " ".join(f"{v:6.3f}" for v in np.broadcast_to(se, len(labels))))
 
 
 if __name__ == "__main__":
