@@ -153,6 +153,96 @@ def crowd_simulate(
     )
 
 
+@crowd_group.command("campaign")
+@click.option(
+    "--policy",
+    type=click.Choice(["balanced", "active"]),
+    default="active",
+    show_default=True,
+    help="How tasks are handed out (PLANIT_CROWD_ASSIGNMENT).",
+)
+@click.option("--annotators", default=200, show_default=True, type=click.IntRange(min=1))
+@click.option(
+    "--labels",
+    default=None,
+    type=click.IntRange(min=1),
+    help="Labels to collect [default: until every trajectory has K labels].",
+)
+@click.option(
+    "--preference",
+    type=click.Choice(PREFERENCE_NAMES),
+    default=DEFAULT_PREFERENCE,
+    show_default=True,
+    help="The simulated annotators' true preference (docs/simulated-crowds.md).",
+)
+@click.option("--noise", default=0.1, show_default=True, type=click.FloatRange(0, 1))
+@click.option("--spammers", default=0.1, show_default=True, type=click.FloatRange(0, 1))
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option(
+    "--holdout",
+    default=0.3,
+    show_default=True,
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    help="Share of each category's rooms held out to score the model (never handed out).",
+)
+@click.option(
+    "--learn-every",
+    default=100,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="A learn job after every this many labels (and at 50, 100, 200, ... labels).",
+)
+@click.option(
+    "--out",
+    "out_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the learning curve as JSON.",
+)
+def crowd_campaign(
+    policy: str,
+    annotators: int,
+    labels: int | None,
+    preference: str,
+    noise: float,
+    spammers: float,
+    seed: int,
+    holdout: float,
+    learn_every: int,
+    out_file: Path | None,
+) -> None:
+    """Play a whole simulated campaign through the real hand-out, labels service and learn
+    job, in a scratch database built from this one's rooms (which is only read); print the
+    held-out misclassification of the current model as labels arrive."""
+    from app.cli_support import session_factory
+    from app.services import campaign
+
+    with session_factory() as factory:
+        rooms = campaign.load_world(factory)
+    spec = campaign.CampaignSpec(
+        policy="active" if policy == "active" else "balanced",
+        labels=labels,
+        annotators=annotators,
+        preference=preference,
+        noise=noise,
+        spammers=spammers,
+        seed=seed,
+        holdout=holdout,
+        learn_every=learn_every,
+    )
+    try:
+        result = campaign.run_campaign(rooms, get_settings(), spec, progress=click.echo)
+    except ValueError as exc:  # too few rooms
+        raise click.ClickException(str(exc)) from None
+    click.echo(
+        f"{result.stored} labels on {result.labelled_trajectories} of {result.trajectories} "
+        f"trajectories ({result.train_rooms} rooms; {result.test_rooms} held out), "
+        f"{result.learns} learns ({result.learn_seconds:.0f} s), {result.seconds:.0f} s in all"
+    )
+    if out_file is not None:
+        out_file.write_text(json.dumps(campaign.as_json(result), indent=2) + "\n")
+        click.echo(f"wrote {out_file}")
+
+
 @click.command("learn")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
 def learn_command(seed: int) -> None:
@@ -219,6 +309,20 @@ def learn_command(seed: int) -> None:
     help="Also evaluate the manipulation model on simulated scenes (manipulation.md, "
     "linked from report.md; two to three minutes).",
 )
+@click.option(
+    "--campaign/--no-campaign",
+    default=False,
+    show_default=True,
+    help="Also play whole simulated campaigns under both assignment policies on the "
+    "planit and proxemic crowds, two seeds each (campaign.md, its chart in report.md; "
+    "minutes per campaign, docs/active.md).",
+)
+@click.option(
+    "--campaign-labels",
+    default=None,
+    type=click.IntRange(min=1),
+    help="Labels per campaign [default: until every trajectory has K labels].",
+)
 def evaluate_command(
     report_dir: Path,
     dataset_dir: Path | None,
@@ -228,6 +332,8 @@ def evaluate_command(
     compare_options: bool,
     crowd_names: tuple[str, ...],
     manipulation: bool,
+    campaign: bool,
+    campaign_labels: int | None,
 ) -> None:
     """The paper's protocols on the labels (of the database, or of --dataset): baselines,
     ours within and across categories, nDCG, a learning curve; written as a report."""
@@ -263,6 +369,19 @@ def evaluate_command(
 
         click.echo("evaluating the manipulation model (simulated scenes and crowds) ...")
         click.echo(f"wrote {write_manipulation_report(report_dir, StudySettings())}")
+    if campaign:
+        import time
+
+        from app.services import campaign_report
+
+        began = time.perf_counter()
+        study = campaign_report.run_study(
+            rooms, get_settings(), labels=campaign_labels, progress=click.echo
+        )
+        written = campaign_report.write_campaign_report(
+            study, report_dir, seconds=time.perf_counter() - began
+        )
+        click.echo(f"wrote {written}")
     with click.progressbar(length=steps, label="evaluating", show_pos=True) as bar:
         path = evaluation.write_report(
             rooms,

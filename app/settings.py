@@ -90,6 +90,11 @@ class Settings(BaseSettings):
     crowd_gold_rate: float = Field(
         0.2, ge=0, le=1, description="Share of tasks that are gold trajectories with known answers."
     )
+    crowd_assignment: Literal["balanced", "active"] = Field(
+        "balanced",
+        description="How the next task is chosen: balanced (least labels first) or active "
+        "(docs/active.md).",
+    )
     crowd_reservation_s: float = Field(
         1200.0, gt=0, description="How long a handed-out task waits for its labels."
     )

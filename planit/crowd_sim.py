@@ -273,19 +273,33 @@ class Crowd:
     ) -> list[tuple[SimulatedAnnotator, list[Segment]]]:
         """``k`` different annotators, drawn at random, each judging one trajectory."""
         chosen = rng.choice(len(self.annotators), size=min(k, len(self.annotators)), replace=False)
-        out = []
-        for i in chosen:
-            person = self.annotators[int(i)]
-            bad_above, good_below = self.cuts[int(i)]
-            segments = judge(
-                waypoints,
-                costs,
-                person,
-                bad_above=bad_above,
-                good_below=good_below,
-                duration_s=duration_s,
-                fps=fps,
-                rng=rng,
+        return [
+            (
+                self.annotators[int(i)],
+                self.judge_one(int(i), waypoints, costs, duration_s=duration_s, fps=fps, rng=rng),
             )
-            out.append((person, segments))
-        return out
+            for i in chosen
+        ]
+
+    def judge_one(
+        self,
+        index: int,
+        waypoints: FloatArray,
+        costs: FloatArray,
+        *,
+        duration_s: float,
+        fps: float,
+        rng: np.random.Generator,
+    ) -> list[Segment]:
+        """What annotator ``index`` of the crowd marks on one trajectory (:func:`judge`)."""
+        bad_above, good_below = self.cuts[index]
+        return judge(
+            waypoints,
+            costs,
+            self.annotators[index],
+            bad_above=bad_above,
+            good_below=good_below,
+            duration_s=duration_s,
+            fps=fps,
+            rng=rng,
+        )

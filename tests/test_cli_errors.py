@@ -41,6 +41,7 @@ DATABASE_COMMANDS: dict[str, list[str]] = {
     "gold remove": ["t-1"],
     "gold list": [],
     "crowd simulate": [],
+    "crowd campaign": [],
     "learn": [],
     "evaluate": ["--report", "{tmp}/report"],
     "keys create": ["k"],

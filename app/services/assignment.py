@@ -111,6 +111,8 @@ class AssignmentPolicy:
     reservation_s: float
     #: Live reservations of sessions from one client address at most; 0: no cap.
     max_reservations_per_address: int = 0
+    #: Order the regular pool by load + band (PLANIT_CROWD_ASSIGNMENT=active).
+    active: bool = False
 
 
 def unit_hash(key: str) -> float:

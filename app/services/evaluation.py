@@ -20,7 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
 from app.models import Environment, LabelSubmission, Trajectory
-from app.services import world
+from app.services import campaign_report, world
 from app.settings import Settings as AppSettings
 from planit.affordance import heatmaps
 from planit.affordance.em import EMConfig
@@ -326,6 +326,7 @@ def write_report(
         *[f"![{f}]({f})" for f in figures],
         "",
         *_curve_lines(curves, directory, curve_seeds),
+        *campaign_report.report_lines(directory),
         *option_lines,
         *_manipulation_lines(directory),
         "## The evaluated model (fit on every room)",
