@@ -78,8 +78,9 @@ def test_a_balanced_campaign_labels_every_trajectory_k_times(
     assert len(set(versions)) == len(versions)
     assert result.learns >= result.stored // spec.learn_every
     for p in result.points:
-        assert 0.0 <= p.misclassification <= 1.0
-        assert len(p.per_room) == result.test_rooms
+        for scores in (p.crowd, p.truth):
+            assert 0.0 <= scores.misclassification <= 1.0
+            assert len(scores.per_room) == result.test_rooms
 
 
 def test_a_campaign_stops_at_its_labels_and_replays_for_its_seed(
@@ -90,9 +91,9 @@ def test_a_campaign_stops_at_its_labels_and_replays_for_its_seed(
     again = run_campaign(rooms, base, spec)
     assert first.stored == 25
     assert [p.labels for p in first.points] == [10, 25]
-    assert [p.per_room for p in first.points] == [p.per_room for p in again.points]
+    assert [p.crowd.per_room for p in first.points] == [p.crowd.per_room for p in again.points]
     other = run_campaign(rooms, base, replace(spec, seed=1))
-    assert [p.per_room for p in other.points] != [p.per_room for p in first.points]
+    assert [p.crowd.per_room for p in other.points] != [p.crowd.per_room for p in first.points]
 
 
 def test_the_cli_plays_on_a_copy_of_the_configured_rooms(
@@ -143,15 +144,20 @@ def test_the_study_report_pairs_policies_room_by_room(
     assert [r.labels for r in rows] == [30]
     b = study["planit"]["balanced"][0].points[-1]
     a = study["planit"]["active"][0].points[-1]
-    pairs = [(x, y) for x, y in zip(a.per_room, b.per_room, strict=True) if None not in (x, y)]
-    assert rows[0].difference == pytest.approx(np.mean([x - y for x, y in pairs]))  # type: ignore[operator]
+    pairs = [
+        (x, y)
+        for x, y in zip(a.crowd.per_room, b.crowd.per_room, strict=True)
+        if x is not None and y is not None
+    ]
+    assert rows[0].difference == pytest.approx(np.mean([x - y for x, y in pairs]))
     path = campaign_report.write_campaign_report(study, tmp_path)
     text = path.read_text()
     assert "| 30 |" in text
     assert "campaign-planit.png" in text
     assert (tmp_path / "campaign-planit.png").stat().st_size > 1000
     summary = json.loads((tmp_path / campaign_report.SUMMARY).read_text())
-    assert summary["planit"]["rows"][0]["labels"] == 30
+    assert summary["planit"]["crowd"]["rows"][0]["labels"] == 30
+    assert summary["planit"]["truth"]["rows"][0]["labels"] == 30
     assert any("campaign-planit.png" in line for line in campaign_report.report_lines(tmp_path))
 
 

@@ -29,7 +29,7 @@ import datetime as dt
 import math
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -92,16 +92,27 @@ class CampaignSpec:
 
 
 @dataclass(frozen=True)
+class Scores:
+    """A model's misclassification on the held-out rooms against one ground truth."""
+
+    misclassification: float
+    se: float
+    #: Each held-out room's misclassification (None where its truth ties), room order fixed.
+    per_room: tuple[float | None, ...]
+    #: nDCG over each room's whole ranking, averaged over rooms.
+    ndcg: float
+
+
+@dataclass(frozen=True)
 class CampaignPoint:
-    """The current model after ``labels`` labels, scored on the held-out rooms."""
+    """The current model after ``labels`` labels, scored on the held-out rooms against
+    their crowd labels (``crowd``, as Table I) and against the crowd's noise-free
+    preference (``truth``: a trajectory's true cost is its largest waypoint cost)."""
 
     labels: int
     model_version: int
-    misclassification: float
-    misclassification_se: float
-    ndcg: float
-    #: Each held-out room's misclassification (None where its truth ties), room order fixed.
-    per_room: tuple[float | None, ...]
+    crowd: Scores
+    truth: Scores
 
 
 @dataclass
@@ -259,6 +270,8 @@ class _Judges:
             prefix="campaign",
         )
         self.crowd = Crowd.judging(people, list(self.costs.values()))
+        #: Each trajectory's true cost: its largest waypoint cost (one bad moment is bad).
+        self.true_cost = {tid: float(np.max(c)) for tid, c in self.costs.items()}
 
     def segments(self, person: int, t: Labelled) -> list[Segment]:
         """What annotator ``person`` marks on trajectory ``t``."""
@@ -293,16 +306,20 @@ class _Judges:
 
 
 def score_on(
-    params: AffordanceParams, test: Sequence[Room]
-) -> tuple[float, float, float, tuple[float | None, ...]]:
-    """(misclassification, its se, nDCG, per-room misclassification) of ``params`` on ``test``."""
+    params: AffordanceParams, test: Sequence[Room], true_cost: Mapping[str, float]
+) -> tuple[Scores, Scores]:
+    """``params`` (trajectory cost ``max``) on the ``test`` rooms: against their labels'
+    median scores, and against ``true_cost`` (by trajectory id, lower is better)."""
     scorers = Scorers(params, None, np.random.default_rng(0))
-    groups = [
-        (scorers.costs(AGGREGATION, room), [truth(t) for t in room.trajectories]) for room in test
-    ]
-    metrics = evaluate(groups)
-    mis = metrics["misclassification"]
-    return mis.mean, mis.se, metrics["ndcg@all"].mean, tuple(mis.values)
+    costs = [scorers.costs(AGGREGATION, room) for room in test]
+    by_labels = [[truth(t) for t in room.trajectories] for room in test]
+    by_truth = [[-true_cost[t.id] for t in room.trajectories] for room in test]
+    out = []
+    for scores in (by_labels, by_truth):
+        metrics = evaluate(list(zip(costs, scores, strict=True)))
+        mis = metrics["misclassification"]
+        out.append(Scores(mis.mean, mis.se, tuple(mis.values), metrics["ndcg@all"].mean))
+    return out[0], out[1]
 
 
 def run_campaign(
@@ -408,10 +425,10 @@ def _play(
         if at_checkpoint or result.stored % spec.learn_every == 0:
             _learn(factory, settings, spec, result)
         if at_checkpoint:
-            _checkpoint(factory, test, result, say)
+            _checkpoint(factory, test, judges.true_cost, result, say)
     if not result.points or result.points[-1].labels != result.stored:
         _learn(factory, settings, spec, result)
-        _checkpoint(factory, test, result, say)
+        _checkpoint(factory, test, judges.true_cost, result, say)
     result.labelled_trajectories = len(labelled)
 
 
@@ -453,6 +470,7 @@ def _learn(
 def _checkpoint(
     factory: SessionFactory,
     test: Sequence[Room],
+    true_cost: Mapping[str, float],
     result: CampaignResult,
     say: Callable[[str], None],
 ) -> None:
@@ -462,11 +480,13 @@ def _checkpoint(
         if version is None or params is None:
             return
         version_id = version.id
-    mis, se, ndcg, per_room = score_on(params, test)
-    result.points.append(CampaignPoint(result.stored, version_id, mis, se, ndcg, per_room))
+    crowd, true = score_on(params, test, true_cost)
+    result.points.append(CampaignPoint(result.stored, version_id, crowd, true))
     say(
-        f"  {result.stored:5d} labels: misclassification {mis:.3f} (se {se:.3f}), "
-        f"nDCG {ndcg:.3f} (model {version_id}, {result.learns} learns)"
+        f"  {result.stored:5d} labels: misclassification {crowd.misclassification:.3f} "
+        f"(se {crowd.se:.3f}) against the labels, {true.misclassification:.3f} "
+        f"(se {true.se:.3f}) against the true preference; nDCG {crowd.ndcg:.3f} "
+        f"(model {version_id}, {result.learns} learns)"
     )
 
 
@@ -486,9 +506,11 @@ def as_json(result: CampaignResult) -> dict[str, object]:
             {
                 "labels": p.labels,
                 "model_version": p.model_version,
-                "misclassification": p.misclassification,
-                "misclassification_se": p.misclassification_se,
-                "ndcg": p.ndcg,
+                "misclassification": p.crowd.misclassification,
+                "misclassification_se": p.crowd.se,
+                "ndcg": p.crowd.ndcg,
+                "truth_misclassification": p.truth.misclassification,
+                "truth_misclassification_se": p.truth.se,
             }
             for p in result.points
         ],

@@ -14,10 +14,19 @@ import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
-from app.services.campaign import POLICIES, CampaignResult, CampaignSpec, Policy, run_campaign
+from app.services.campaign import (
+    POLICIES,
+    CampaignPoint,
+    CampaignResult,
+    CampaignSpec,
+    Policy,
+    Scores,
+    run_campaign,
+)
 from app.settings import Settings
 from planit.evaluation.metrics import summarise
 from planit.evaluation.protocol import Room
@@ -68,8 +77,23 @@ class Row:
     difference_se: float
 
 
-def rows_of(by_policy: Mapping[Policy, Sequence[CampaignResult]]) -> list[Row]:
-    """The checkpoints both policies reached in every seed, in order; the last is "all"."""
+Truth = Literal["crowd", "truth"]
+#: What each ground truth is called in the report.
+TRUTHS: dict[Truth, str] = {
+    "crowd": "against the held-out labels",
+    "truth": "against the true preference",
+}
+
+
+def _scores(point: CampaignPoint, against: Truth) -> Scores:
+    return point.crowd if against == "crowd" else point.truth
+
+
+def rows_of(
+    by_policy: Mapping[Policy, Sequence[CampaignResult]], against: Truth = "crowd"
+) -> list[Row]:
+    """The checkpoints both policies reached in every seed, in order; the last is "all".
+    ``against`` names the ground truth (:class:`app.services.campaign.CampaignPoint`)."""
     balanced, active = by_policy["balanced"], by_policy["active"]
     n_points = min(len(r.points) for r in [*balanced, *active])
     rows = []
@@ -79,14 +103,16 @@ def rows_of(by_policy: Mapping[Policy, Sequence[CampaignResult]]) -> list[Row]:
         diffs: list[float | None] = [
             None if a is None or b is None else a - b
             for bp, ap in zip(b_points, a_points, strict=True)
-            for b, a in zip(bp.per_room, ap.per_room, strict=True)
+            for b, a in zip(
+                _scores(bp, against).per_room, _scores(ap, against).per_room, strict=True
+            )
         ]
         paired = summarise(diffs)
         rows.append(
             Row(
                 labels=round(np.mean([p.labels for p in b_points])),
-                balanced=float(np.mean([p.misclassification for p in b_points])),
-                active=float(np.mean([p.misclassification for p in a_points])),
+                balanced=float(np.mean([_scores(p, against).misclassification for p in b_points])),
+                active=float(np.mean([_scores(p, against).misclassification for p in a_points])),
                 difference=paired.mean,
                 difference_se=paired.se,
             )
@@ -110,19 +136,21 @@ def _sd(values: Sequence[float]) -> float:
 def chart_curves(
     by_policy: Mapping[Policy, Sequence[CampaignResult]],
 ) -> dict[str, list[tuple[int, float, float]]]:
-    """Per policy: (labels, mean misclassification over seeds, sd over seeds) per checkpoint."""
+    """Per policy and truth: (labels, mean misclassification over seeds, sd over seeds)."""
     n_points = min(len(r.points) for runs in by_policy.values() for r in runs)
-    return {
-        policy: [
-            (
-                round(np.mean([r.points[i].labels for r in runs])),
-                float(np.mean([r.points[i].misclassification for r in runs])),
-                _sd([r.points[i].misclassification for r in runs]),
-            )
-            for i in range(n_points)
-        ]
-        for policy, runs in by_policy.items()
-    }
+    curves = {}
+    names: tuple[tuple[Truth, str], ...] = (("crowd", "labels"), ("truth", "true pref."))
+    for against, name in names:
+        for policy, runs in by_policy.items():
+            curves[f"{policy}, {name}"] = [
+                (
+                    round(np.mean([r.points[i].labels for r in runs])),
+                    float(np.mean([_scores(r.points[i], against).misclassification for r in runs])),
+                    _sd([_scores(r.points[i], against).misclassification for r in runs]),
+                )
+                for i in range(n_points)
+            ]
+    return curves
 
 
 def verdict(rows: Sequence[Row]) -> str:
@@ -162,7 +190,6 @@ def write_campaign_report(study: Study, directory: Path, *, seconds: float | Non
     for crowd, by_policy in study.items():
         runs = [r for policy_runs in by_policy.values() for r in policy_runs]
         first = runs[0]
-        rows = rows_of(by_policy)
         name = save(
             curve_chart(f"{crowd} crowd: misclassification by labels", chart_curves(by_policy)),
             directory,
@@ -177,16 +204,26 @@ def write_campaign_report(study: Study, directory: Path, *, seconds: float | Non
             "",
             f"![{crowd} crowd]({name})",
             "",
-            "| labels | balanced | active | active - balanced (paired se) |",
-            "|---:|---:|---:|---:|",
-            *(
-                f"| {r.labels} | {r.balanced:.3f} | {r.active:.3f} | "
-                f"{r.difference:+.3f} ({r.difference_se:.3f}) |"
-                for r in rows
-            ),
-            "",
-            f"So {verdict(rows)}.",
-            "",
+        ]
+        entry: dict[str, object] = {"chart": name}
+        for against, title in TRUTHS.items():
+            rows = rows_of(by_policy, against)
+            lines += [
+                f"Misclassification {title}:",
+                "",
+                "| labels | balanced | active | active - balanced (paired se) |",
+                "|---:|---:|---:|---:|",
+                *(
+                    f"| {r.labels} | {r.balanced:.3f} | {r.active:.3f} | "
+                    f"{r.difference:+.3f} ({r.difference_se:.3f}) |"
+                    for r in rows
+                ),
+                "",
+                f"So, {title}, {verdict(rows)}.",
+                "",
+            ]
+            entry[against] = {"verdict": verdict(rows), "rows": [r.__dict__ for r in rows]}
+        lines += [
             "Learn jobs: "
             + ", ".join(
                 f"{policy} {np.mean([r.learns for r in policy_runs]):.0f} per campaign, "
@@ -196,11 +233,7 @@ def write_campaign_report(study: Study, directory: Path, *, seconds: float | Non
             + ".",
             "",
         ]
-        summary[crowd] = {
-            "chart": name,
-            "verdict": verdict(rows),
-            "rows": [r.__dict__ for r in rows],
-        }
+        summary[crowd] = entry
     if seconds is not None:
         lines += [f"The study took {seconds / 60:.1f} minutes.", ""]
     (directory / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n")
