@@ -256,11 +256,10 @@ def report_lines(directory: Path) -> list[str]:
         "",
     ]
     for crowd, entry in summary.items():
-        verdict_text = str(entry["verdict"])
+        lines += [f"![{crowd} crowd]({entry['chart']})", ""]
         lines += [
-            f"![{crowd} crowd]({entry['chart']})",
-            "",
-            f"`{crowd}` crowd: {verdict_text}.",
-            "",
+            f"- `{crowd}` crowd, {title}: {entry[against]['verdict']}."
+            for against, title in TRUTHS.items()
         ]
+        lines.append("")
     return lines
