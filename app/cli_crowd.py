@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -376,7 +377,11 @@ def evaluate_command(
 
         began = time.perf_counter()
         study = campaign_report.run_study(
-            rooms, get_settings(), labels=campaign_labels, progress=click.echo
+            rooms,
+            get_settings(),
+            labels=campaign_labels,
+            processes=os.cpu_count() or 1,
+            progress=click.echo,
         )
         written = campaign_report.write_campaign_report(
             study, report_dir, seconds=time.perf_counter() - began

@@ -150,6 +150,12 @@ def test_the_study_report_pairs_policies_room_by_room(
         if x is not None and y is not None
     ]
     assert rows[0].difference == pytest.approx(np.mean([x - y for x, y in pairs]))
+    in_processes = campaign_report.run_study(
+        rooms, base, crowds=("planit",), seeds=(0,), labels=30, processes=2
+    )
+    for policy in ("balanced", "active"):
+        ours, theirs = study["planit"][policy][0], in_processes["planit"][policy][0]
+        assert [p.crowd.per_room for p in theirs.points] == [p.crowd.per_room for p in ours.points]
     path = campaign_report.write_campaign_report(study, tmp_path)
     text = path.read_text()
     assert "| 30 |" in text

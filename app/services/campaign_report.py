@@ -11,7 +11,9 @@ held-out rooms, so their difference is taken room by room.
 from __future__ import annotations
 
 import json
+import multiprocessing
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -48,20 +50,40 @@ def run_study(
     crowds: Sequence[str] = CROWDS,
     seeds: Sequence[int] = SEEDS,
     labels: int | None = None,
+    processes: int = 1,
     progress: Callable[[str], None] | None = None,
 ) -> Study:
-    """A campaign per crowd, policy and seed over ``rooms`` (``labels`` each; None: all)."""
+    """A campaign per crowd, policy and seed over ``rooms`` (``labels`` each; None: all).
+
+    With ``processes`` > 1 that many campaigns run at once, each in a process of its
+    own (each has its own scratch database); the results do not depend on it.
+    """
     say = progress or (lambda _m: None)
+    specs = [
+        CampaignSpec(policy=policy, labels=labels, preference=crowd, seed=seed)
+        for crowd in crowds
+        for policy in POLICIES
+        for seed in seeds
+    ]
+    results: list[CampaignResult] = []
+    if processes <= 1:
+        for spec in specs:
+            say(f"campaign: {spec.preference} crowd, {spec.policy}, seed {spec.seed}")
+            results.append(run_campaign(rooms, settings, spec, progress=say))
+    else:
+        # spawn, not fork: the parent holds database connections and threads.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
+            futures = [pool.submit(run_campaign, rooms, settings, spec) for spec in specs]
+            for spec, future in zip(specs, futures, strict=True):
+                results.append(future.result())
+                say(
+                    f"campaign done: {spec.preference} crowd, {spec.policy}, seed {spec.seed} "
+                    f"({results[-1].seconds:.0f} s)"
+                )
     study: Study = {}
-    for crowd in crowds:
-        study[crowd] = {}
-        for policy in POLICIES:
-            runs = []
-            for seed in seeds:
-                say(f"campaign: {crowd} crowd, {policy}, seed {seed}")
-                spec = CampaignSpec(policy=policy, labels=labels, preference=crowd, seed=seed)
-                runs.append(run_campaign(rooms, settings, spec, progress=say))
-            study[crowd][policy] = runs
+    for spec, result in zip(specs, results, strict=True):
+        study.setdefault(spec.preference, {}).setdefault(spec.policy, []).append(result)
     return study
 
 
