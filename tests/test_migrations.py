@@ -99,8 +99,10 @@ def test_schema_comparison_would_notice_a_drift(engine: Engine) -> None:
         table.to_metadata(drifted)
     drifted.tables["jobs"].append_column(Column("unmigrated", Integer, nullable=True))
     drifted.tables["videos"].append_constraint(Index("ix_videos_fps_only", "fps"))
-    with engine.connect() as conn:
+    with engine.connect() as conn, warnings.catch_warnings():
         context = MigrationContext.configure(conn, opts={"compare_type": True})
+        warnings.filterwarnings("ignore", "Skipped unsupported reflection of expression")
+        warnings.filterwarnings("ignore", "autogenerate skipping metadata-specified expr")
         diff = compare_metadata(context, drifted)
     kinds = {entry[0] for entry in diff if isinstance(entry, tuple)}
     assert {"add_column", "add_index"} <= kinds

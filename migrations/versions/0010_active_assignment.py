@@ -35,7 +35,7 @@ def upgrade() -> None:
     op.create_index(
         "ix_trajectory_loads_active",
         "trajectory_loads",
-        ["has_video", "is_gold", sa.text("load + band"), "rank"],
+        ["has_video", "is_gold", sa.text("(load + band)"), "rank"],
         unique=False,
     )
     op.create_table(
