@@ -90,6 +90,12 @@ class Settings(BaseSettings):
     crowd_gold_rate: float = Field(
         0.2, ge=0, le=1, description="Share of tasks that are gold trajectories with known answers."
     )
+    crowd_assignment: Literal["balanced", "active"] = Field(
+        "balanced",
+        description="Which trajectory an annotator gets next: balanced (least labelled first) "
+        "or active (least labels + informativeness band first, the band from the current "
+        "model's scores; the same as balanced until a model has scored trajectories).",
+    )
     crowd_reservation_s: float = Field(
         1200.0, gt=0, description="How long a handed-out task waits for its labels."
     )

@@ -58,6 +58,7 @@ def assignment_policy(settings: Settings) -> assignment.AssignmentPolicy:
         target=settings.crowd_labels_per_trajectory,
         gold_rate=settings.crowd_gold_rate,
         reservation_s=settings.crowd_reservation_s,
+        active=settings.crowd_assignment == "active",
         max_reservations_per_address=settings.crowd_max_reservations_per_address
         if settings.rate_limits
         else 0,

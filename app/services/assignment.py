@@ -14,6 +14,26 @@ The policy (see docs/crowd.md):
   its (n+1)th label while another still has fewer than n, unless the annotator
   asking has already labelled every trajectory of least load (then they get the
   least loaded of the rest rather than nothing).
+- Under ``active`` (``PLANIT_CROWD_ASSIGNMENT=active``, :attr:`AssignmentPolicy.active`)
+  the regular pool goes by least ``load + band`` instead, ties by the same rank.
+  ``band`` (``trajectory_loads.band``, 0 the most informative, 0..B-1) is set by
+  the learn job from the current model's informativeness scores; it is 0 for
+  every trajectory until a model has scored them, and then the order is the
+  balanced one exactly (cold start). The guarantees, relaxed (tested in
+  ``tests/test_active_assignment.py``):
+
+  - a trajectory of band b and load l is handed out before any of
+    ``load + band > l + b``, except to an annotator who was already given it;
+  - relaxed balance: no trajectory of band b' gets its (n+1)th label while
+    another of band b that the annotator may take has fewer than n + b' - b
+    (so fewer than n - (B - 1); B = 1 is the balanced statement);
+  - exploration floor: while a trajectory of band b waits for its first label,
+    no trajectory is handed out at a load above b, so it is handed out within
+    ``min(b + 1, K) * (N - 1) + 1`` regular hand-outs that do not expire
+    (N regular trajectories; at most B * N);
+  - no repeats, the K ceiling, the gold pool and rate, reservations and their
+    expiry, the address cap, bans and the concurrency below: unchanged (only
+    the regular pool's ORDER BY differs).
 - Gold trajectories (those with expert segments) form a pool of their own, not
   capped by K; a session's tasks are gold at ``gold_rate`` exactly, on positions
   spread by a per-session offset so annotators cannot count their way to them.
@@ -31,7 +51,10 @@ The loads live in ``trajectory_loads`` (one row per trajectory, kept exact by
 database triggers in the writer's transaction, migration 0007), so a hand-out
 is one LIMIT-ed scan of the index ``(has_video, is_gold, load, rank)`` that
 skips the few trajectories this annotator has seen: its cost does not grow with
-the number of trajectories.
+the number of trajectories. Under ``active`` it scans ``(has_video, is_gold,
+load + band, rank)`` (``ix_trajectory_loads_active``) the same way; the K cap is
+then a filter on the scan, which also passes over trajectories at K whose
+``load + band`` is below the one it hands out (few until most have K labels).
 
 Concurrency: SQLite's ``BEGIN IMMEDIATE`` makes every transaction a writer, so
 hand-outs are serial there. On PostgreSQL nothing global is locked: a hand-out
@@ -111,6 +134,9 @@ class AssignmentPolicy:
     reservation_s: float
     #: Live reservations of sessions from one client address at most; 0: no cap.
     max_reservations_per_address: int = 0
+    #: The active order for the regular pool (``PLANIT_CROWD_ASSIGNMENT=active``): least
+    #: ``load + band`` first rather than least ``load``.
+    active: bool = False
 
 
 def unit_hash(key: str) -> float:
@@ -236,41 +262,68 @@ def candidates(session: Session, annotator_id: int) -> list[Candidate]:
     return [Candidate(tid, int(load), bool(gold)) for tid, load, gold in rows]
 
 
+def active_key() -> ColumnElement[int]:
+    """``load + band``: the active order's key, the very expression of the index
+    ``ix_trajectory_loads_active`` (SQLite uses an expression index only for the
+    same expression)."""
+    return TrajectoryLoad.load + TrajectoryLoad.band
+
+
 @functools.cache
-def hand_out_query(*, gold: bool, capped: bool, lock: bool = False) -> Select[str, int]:
+def hand_out_query(
+    *, gold: bool, capped: bool, lock: bool = False, active: bool = False
+) -> Select[str, int]:
     """The least-loaded trajectory of the gold or the regular pool that an annotator may take.
 
     Parameters ``annotator_id`` and, when ``capped``, ``below``: only trajectories
     with a video and a load under ``below`` count; ties go by ``rank``. One
     LIMIT-ed scan of ``ix_trajectory_loads_handout`` in index order that skips
-    the trajectories the annotator has seen. With ``lock`` (PostgreSQL) the row
-    is locked ``FOR UPDATE SKIP LOCKED``, so one another transaction holds is
-    passed over. Built once per combination (building is most of its cost).
+    the trajectories the annotator has seen. With ``active`` the regular pool
+    goes by least ``load + band`` instead, a scan of ``ix_trajectory_loads_active``
+    (the gold pool is not scored: it keeps the balanced order). With ``lock``
+    (PostgreSQL) the row is locked ``FOR UPDATE SKIP LOCKED``, so one another
+    transaction holds is passed over. Built once per combination (building is
+    most of its cost).
     """
     stmt = select(TrajectoryLoad.trajectory_id, TrajectoryLoad.load).where(
         TrajectoryLoad.has_video == true(),
         TrajectoryLoad.is_gold == gold,
         _unseen(bindparam("annotator_id", type_=Integer)),
     )
+    by_key = active and not gold
     if capped:
-        stmt = stmt.where(TrajectoryLoad.load < bindparam("below", type_=Integer))
-    stmt = stmt.order_by(TrajectoryLoad.load, TrajectoryLoad.rank).limit(1)
+        below = bindparam("below", type_=Integer)
+        # In the active order the cap is a filter on the scan: written ``load + 0`` it
+        # cannot be a range on ix_trajectory_loads_handout, which SQLite would rather
+        # take and then sort every row under the cap.
+        capped_load = TrajectoryLoad.load + 0 if by_key else TrajectoryLoad.load
+        stmt = stmt.where(capped_load < below)
+    first = active_key() if by_key else TrajectoryLoad.load
+    stmt = stmt.order_by(first, TrajectoryLoad.rank).limit(1)
     if lock:
         stmt = stmt.with_for_update(of=TrajectoryLoad, skip_locked=True)
     return stmt
 
 
 def least_loaded(
-    session: Session, annotator_id: int, *, gold: bool, below: int | None, lock: bool = False
+    session: Session,
+    annotator_id: int,
+    *,
+    gold: bool,
+    below: int | None,
+    lock: bool = False,
+    active: bool = False,
 ) -> Candidate | None:
     """Run :func:`hand_out_query` for ``annotator_id`` under the cap ``below`` (None: none)."""
-    stmt = hand_out_query(gold=gold, capped=below is not None, lock=lock)
+    stmt = hand_out_query(gold=gold, capped=below is not None, lock=lock, active=active)
     params = {"annotator_id": annotator_id, "below": below}
     row = session.execute(stmt, params).first()
     return None if row is None else Candidate(row.trajectory_id, int(row.load), gold)
 
 
-def _take(session: Session, annotator_id: int, *, want_gold: bool, target: int) -> Candidate | None:
+def _take(
+    session: Session, annotator_id: int, *, want_gold: bool, target: int, active: bool
+) -> Candidate | None:
     """The trajectory to hand out, its load row locked on PostgreSQL.
 
     A gold slot with no gold left takes a regular trajectory; a regular slot with
@@ -284,11 +337,14 @@ def _take(session: Session, annotator_id: int, *, want_gold: bool, target: int) 
         pools.insert(0, (True, None))
     for attempt in range(LOCKED_RETRIES + 1):
         for gold, below in pools:
-            chosen = least_loaded(session, annotator_id, gold=gold, below=below, lock=lock)
+            chosen = least_loaded(
+                session, annotator_id, gold=gold, below=below, lock=lock, active=active
+            )
             if chosen is not None:
                 return chosen
         if not lock or not any(
-            least_loaded(session, annotator_id, gold=gold, below=below) for gold, below in pools
+            least_loaded(session, annotator_id, gold=gold, below=below, active=active)
+            for gold, below in pools
         ):
             return None  # nothing left, locked or not
         time.sleep(LOCKED_PAUSE_S * (attempt + 1))
@@ -348,7 +404,13 @@ def hand_out(
         return None, position
     check_address_cap(session, labeling, policy.max_reservations_per_address, now)
     want_gold = is_gold_slot(labeling.id, position, policy.gold_rate)
-    chosen = _take(session, labeling.annotator_id, want_gold=want_gold, target=policy.target)
+    chosen = _take(
+        session,
+        labeling.annotator_id,
+        want_gold=want_gold,
+        target=policy.target,
+        active=policy.active,
+    )
     if chosen is None:
         return None, position
     # An ORM INSERT ... RETURNING: one statement gives the persistent row, without the
