@@ -1,7 +1,8 @@
 """A database for the crowd load generator: N trajectories with (fake) video rows, fast.
 
     PYTHONPATH=. .venv/bin/python benchmarks/load_setup.py \\
-        --database-url sqlite:///var/load.db --trajectories 20000 [--gold 50 --rooms 20]
+        --database-url sqlite:///var/load.db --trajectories 20000 [--gold 50 --rooms 20] \\
+        [--bands 4 --seed 0] [--filled 0.9 --k 3]
 
 Migrates an empty database (it refuses one that holds trajectories), adds
 ``--rooms`` generated rooms and ``--trajectories`` straight-line trajectories
@@ -10,18 +11,35 @@ file (as ``tests/crowd_fixtures.py`` does: the hand-out and the label service
 read only a video's fps and frame count), and makes the last ``--gold`` of them
 gold (one bad reference segment). No rendering: 20,000 trajectories take
 seconds. Then run ``benchmarks/load_crowd.py`` against a server on that database.
+
+``--bands B`` gives every trajectory a random informativeness band 0..B-1
+(seeded by ``--seed``), as the learn job does after scoring, for the active
+hand-out (``PLANIT_CROWD_ASSIGNMENT=active``). ``--filled F`` gives that share
+of the regular trajectories ``--k`` crowd labels already (from one annotator
+of its own), a campaign near its end.
 """
 
 from __future__ import annotations
 
 import argparse
+import random
 import time
 
-from sqlalchemy import func, insert, select
+from sqlalchemy import func, insert, select, update
 
 from app import migrate
 from app.db import build_engine, build_session_factory, transaction
-from app.models import GoldSegment, SegmentLabel, Trajectory, Video
+from app.models import (
+    Annotator,
+    AnnotatorSource,
+    GoldSegment,
+    LabelSource,
+    LabelSubmission,
+    SegmentLabel,
+    Trajectory,
+    TrajectoryLoad,
+    Video,
+)
 from app.services import world
 from app.settings import Settings
 from planit.dataset import generate_rooms
@@ -73,6 +91,12 @@ def main() -> None:
     parser.add_argument("--trajectories", type=int, default=2000)
     parser.add_argument("--gold", type=int, default=50, help="how many of them are gold")
     parser.add_argument("--rooms", type=int, default=20)
+    parser.add_argument("--bands", type=int, default=1, help="random bands 0..B-1 (1: all 0)")
+    parser.add_argument("--seed", type=int, default=0, help="of the bands and of --filled")
+    parser.add_argument(
+        "--filled", type=float, default=0.0, help="share of regular trajectories at K labels"
+    )
+    parser.add_argument("--k", type=int, default=3, help="the labels --filled gives each")
     args = parser.parse_args()
     started = time.perf_counter()
     settings = Settings(database_url=args.database_url)
@@ -99,10 +123,36 @@ def main() -> None:
                     for t in gold
                 ],
             )
+        rng = random.Random(args.seed)
+        if args.bands > 1:
+            session.execute(  # an ORM bulk UPDATE by primary key
+                update(TrajectoryLoad),
+                [{"trajectory_id": r["id"], "band": rng.randrange(args.bands)} for r in rows],
+            )
+        regular = [str(r["id"]) for r in rows[: len(rows) - args.gold]]
+        filled = rng.sample(regular, round(args.filled * len(regular)))
+        if filled:
+            importer = Annotator(source=AnnotatorSource.generic, external_id="load-setup-filled")
+            session.add(importer)
+            session.flush()
+            session.execute(
+                insert(LabelSubmission),
+                [
+                    {
+                        "client_submission_id": f"filled-{t}-{i}",
+                        "annotator_id": importer.id,
+                        "trajectory_id": t,
+                        "source": LabelSource.crowd,
+                    }
+                    for t in filled
+                    for i in range(args.k)
+                ],
+            )
     engine.dispose()
     print(
         f"{args.database_url}: {len(rooms)} rooms, {args.trajectories} trajectories with video "
-        f"rows, {len(gold)} gold, in {time.perf_counter() - started:.1f} s"
+        f"rows, {len(gold)} gold, bands 0..{args.bands - 1}, {len(filled)} with {args.k} labels, "
+        f"in {time.perf_counter() - started:.1f} s"
     )
 
 
