@@ -92,8 +92,9 @@ class Settings(BaseSettings):
     )
     crowd_assignment: Literal["balanced", "active"] = Field(
         "balanced",
-        description="How the next task is chosen: balanced (least labels first) or active "
-        "(docs/active.md).",
+        description="Which trajectory an annotator gets next: balanced (least labelled first) "
+        "or active (least labels + informativeness band first, the band from the current "
+        "model's scores; the same as balanced until a model has scored trajectories).",
     )
     crowd_reservation_s: float = Field(
         1200.0, gt=0, description="How long a handed-out task waits for its labels."
