@@ -49,7 +49,10 @@ def test_expression_indexes_exist(engine: Engine) -> None:
         if engine.dialect.name == "sqlite":
             query = "SELECT sql FROM sqlite_master WHERE type = 'index' AND name = :name"
         else:
-            query = "SELECT indexdef FROM pg_indexes WHERE indexname = :name"
+            query = (
+                "SELECT indexdef FROM pg_indexes "
+                "WHERE indexname = :name AND schemaname = current_schema()"
+            )
         with engine.connect() as conn:
             definition = conn.execute(text(query), {"name": name}).scalar_one()
         assert expression in definition.replace("(", "").replace(")", "")
