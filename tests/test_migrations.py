@@ -49,7 +49,10 @@ def test_expression_indexes_exist(engine: Engine) -> None:
         if engine.dialect.name == "sqlite":
             query = "SELECT sql FROM sqlite_master WHERE type = 'index' AND name = :name"
         else:
-            query = "SELECT indexdef FROM pg_indexes WHERE indexname = :name"
+            query = (
+                "SELECT indexdef FROM pg_indexes "
+                "WHERE indexname = :name AND schemaname = current_schema()"
+            )
         with engine.connect() as conn:
             definition = conn.execute(text(query), {"name": name}).scalar_one()
         assert expression in definition.replace("(", "").replace(")", "")
@@ -99,8 +102,10 @@ def test_schema_comparison_would_notice_a_drift(engine: Engine) -> None:
         table.to_metadata(drifted)
     drifted.tables["jobs"].append_column(Column("unmigrated", Integer, nullable=True))
     drifted.tables["videos"].append_constraint(Index("ix_videos_fps_only", "fps"))
-    with engine.connect() as conn:
+    with engine.connect() as conn, warnings.catch_warnings():
         context = MigrationContext.configure(conn, opts={"compare_type": True})
+        warnings.filterwarnings("ignore", "Skipped unsupported reflection of expression")
+        warnings.filterwarnings("ignore", "autogenerate skipping metadata-specified expr")
         diff = compare_metadata(context, drifted)
     kinds = {entry[0] for entry in diff if isinstance(entry, tuple)}
     assert {"add_column", "add_index"} <= kinds
