@@ -107,11 +107,6 @@ class Settings(BaseSettings):
         description="Where a finished annotator is sent; {code} is the completion code "
         "(Prolific: https://app.prolific.com/submissions/complete?cc={code}).",
     )
-    crowd_assignment: Literal["balanced", "active"] = Field(
-        "balanced",
-        description="How the next task is chosen: balanced (least labels first) or active "
-        "(docs/active.md)",
-    )
     crowd_active_method: Literal["committee", "coverage"] = Field(
         "committee",
         description="Informativeness under active assignment: committee (bootstrap EM fits' "
