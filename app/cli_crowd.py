@@ -191,7 +191,8 @@ def crowd_simulate(
     default=100,
     show_default=True,
     type=click.IntRange(min=1),
-    help="A learn job after every this many labels (and at 50, 100, 200, ... labels).",
+    help="A learn job at least every this many labels (sooner while labels are few, and "
+    "at 20, 50, 100, 200, ... labels).",
 )
 @click.option(
     "--out",

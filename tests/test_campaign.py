@@ -136,35 +136,48 @@ def cli_env(monkeypatch: pytest.MonkeyPatch, settings: Settings) -> Iterator[Non
     get_settings.cache_clear()
 
 
-def test_the_study_report_pairs_policies_room_by_room(
+def test_the_study_report_pairs_arms_room_by_room(
     rooms: list[Room], base: Settings, tmp_path: Path
 ) -> None:
     study = campaign_report.run_study(rooms, base, crowds=("planit",), seeds=(0,), labels=30)
-    rows = campaign_report.rows_of(study["planit"])
-    assert [r.labels for r in rows] == [30]
-    b = study["planit"]["balanced"][0].points[-1]
-    a = study["planit"]["active"][0].points[-1]
+    assert set(study["planit"]) == set(campaign_report.ARMS)
+    runs = study["planit"]
+    rows = campaign_report.rows_of(runs["balanced"], runs["active"])
+    assert [r.labels for r in rows] == [20, 30]
+    b, a = runs["balanced"][0].points[-1], runs["active"][0].points[-1]
     pairs = [
         (x, y)
         for x, y in zip(a.crowd.per_room, b.crowd.per_room, strict=True)
         if x is not None and y is not None
     ]
-    assert rows[0].difference == pytest.approx(np.mean([x - y for x, y in pairs]))
+    assert rows[-1].difference == pytest.approx(np.mean([x - y for x, y in pairs]))
     in_processes = campaign_report.run_study(
         rooms, base, crowds=("planit",), seeds=(0,), labels=30, processes=2
     )
-    for policy in ("balanced", "active"):
-        ours, theirs = study["planit"][policy][0], in_processes["planit"][policy][0]
+    for arm in campaign_report.ARMS:
+        ours, theirs = runs[arm][0], in_processes["planit"][arm][0]
         assert [p.crowd.per_room for p in theirs.points] == [p.crowd.per_room for p in ours.points]
     path = campaign_report.write_campaign_report(study, tmp_path)
     text = path.read_text()
     assert "| 30 |" in text
-    assert "campaign-planit.png" in text
-    assert (tmp_path / "campaign-planit.png").stat().st_size > 1000
+    for chart in ("campaign-planit.png", "campaign-planit-truth.png"):
+        assert chart in text
+        assert (tmp_path / chart).stat().st_size > 1000
     summary = json.loads((tmp_path / campaign_report.SUMMARY).read_text())
-    assert summary["planit"]["crowd"]["rows"][0]["labels"] == 30
-    assert summary["planit"]["truth"]["rows"][0]["labels"] == 30
-    assert any("campaign-planit.png" in line for line in campaign_report.report_lines(tmp_path))
+    for against in ("crowd", "truth"):
+        assert summary["planit"][against]["rows"]["active"][-1]["labels"] == 30
+        assert set(summary["planit"][against]["verdicts"]) == {"active", "active (coverage)"}
+    lines = campaign_report.report_lines(tmp_path)
+    assert any("campaign-planit-truth.png" in line for line in lines)
+
+
+def test_learns_come_sooner_while_labels_are_few() -> None:
+    at, schedule = 0, []
+    while at < 400:
+        at += campaign.learn_gap(at, 100)
+        schedule.append(at)
+    assert schedule[:6] == [10, 20, 30, 45, 67, 100]
+    assert all(b - a == 100 for a, b in zip(schedule[-3:], schedule[-2:], strict=False))
 
 
 def test_labels_to_match_reads_the_curve() -> None:

@@ -5,13 +5,15 @@ API runs: a labeling session (:func:`app.services.annotators.start_session`),
 a task from the hand-out (:func:`app.services.assignment.hand_out`, under the
 policy asked for), a submission (:func:`app.services.labels.submit_labels`,
 source ``crowd``, so it counts toward K like a real label). Every
-``learn_every`` labels, and at each checkpoint, the learn job's own function
-runs (:func:`app.services.learning.prepare`, what ``worker.handlers.learn``
-runs, then its switch in one transaction): it fits the model and, under
-``active``, scores the trajectories that the next hand-outs read. At each
-checkpoint the current model is scored on held-out rooms the campaign never
-hands out: misclassification and nDCG of its trajectory cost (``max``)
-against those rooms' crowd labels, as in ``planit evaluate``.
+``learn_every`` labels (sooner while labels are few, :func:`learn_gap`), and
+at each checkpoint, the learn job's own function runs
+(:func:`app.services.learning.prepare`, what ``worker.handlers.learn`` runs,
+then its switch in one transaction): it fits the model and, under ``active``,
+scores the trajectories that the next hand-outs read. At each checkpoint the
+current model is scored on held-out rooms the campaign never hands out:
+misclassification and nDCG of its trajectory cost (``max``) against those
+rooms' crowd labels, as in ``planit evaluate``, and against the crowd's true
+preference.
 
 The campaign runs in a scratch SQLite database of its own (a temporary
 directory), built from the rooms it is given: the configured database is only
@@ -61,7 +63,7 @@ from planit.world.spec import EnvironmentSpec
 Policy = Literal["balanced", "active"]
 POLICIES: tuple[Policy, ...] = ("balanced", "active")
 #: Labels at which the current model is scored (then at the campaign's last label).
-CHECKPOINTS: tuple[int, ...] = (50, 100, 200, 400, 800, 1600)
+CHECKPOINTS: tuple[int, ...] = (20, 50, 100, 200, 400, 800, 1600)
 #: The learned trajectory cost the curve scores (as the evaluation's learning curve).
 AGGREGATION = "planit-max"
 #: Simulated seconds between two labels of the campaign (reservations never expire in it).
@@ -75,6 +77,8 @@ class CampaignSpec:
     """One campaign: who labels, how tasks are chosen, how long it runs."""
 
     policy: Policy
+    #: The informativeness score under ``active``; None: the settings' (PLANIT_CROWD_ACTIVE_METHOD).
+    method: Literal["committee", "coverage"] | None = None
     #: Labels to collect; None: until no session can get a task (every trajectory at K).
     labels: int | None = None
     annotators: int = 200
@@ -84,7 +88,8 @@ class CampaignSpec:
     seed: int = 0
     #: Share of each category's rooms held out for scoring (never handed out).
     holdout: float = 0.3
-    #: A learn job after every this many labels (and at every checkpoint).
+    #: A learn job at least every this many labels (sooner early on, :func:`learn_gap`,
+    #: and at every checkpoint).
     learn_every: int = 100
     #: Sessions labelling at once: each holds its reservation while the others label.
     concurrent: int = 5
@@ -205,18 +210,21 @@ def _video_row(t: Labelled, fps: float) -> dict[str, object]:
     }
 
 
-def scratch_settings(base: Settings, directory: Path, policy: Policy) -> Settings:
-    """``base`` pointed at a database and media folder under ``directory``, under ``policy``.
+def scratch_settings(base: Settings, directory: Path, spec: CampaignSpec) -> Settings:
+    """``base`` pointed at a database and media folder under ``directory``, under the
+    campaign's policy (and informativeness method, if it names one).
 
     Room cost maps are not pre-drawn (``learn_publish_rooms`` 0): nobody looks at them.
     """
+    method = {} if spec.method is None else {"crowd_active_method": spec.method}
     return base.model_copy(
         update={
+            **method,
             "var_dir": directory,
             "database_url": f"sqlite:///{directory / 'campaign.db'}",
             "media_root": directory / "media",
             "datasets_dir": directory / "datasets",
-            "crowd_assignment": policy,
+            "crowd_assignment": spec.policy,
             "learn_publish_rooms": 0,
         }
     )
@@ -341,7 +349,7 @@ def run_campaign(
         spec, train_rooms=len(train), test_rooms=len(test), trajectories=len(by_id)
     )
     with tempfile.TemporaryDirectory(prefix="planit-campaign-") as tmp:
-        settings = scratch_settings(base, Path(tmp), spec.policy)
+        settings = scratch_settings(base, Path(tmp), spec)
         engine = build_engine(settings, name="planit-campaign")
         try:
             migrate.upgrade(engine)
@@ -373,6 +381,7 @@ def _play(
     checkpoints = set(spec.checkpoints)
     limit = math.inf if spec.labels is None else spec.labels
     dry = 0  # sessions in a row that found nothing to take: the pool is exhausted
+    last_learn = 0  # labels at the last learn
     while result.stored < limit and dry < spec.annotators:
         while len(in_flight) < spec.concurrent:
             person = next(arrivals)
@@ -422,14 +431,30 @@ def _play(
         labelled.add(trajectory_id)
         now += dt.timedelta(seconds=SECONDS_PER_LABEL)
         at_checkpoint = result.stored in checkpoints
-        if at_checkpoint or result.stored % spec.learn_every == 0:
+        if at_checkpoint or result.stored - last_learn >= learn_gap(last_learn, spec.learn_every):
             _learn(factory, settings, spec, result)
+            last_learn = result.stored
         if at_checkpoint:
             _checkpoint(factory, test, judges.true_cost, result, say)
     if not result.points or result.points[-1].labels != result.stored:
         _learn(factory, settings, spec, result)
         _checkpoint(factory, test, judges.true_cost, result, say)
     result.labelled_trajectories = len(labelled)
+
+
+#: The fewest new labels that make the campaign learn again.
+MIN_LEARN_GAP = 10
+
+
+def learn_gap(labels_at_last_learn: int, learn_every: int) -> int:
+    """New labels after which the campaign learns again: half the labels the last model
+    saw, between :data:`MIN_LEARN_GAP` and ``learn_every``.
+
+    The service relearns as soon as a label arrives (``PLANIT_LEARN_MIN_NEW_LABELS``
+    1) and a fit takes longer as labels grow, so early models are refreshed often
+    and later ones every ``learn_every``: learns at 10, 20, 30, 45, 67, ... labels.
+    """
+    return max(MIN_LEARN_GAP, min(learn_every, labels_at_last_learn // 2))
 
 
 def _arrivals(n: int, rng: np.random.Generator) -> _Cycle:

@@ -1,11 +1,13 @@
 """Campaigns under each assignment policy, compared: the learning curve by labels.
 
 ``planit evaluate --campaign`` runs :func:`run_study` over the evaluated rooms
-(a campaign per crowd, policy and seed, :mod:`app.services.campaign`) and
-writes ``campaign.md`` with a chart per crowd; ``report.md`` shows the charts
-and links it (:func:`report_lines`). Everything is paired: for one crowd and
-seed both policies meet the same annotators and are scored on the same
-held-out rooms, so their difference is taken room by room.
+(a campaign per crowd, arm and seed, :mod:`app.services.campaign`) and writes
+``campaign.md`` with two charts per crowd; ``report.md`` shows the charts and
+links it (:func:`report_lines`). The arms are ``balanced``, ``active`` (the
+default informativeness, ``committee``) and ``active (coverage)``, the cheap
+score it is measured against (docs/active.md). Everything is paired: for one
+crowd and seed every arm meets the same annotators and is scored on the same
+held-out rooms, so differences are taken room by room.
 """
 
 from __future__ import annotations
@@ -14,18 +16,16 @@ import json
 import multiprocessing
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
 from app.services.campaign import (
-    POLICIES,
     CampaignPoint,
     CampaignResult,
     CampaignSpec,
-    Policy,
     Scores,
     run_campaign,
 )
@@ -37,67 +37,15 @@ from planit.evaluation.report import curve_chart, save
 #: The simulated crowds of the study: the model's own family, and one outside it.
 CROWDS: tuple[str, ...] = ("planit", "proxemic")
 SEEDS: tuple[int, ...] = (0, 1)
+#: The study's arms: name -> (policy, informativeness method).
+ARMS: dict[str, tuple[Literal["balanced", "active"], Literal["committee", "coverage"] | None]] = {
+    "balanced": ("balanced", None),
+    "active": ("active", "committee"),
+    "active (coverage)": ("active", "coverage"),
+}
+BASELINE = "balanced"
 #: The study's summary, read back by :func:`report_lines`.
 SUMMARY = "campaign.json"
-
-Study = dict[str, dict[Policy, list[CampaignResult]]]
-
-
-def run_study(
-    rooms: Sequence[Room],
-    settings: Settings,
-    *,
-    crowds: Sequence[str] = CROWDS,
-    seeds: Sequence[int] = SEEDS,
-    labels: int | None = None,
-    processes: int = 1,
-    progress: Callable[[str], None] | None = None,
-) -> Study:
-    """A campaign per crowd, policy and seed over ``rooms`` (``labels`` each; None: all).
-
-    With ``processes`` > 1 that many campaigns run at once, each in a process of its
-    own (each has its own scratch database); the results do not depend on it.
-    """
-    say = progress or (lambda _m: None)
-    specs = [
-        CampaignSpec(policy=policy, labels=labels, preference=crowd, seed=seed)
-        for crowd in crowds
-        for policy in POLICIES
-        for seed in seeds
-    ]
-    results: list[CampaignResult] = []
-    if processes <= 1:
-        for spec in specs:
-            say(f"campaign: {spec.preference} crowd, {spec.policy}, seed {spec.seed}")
-            results.append(run_campaign(rooms, settings, spec, progress=say))
-    else:
-        # spawn, not fork: the parent holds database connections and threads.
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
-            futures = [pool.submit(run_campaign, rooms, settings, spec) for spec in specs]
-            for spec, future in zip(specs, futures, strict=True):
-                results.append(future.result())
-                say(
-                    f"campaign done: {spec.preference} crowd, {spec.policy}, seed {spec.seed} "
-                    f"({results[-1].seconds:.0f} s)"
-                )
-    study: Study = {}
-    for spec, result in zip(specs, results, strict=True):
-        study.setdefault(spec.preference, {}).setdefault(spec.policy, []).append(result)
-    return study
-
-
-@dataclass(frozen=True)
-class Row:
-    """One checkpoint of one crowd: each policy's mean over seeds, and active - balanced."""
-
-    labels: int
-    balanced: float
-    active: float
-    #: Paired difference active - balanced over (seed, held-out room); its standard error.
-    difference: float
-    difference_se: float
-
 
 Truth = Literal["crowd", "truth"]
 #: What each ground truth is called in the report.
@@ -106,35 +54,95 @@ TRUTHS: dict[Truth, str] = {
     "truth": "against the true preference",
 }
 
+#: crowd -> arm -> one result per seed, in seed order.
+Study = dict[str, dict[str, list[CampaignResult]]]
+
+
+def run_study(
+    rooms: Sequence[Room],
+    settings: Settings,
+    *,
+    crowds: Sequence[str] = CROWDS,
+    seeds: Sequence[int] = SEEDS,
+    arms: Sequence[str] = tuple(ARMS),
+    labels: int | None = None,
+    processes: int = 1,
+    progress: Callable[[str], None] | None = None,
+) -> Study:
+    """A campaign per crowd, arm and seed over ``rooms`` (``labels`` each; None: all).
+
+    With ``processes`` > 1 that many campaigns run at once, each in a process of its
+    own (each has its own scratch database); the results do not depend on it.
+    """
+    say = progress or (lambda _m: None)
+    jobs = [
+        (crowd, arm, CampaignSpec(*ARMS[arm], labels=labels, preference=crowd, seed=seed))
+        for crowd in crowds
+        for arm in arms
+        for seed in seeds
+    ]
+    results: list[CampaignResult] = []
+    if processes <= 1:
+        for crowd, arm, spec in jobs:
+            say(f"campaign: {crowd} crowd, {arm}, seed {spec.seed}")
+            results.append(run_campaign(rooms, settings, spec, progress=say))
+    else:
+        # spawn, not fork: the parent holds database connections and threads.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
+            futures = [pool.submit(run_campaign, rooms, settings, spec) for _, _, spec in jobs]
+            for (crowd, arm, spec), future in zip(jobs, futures, strict=True):
+                results.append(future.result())
+                say(
+                    f"campaign done: {crowd} crowd, {arm}, seed {spec.seed} "
+                    f"({results[-1].seconds:.0f} s)"
+                )
+    study: Study = {}
+    for (crowd, arm, _spec), result in zip(jobs, results, strict=True):
+        study.setdefault(crowd, {}).setdefault(arm, []).append(result)
+    return study
+
+
+@dataclass(frozen=True)
+class Row:
+    """One checkpoint of one crowd and arm: the arm's and the baseline's mean over seeds,
+    and their paired difference (arm - baseline) over (seed, held-out room)."""
+
+    labels: int
+    baseline: float
+    arm: float
+    difference: float
+    difference_se: float
+
 
 def _scores(point: CampaignPoint, against: Truth) -> Scores:
     return point.crowd if against == "crowd" else point.truth
 
 
+def _n_points(runs: Sequence[CampaignResult]) -> int:
+    return min(len(r.points) for r in runs)
+
+
 def rows_of(
-    by_policy: Mapping[Policy, Sequence[CampaignResult]], against: Truth = "crowd"
+    baseline: Sequence[CampaignResult], arm: Sequence[CampaignResult], against: Truth = "crowd"
 ) -> list[Row]:
-    """The checkpoints both policies reached in every seed, in order; the last is "all".
+    """The checkpoints every run of both reached, in order (the last is "all");
     ``against`` names the ground truth (:class:`app.services.campaign.CampaignPoint`)."""
-    balanced, active = by_policy["balanced"], by_policy["active"]
-    n_points = min(len(r.points) for r in [*balanced, *active])
     rows = []
-    for i in range(n_points):
-        b_points = [r.points[i] for r in balanced]
-        a_points = [r.points[i] for r in active]
+    for i in range(_n_points([*baseline, *arm])):
+        b_points = [_scores(r.points[i], against) for r in baseline]
+        a_points = [_scores(r.points[i], against) for r in arm]
         diffs: list[float | None] = [
             None if a is None or b is None else a - b
             for bp, ap in zip(b_points, a_points, strict=True)
-            for b, a in zip(
-                _scores(bp, against).per_room, _scores(ap, against).per_room, strict=True
-            )
+            for b, a in zip(bp.per_room, ap.per_room, strict=True)
         ]
         paired = summarise(diffs)
         rows.append(
             Row(
-                labels=round(np.mean([p.labels for p in b_points])),
-                balanced=float(np.mean([_scores(p, against).misclassification for p in b_points])),
-                active=float(np.mean([_scores(p, against).misclassification for p in a_points])),
+                labels=round(np.mean([r.points[i].labels for r in baseline])),
+                baseline=float(np.mean([p.misclassification for p in b_points])),
+                arm=float(np.mean([p.misclassification for p in a_points])),
                 difference=paired.mean,
                 difference_se=paired.se,
             )
@@ -143,12 +151,32 @@ def rows_of(
 
 
 def labels_to_match(rows: Sequence[Row]) -> int | None:
-    """The fewest labels at which active is at or below balanced's misclassification with
-    all labels (the last row); None if it never is."""
+    """The fewest labels at which the arm is at or below the baseline's misclassification
+    with all labels (the last row); None if it never is."""
     if not rows:
         return None
-    target = rows[-1].balanced
-    return next((r.labels for r in rows if r.active <= target), None)
+    target = rows[-1].baseline
+    return next((r.labels for r in rows if r.arm <= target), None)
+
+
+def verdict(rows: Sequence[Row], arm: str = "active") -> str:
+    """One sentence: how many labels ``arm`` needs to match balanced with all of them."""
+    if not rows:
+        return "no checkpoint was reached"
+    every = rows[-1].labels
+    needed = labels_to_match(rows)
+    target = rows[-1].baseline
+    if needed is None:
+        return (
+            f"{arm} never reaches {BASELINE}'s misclassification with all {every} labels "
+            f"({target:.3f}); with all of them it is at {rows[-1].arm:.3f}"
+        )
+    share = needed / every
+    return (
+        f"{arm} reaches {BASELINE}'s misclassification with all {every} labels "
+        f"({target:.3f}) at {needed} labels ({share:.0%} of them)"
+        + ("" if share <= 0.5 else ": not within half")
+    )
 
 
 def _sd(values: Sequence[float]) -> float:
@@ -156,101 +184,110 @@ def _sd(values: Sequence[float]) -> float:
 
 
 def chart_curves(
-    by_policy: Mapping[Policy, Sequence[CampaignResult]],
+    by_arm: Mapping[str, Sequence[CampaignResult]], against: Truth
 ) -> dict[str, list[tuple[int, float, float]]]:
-    """Per policy and truth: (labels, mean misclassification over seeds, sd over seeds)."""
-    n_points = min(len(r.points) for runs in by_policy.values() for r in runs)
-    curves = {}
-    names: tuple[tuple[Truth, str], ...] = (("crowd", "labels"), ("truth", "true pref."))
-    for against, name in names:
-        for policy, runs in by_policy.items():
-            curves[f"{policy}, {name}"] = [
-                (
-                    round(np.mean([r.points[i].labels for r in runs])),
-                    float(np.mean([_scores(r.points[i], against).misclassification for r in runs])),
-                    _sd([_scores(r.points[i], against).misclassification for r in runs]),
-                )
-                for i in range(n_points)
-            ]
-    return curves
+    """Per arm: (labels, mean misclassification over seeds, sd over seeds) per checkpoint."""
+    n = _n_points([r for runs in by_arm.values() for r in runs])
+    return {
+        arm: [
+            (
+                round(np.mean([r.points[i].labels for r in runs])),
+                float(np.mean([_scores(r.points[i], against).misclassification for r in runs])),
+                _sd([_scores(r.points[i], against).misclassification for r in runs]),
+            )
+            for i in range(n)
+        ]
+        for arm, runs in by_arm.items()
+    }
 
 
-def verdict(rows: Sequence[Row]) -> str:
-    """One sentence: how many labels active needs to match balanced with all of them."""
-    if not rows:
-        return "no checkpoint was reached"
-    every = rows[-1].labels
-    needed = labels_to_match(rows)
-    target = rows[-1].balanced
-    if needed is None:
-        return (
-            f"active never reaches balanced's misclassification with all {every} labels "
-            f"({target:.3f}); with all of them it is at {rows[-1].active:.3f}"
-        )
-    share = needed / every
-    return (
-        f"active reaches balanced's misclassification with all {every} labels ({target:.3f}) "
-        f"at {needed} labels ({share:.0%} of them)" + ("" if share <= 0.5 else ": not within half")
+def _table(by_arm: Mapping[str, Sequence[CampaignResult]], against: Truth) -> list[str]:
+    others = [a for a in by_arm if a != BASELINE]
+    rows = {a: rows_of(by_arm[BASELINE], by_arm[a], against) for a in others}
+    header = (
+        f"| labels | {BASELINE} | "
+        + " | ".join(f"{a} | {a} - {BASELINE} (paired se)" for a in others)
+        + " |"
     )
+    lines = [header, "|---:|---:|" + "---:|---:|" * len(others)]
+    for i, first in enumerate(rows[others[0]]):
+        cells = [f"{first.labels}", f"{first.baseline:.3f}"]
+        for a in others:
+            r = rows[a][i]
+            cells += [f"{r.arm:.3f}", f"{r.difference:+.3f} ({r.difference_se:.3f})"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def write_campaign_report(study: Study, directory: Path, *, seconds: float | None = None) -> Path:
-    """``campaign.md``, a chart per crowd and the summary ``campaign.json`` in ``directory``."""
+    """``campaign.md``, two charts per crowd and the summary ``campaign.json`` in
+    ``directory``."""
     directory.mkdir(parents=True, exist_ok=True)
     lines = [
         "# Active task choice: learning curves of whole campaigns",
         "",
         "Each campaign plays simulated annotators through the real hand-out, labels "
-        "service and learn job (`planit crowd campaign`, docs/active.md), learning every "
-        "100 labels, and scores the current model (PlanIt, `max`) on held-out rooms it never "
-        "hands out. Misclassification is averaged over those rooms and then over seeds; "
-        "the difference active - balanced is paired over (seed, room), with its standard "
-        "error.",
+        "service and learn job (`planit crowd campaign`, [docs/active.md](../active.md)) "
+        "and scores the current model (PlanIt, `max`) on held-out rooms it never hands "
+        "out, against their crowd labels (as Table I) and against the crowd's true "
+        "preference. Misclassification is averaged over those rooms, then over seeds; "
+        f"each arm's difference from `{BASELINE}` is paired over (seed, room), with its "
+        "standard error.",
         "",
     ]
     summary: dict[str, object] = {}
-    for crowd, by_policy in study.items():
-        runs = [r for policy_runs in by_policy.values() for r in policy_runs]
-        first = runs[0]
-        name = save(
-            curve_chart(f"{crowd} crowd: misclassification by labels", chart_curves(by_policy)),
-            directory,
-            f"campaign-{crowd}.png",
-        )
+    for crowd, by_arm in study.items():
+        first = by_arm[BASELINE][0]
+        charts = {
+            against: save(
+                curve_chart(
+                    f"{crowd} crowd: misclassification {title}", chart_curves(by_arm, against)
+                ),
+                directory,
+                f"campaign-{crowd}{'' if against == 'crowd' else '-truth'}.png",
+            )
+            for against, title in TRUTHS.items()
+        }
         lines += [
             f"## The `{crowd}` crowd",
             "",
-            f"{first.train_rooms} rooms labelled ({first.trajectories} trajectories), "
-            f"{first.test_rooms} held out; {first.spec.annotators} annotators "
-            f"({first.spec.spammers:.0%} spammers), {len(by_policy['balanced'])} seeds.",
-            "",
-            f"![{crowd} crowd]({name})",
+            f"{first.train_rooms} rooms labelled ({first.trajectories} trajectories, "
+            f"{first.stored} labels in all), {first.test_rooms} held out; "
+            f"{first.spec.annotators} annotators ({first.spec.spammers:.0%} spammers), "
+            f"{len(by_arm[BASELINE])} seeds.",
             "",
         ]
-        entry: dict[str, object] = {"chart": name}
+        entry: dict[str, object] = {"charts": charts}
         for against, title in TRUTHS.items():
-            rows = rows_of(by_policy, against)
+            verdicts = {
+                arm: verdict(rows_of(by_arm[BASELINE], by_arm[arm], against), arm)
+                for arm in by_arm
+                if arm != BASELINE
+            }
             lines += [
-                f"Misclassification {title}:",
+                f"### Misclassification {title}",
                 "",
-                "| labels | balanced | active | active - balanced (paired se) |",
-                "|---:|---:|---:|---:|",
-                *(
-                    f"| {r.labels} | {r.balanced:.3f} | {r.active:.3f} | "
-                    f"{r.difference:+.3f} ({r.difference_se:.3f}) |"
-                    for r in rows
-                ),
+                f"![{crowd} crowd, {title}]({charts[against]})",
                 "",
-                f"So, {title}, {verdict(rows)}.",
+                *_table(by_arm, against),
+                "",
+                *(f"- {v}." for v in verdicts.values()),
                 "",
             ]
-            entry[against] = {"verdict": verdict(rows), "rows": [r.__dict__ for r in rows]}
+            entry[against] = {
+                "verdicts": verdicts,
+                "rows": {
+                    arm: [asdict(r) for r in rows_of(by_arm[BASELINE], by_arm[arm], against)]
+                    for arm in by_arm
+                    if arm != BASELINE
+                },
+            }
         lines += [
-            "Learn jobs: "
+            "Learn jobs per campaign: "
             + ", ".join(
-                f"{policy} {np.mean([r.learns for r in policy_runs]):.0f} per campaign, "
-                f"{np.mean([r.learn_seconds for r in policy_runs]):.0f} s"
-                for policy, policy_runs in by_policy.items()
+                f"{arm} {np.mean([r.learns for r in runs]):.0f} "
+                f"({np.mean([r.learn_seconds for r in runs]):.0f} s)"
+                for arm, runs in by_arm.items()
             )
             + ".",
             "",
@@ -273,15 +310,16 @@ def report_lines(directory: Path) -> list[str]:
     lines = [
         "## Learning curve by labels, per assignment policy",
         "",
-        "Whole simulated campaigns through the real hand-out and learn job, `balanced` "
-        "against `active` ([campaign.md](campaign.md) has the tables).",
+        "Whole simulated campaigns through the real hand-out and learn job: `balanced` "
+        "against `active` and `active (coverage)` ([campaign.md](campaign.md) has the "
+        "tables and paired differences).",
         "",
     ]
     for crowd, entry in summary.items():
-        lines += [f"![{crowd} crowd]({entry['chart']})", ""]
-        lines += [
-            f"- `{crowd}` crowd, {title}: {entry[against]['verdict']}."
-            for against, title in TRUTHS.items()
-        ]
-        lines.append("")
+        for against, title in TRUTHS.items():
+            lines += [f"![{crowd} crowd, {title}]({entry['charts'][against]})", ""]
+            lines += [
+                f"- `{crowd}` crowd, {title}: {v}." for v in entry[against]["verdicts"].values()
+            ]
+            lines.append("")
     return lines
