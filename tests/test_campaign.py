@@ -185,6 +185,9 @@ def test_labels_to_match_reads_the_curve() -> None:
     rows = [row(50, 0.30, 0.28, 0, 0), row(100, 0.25, 0.21, 0, 0), row(400, 0.22, 0.20, 0, 0)]
     assert campaign_report.labels_to_match(rows) == 100
     assert "25% of them" in campaign_report.verdict(rows)
+    assert "balanced itself" not in campaign_report.verdict(rows)
+    flat = [row(50, 0.30, 0.20, 0, 0), row(100, 0.21, 0.21, 0, 0), row(400, 0.22, 0.22, 0, 0)]
+    assert campaign_report.verdict(flat).endswith("balanced itself is there from 100 labels (25%)")
     worse = [row(50, 0.30, 0.31, 0, 0), row(400, 0.22, 0.23, 0, 0)]
     assert campaign_report.labels_to_match(worse) is None
     assert "never reaches" in campaign_report.verdict(worse)

@@ -169,14 +169,25 @@ def verdict(rows: Sequence[Row], arm: str = "active") -> str:
     if needed is None:
         return (
             f"{arm} never reaches {BASELINE}'s misclassification with all {every} labels "
-            f"({target:.3f}); with all of them it is at {rows[-1].arm:.3f}"
+            f"({target:.3f}); with all of them it is at {rows[-1].arm:.3f}" + _baseline_reach(rows)
         )
     share = needed / every
     return (
         f"{arm} reaches {BASELINE}'s misclassification with all {every} labels "
         f"({target:.3f}) at {needed} labels ({share:.0%} of them)"
         + ("" if share <= 0.5 else ": not within half")
+        + _baseline_reach(rows)
     )
+
+
+def _baseline_reach(rows: Sequence[Row]) -> str:
+    """Where the baseline itself first reaches its last value: a flat curve makes "half
+    the labels" say little about the arm."""
+    every, target = rows[-1].labels, rows[-1].baseline
+    own = next(r.labels for r in rows if r.baseline <= target)
+    if own == every:
+        return ""
+    return f"; {BASELINE} itself is there from {own} labels ({own / every:.0%})"
 
 
 def _sd(values: Sequence[float]) -> float:
