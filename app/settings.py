@@ -108,9 +108,10 @@ class Settings(BaseSettings):
         "(Prolific: https://app.prolific.com/submissions/complete?cc={code}).",
     )
     crowd_active_method: Literal["committee", "coverage"] = Field(
-        "committee",
-        description="Informativeness under active assignment: committee (bootstrap EM fits' "
-        "disagreement on cost ranks, plus coverage) or coverage alone (docs/active.md).",
+        "coverage",
+        description="Informativeness under active assignment: coverage (closeness to "
+        "activities of types and rooms with few labels) or committee (bootstrap EM fits' "
+        "disagreement on cost ranks, plus coverage) (docs/active.md).",
     )
     crowd_active_bands: int = Field(
         3,

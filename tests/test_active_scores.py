@@ -40,6 +40,7 @@ def _settings(settings: Settings, assignment: str) -> Settings:
             "learn_delay_s": 0.2,
             "learn_restarts": 2,
             "crowd_assignment": assignment,
+            "crowd_active_method": "committee",
             "crowd_active_bands": 3,
             "crowd_active_committee": 3,
         }

@@ -142,9 +142,9 @@ def test_the_study_report_pairs_arms_room_by_room(
     study = campaign_report.run_study(rooms, base, crowds=("planit",), seeds=(0,), labels=30)
     assert set(study["planit"]) == set(campaign_report.ARMS)
     runs = study["planit"]
-    rows = campaign_report.rows_of(runs["balanced"], runs["active"])
+    rows = campaign_report.rows_of(runs["balanced"], runs["active (coverage)"])
     assert [r.labels for r in rows] == [20, 30]
-    b, a = runs["balanced"][0].points[-1], runs["active"][0].points[-1]
+    b, a = runs["balanced"][0].points[-1], runs["active (coverage)"][0].points[-1]
     pairs = [
         (x, y)
         for x, y in zip(a.crowd.per_room, b.crowd.per_room, strict=True)
@@ -165,8 +165,11 @@ def test_the_study_report_pairs_arms_room_by_room(
         assert (tmp_path / chart).stat().st_size > 1000
     summary = json.loads((tmp_path / campaign_report.SUMMARY).read_text())
     for against in ("crowd", "truth"):
-        assert summary["planit"][against]["rows"]["active"][-1]["labels"] == 30
-        assert set(summary["planit"][against]["verdicts"]) == {"active", "active (coverage)"}
+        assert summary["planit"][against]["rows"]["active (coverage)"][-1]["labels"] == 30
+        assert set(summary["planit"][against]["verdicts"]) == {
+            "active (committee)",
+            "active (coverage)",
+        }
     lines = campaign_report.report_lines(tmp_path)
     assert any("campaign-planit-truth.png" in line for line in lines)
 

@@ -3,9 +3,9 @@
 ``planit evaluate --campaign`` runs :func:`run_study` over the evaluated rooms
 (a campaign per crowd, arm and seed, :mod:`app.services.campaign`) and writes
 ``campaign.md`` with two charts per crowd; ``report.md`` shows the charts and
-links it (:func:`report_lines`). The arms are ``balanced``, ``active`` (the
-default informativeness, ``committee``) and ``active (coverage)``, the cheap
-score it is measured against (docs/active.md). Everything is paired: for one
+links it (:func:`report_lines`). The arms are ``balanced`` and ``active``
+under each informativeness score, ``committee`` and ``coverage``
+(docs/active.md). Everything is paired: for one
 crowd and seed every arm meets the same annotators and is scored on the same
 held-out rooms, so differences are taken room by room.
 """
@@ -40,7 +40,7 @@ SEEDS: tuple[int, ...] = (0, 1)
 #: The study's arms: name -> (policy, informativeness method).
 ARMS: dict[str, tuple[Literal["balanced", "active"], Literal["committee", "coverage"] | None]] = {
     "balanced": ("balanced", None),
-    "active": ("active", "committee"),
+    "active (committee)": ("active", "committee"),
     "active (coverage)": ("active", "coverage"),
 }
 BASELINE = "balanced"
@@ -322,8 +322,8 @@ def report_lines(directory: Path) -> list[str]:
         "## Learning curve by labels, per assignment policy",
         "",
         "Whole simulated campaigns through the real hand-out and learn job: `balanced` "
-        "against `active` and `active (coverage)` ([campaign.md](campaign.md) has the "
-        "tables and paired differences).",
+        "against `active` with each informativeness score ([campaign.md](campaign.md) has "
+        "the tables and paired differences).",
         "",
     ]
     for crowd, entry in summary.items():
