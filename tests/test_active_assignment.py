@@ -20,7 +20,6 @@ import httpx
 import pytest
 from sqlalchemy import func, select, text, update
 
-from app.api.crowd import assignment_policy
 from app.db import SessionFactory, trajectory_rank, transaction
 from app.models import (
     Assignment,
@@ -414,6 +413,6 @@ def test_fifty_annotators_at_once_under_active(
 
 def test_the_setting_chooses_the_policy(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("PLANIT_CROWD_ASSIGNMENT", "active")
-    assert assignment_policy(Settings(_env_file=None)).active
+    assert assignment.policy_of(Settings(_env_file=None)).active
     monkeypatch.setenv("PLANIT_CROWD_ASSIGNMENT", "balanced")
-    assert not assignment_policy(Settings(_env_file=None)).active
+    assert not assignment.policy_of(Settings(_env_file=None)).active

@@ -53,18 +53,6 @@ from app.settings import Settings
 router = APIRouter(prefix="/api/v1/crowd", tags=["crowd"])
 
 
-def assignment_policy(settings: Settings) -> assignment.AssignmentPolicy:
-    return assignment.AssignmentPolicy(
-        target=settings.crowd_labels_per_trajectory,
-        gold_rate=settings.crowd_gold_rate,
-        reservation_s=settings.crowd_reservation_s,
-        active=settings.crowd_assignment == "active",
-        max_reservations_per_address=settings.crowd_max_reservations_per_address
-        if settings.rate_limits
-        else 0,
-    )
-
-
 def media_url(path: str | None) -> str | None:
     return None if path is None else f"/media/{path}"
 
@@ -126,7 +114,9 @@ def progress(session: Session, labeling: LabelingSession, settings: Settings) ->
     """Where the session stands, reserving its next task if it needs one."""
     task = None
     if labeling.status is not SessionStatus.completed:
-        held, n_done = assignment.hand_out(session, labeling, assignment_policy(settings), utcnow())
+        held, n_done = assignment.hand_out(
+            session, labeling, assignment.policy_of(settings), utcnow()
+        )
         task = None if held is None else task_out(session, held, labeling.n_tasks)
     else:
         n_done = annotators.tasks_done(session, labeling)
@@ -152,7 +142,7 @@ def finish_early(session: Session, labeling: LabelingSession, settings: Settings
     """
     if labeling.status is not SessionStatus.completed:
         now = utcnow()
-        if assignment.next_assignment(session, labeling, assignment_policy(settings), now):
+        if assignment.next_assignment(session, labeling, assignment.policy_of(settings), now):
             raise Conflict(
                 "a video is ready for this session: label it first; finishing early is "
                 "only possible while no video can be given to you"

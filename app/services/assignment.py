@@ -100,6 +100,7 @@ from app.models import (
     TrajectoryLoad,
 )
 from app.services.errors import Forbidden, RateLimited
+from app.settings import Settings
 
 
 class AnnotatorBanned(Forbidden):
@@ -137,6 +138,19 @@ class AssignmentPolicy:
     #: The active order for the regular pool (``PLANIT_CROWD_ASSIGNMENT=active``): least
     #: ``load + band`` first rather than least ``load``.
     active: bool = False
+
+
+def policy_of(settings: Settings) -> AssignmentPolicy:
+    """The hand-out policy the settings describe (the address cap only with rate limits on)."""
+    return AssignmentPolicy(
+        target=settings.crowd_labels_per_trajectory,
+        gold_rate=settings.crowd_gold_rate,
+        reservation_s=settings.crowd_reservation_s,
+        active=settings.crowd_assignment == "active",
+        max_reservations_per_address=settings.crowd_max_reservations_per_address
+        if settings.rate_limits
+        else 0,
+    )
 
 
 def unit_hash(key: str) -> float:

@@ -252,16 +252,6 @@ def build_database(factory: SessionFactory, rooms: Sequence[Room], fps: float) -
             session.execute(insert(Video), [_video_row(t, fps) for t in batch])
 
 
-def policy_of(settings: Settings) -> assignment.AssignmentPolicy:
-    """The hand-out policy of ``settings`` (no per-address cap: the campaign is one client)."""
-    return assignment.AssignmentPolicy(
-        target=settings.crowd_labels_per_trajectory,
-        gold_rate=settings.crowd_gold_rate,
-        reservation_s=settings.crowd_reservation_s,
-        active=settings.crowd_assignment == "active",
-    )
-
-
 class _Judges:
     """The simulated crowd: who they are, their thresholds, the true cost of each trajectory."""
 
@@ -372,7 +362,8 @@ def _play(
     result: CampaignResult,
     say: Callable[[str], None],
 ) -> None:
-    policy = policy_of(settings)
+    # Its sessions have no client address, so the per-address cap never applies.
+    policy = assignment.policy_of(settings)
     rng = np.random.default_rng([spec.seed, 2])
     arrivals = _arrivals(spec.annotators, rng)
     now = dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
