@@ -315,9 +315,9 @@ def learn_command(seed: int) -> None:
     "--campaign/--no-campaign",
     default=False,
     show_default=True,
-    help="Also play whole simulated campaigns under both assignment policies on the "
-    "planit and proxemic crowds, two seeds each (campaign.md, its chart in report.md; "
-    "minutes per campaign, docs/active.md).",
+    help="Also play whole simulated campaigns (balanced, and active under each "
+    "informativeness score) on the planit and proxemic crowds, two seeds each "
+    "(campaign.md, its charts in report.md; minutes per campaign, docs/active.md).",
 )
 @click.option(
     "--campaign-labels",
@@ -377,13 +377,16 @@ def evaluate_command(
         from app.services import campaign_report
 
         began = time.perf_counter()
-        study = campaign_report.run_study(
-            rooms,
-            get_settings(),
-            labels=campaign_labels,
-            processes=os.cpu_count() or 1,
-            progress=click.echo,
-        )
+        try:
+            study = campaign_report.run_study(
+                rooms,
+                get_settings(),
+                labels=campaign_labels,
+                processes=os.cpu_count() or 1,
+                progress=click.echo,
+            )
+        except ValueError as exc:  # a category with one room
+            raise click.ClickException(str(exc)) from None
         written = campaign_report.write_campaign_report(
             study, report_dir, seconds=time.perf_counter() - began
         )

@@ -15,7 +15,7 @@ from app.models import (
     TrajectoryLoad,
     Video,
 )
-from app.services import informativeness, learning, simulation
+from app.services import informativeness, learning, model_versions, simulation
 from app.settings import Settings
 from tests.crowd_fixtures import seed_sampled_rooms
 
@@ -71,7 +71,7 @@ def _check_bands(factory: SessionFactory, version: int, candidates: list[str]) -
     assert sorted(counts) == [0, 1, 2]
     assert max(counts.values()) - min(counts.values()) <= 1
     assert {t: b for t, (_, b) in scores.items()} == {t: b for t, b in loads.items() if t in scores}
-    assert all(b == 0 for t, b in loads.items() if t not in scores)
+    assert all(b == informativeness.unscored_band(3) for t, b in loads.items() if t not in scores)
 
 
 def test_an_active_learn_scores_every_video_trajectory_and_a_second_replaces_them(
@@ -111,6 +111,37 @@ def test_a_balanced_learn_scores_nothing(
     )
     summary = learning.learn(session_factory, balanced)
     assert "scored" not in summary
+    scores, loads = _stored(session_factory)
+    assert scores == {}
+    assert set(loads.values()) == {0}
+
+
+def test_a_version_made_current_again_without_scores_clears_the_bands(
+    session_factory: SessionFactory, settings: Settings, rooms: list[str]
+) -> None:
+    active = _settings(settings, "active")
+    simulation.simulate_crowd(session_factory, active, simulation.CrowdSpec(n_annotators=3, seed=2))
+    first = learning.learn(session_factory, active)["model_version"]
+    simulation.simulate_crowd(session_factory, active, simulation.CrowdSpec(n_annotators=3, seed=3))
+    learning.learn(session_factory, active)
+    assert _stored(session_factory)[0]  # the second version's scores
+    with transaction(session_factory) as session:
+        model_versions.make_current(session, first)  # an admin rolls back
+    scores, loads = _stored(session_factory)
+    assert scores == {}
+    assert set(loads.values()) == {0}
+
+
+def test_a_balanced_learn_forgets_an_active_one_s_bands(
+    session_factory: SessionFactory, settings: Settings, rooms: list[str]
+) -> None:
+    simulation.simulate_crowd(session_factory, settings, simulation.CrowdSpec(n_annotators=3))
+    learning.learn(session_factory, _settings(settings, "active"))
+    assert _stored(session_factory)[0]
+    simulation.simulate_crowd(
+        session_factory, settings, simulation.CrowdSpec(n_annotators=3, seed=5)
+    )
+    learning.learn(session_factory, _settings(settings, "balanced"))
     scores, loads = _stored(session_factory)
     assert scores == {}
     assert set(loads.values()) == {0}

@@ -194,3 +194,15 @@ def test_labels_to_match_reads_the_curve() -> None:
     worse = [row(50, 0.30, 0.31, 0, 0), row(400, 0.22, 0.23, 0, 0)]
     assert campaign_report.labels_to_match(worse) is None
     assert "never reaches" in campaign_report.verdict(worse)
+
+
+def test_points_pair_on_their_label_counts() -> None:
+    scores = campaign.Scores(0.1, 0.0, (0.1,), 1.0)
+
+    def run(labels: list[int]) -> campaign.CampaignResult:
+        points = [campaign.CampaignPoint(n, 1, scores, scores) for n in labels]
+        return campaign.CampaignResult(CampaignSpec(policy="balanced"), points=points)
+
+    # No model yet at 20 labels in the second run; each run's last point is its "all".
+    pairs = campaign_report.aligned([run([20, 50, 100, 240]), run([50, 100, 250])])
+    assert [[p.labels for p in points] for points in pairs] == [[50, 50], [100, 100], [240, 250]]

@@ -428,7 +428,8 @@ def _play(
         if at_checkpoint:
             _checkpoint(factory, test, judges.true_cost, result, say)
     if not result.points or result.points[-1].labels != result.stored:
-        _learn(factory, settings, spec, result)
+        if last_learn != result.stored:
+            _learn(factory, settings, spec, result)
         _checkpoint(factory, test, judges.true_cost, result, say)
     result.labelled_trajectories = len(labelled)
 
@@ -443,7 +444,9 @@ def learn_gap(labels_at_last_learn: int, learn_every: int) -> int:
 
     The service relearns as soon as a label arrives (``PLANIT_LEARN_MIN_NEW_LABELS``
     1) and a fit takes longer as labels grow, so early models are refreshed often
-    and later ones every ``learn_every``: learns at 10, 20, 30, 45, 67, ... labels.
+    and later ones every ``learn_every``. With the checkpoints' own learns (which
+    restart the count) the default campaign learns at 10, 20, 30, 45, 50, 75, 100,
+    150, 200, 300, 400, 500, ... labels.
     """
     return max(MIN_LEARN_GAP, min(learn_every, labels_at_last_learn // 2))
 

@@ -119,8 +119,14 @@ def _scores(point: CampaignPoint, against: Truth) -> Scores:
     return point.crowd if against == "crowd" else point.truth
 
 
-def _n_points(runs: Sequence[CampaignResult]) -> int:
-    return min(len(r.points) for r in runs)
+def aligned(runs: Sequence[CampaignResult]) -> list[list[CampaignPoint]]:
+    """The runs' points checkpoint by checkpoint: those at a label count every run scored
+    (a run with no model yet has no point there), then every run's last point ("all")."""
+    if not runs or any(not r.points for r in runs):
+        return []
+    shared = set.intersection(*({p.labels for p in r.points[:-1]} for r in runs))
+    out = [[next(p for p in r.points if p.labels == n) for r in runs] for n in sorted(shared)]
+    return [*out, [r.points[-1] for r in runs]]
 
 
 def rows_of(
@@ -129,9 +135,9 @@ def rows_of(
     """The checkpoints every run of both reached, in order (the last is "all");
     ``against`` names the ground truth (:class:`app.services.campaign.CampaignPoint`)."""
     rows = []
-    for i in range(_n_points([*baseline, *arm])):
-        b_points = [_scores(r.points[i], against) for r in baseline]
-        a_points = [_scores(r.points[i], against) for r in arm]
+    for points in aligned([*baseline, *arm]):
+        b_points = [_scores(p, against) for p in points[: len(baseline)]]
+        a_points = [_scores(p, against) for p in points[len(baseline) :]]
         diffs: list[float | None] = [
             None if a is None or b is None else a - b
             for bp, ap in zip(b_points, a_points, strict=True)
@@ -140,7 +146,7 @@ def rows_of(
         paired = summarise(diffs)
         rows.append(
             Row(
-                labels=round(np.mean([r.points[i].labels for r in baseline])),
+                labels=round(np.mean([p.labels for p in points[: len(baseline)]])),
                 baseline=float(np.mean([p.misclassification for p in b_points])),
                 arm=float(np.mean([p.misclassification for p in a_points])),
                 difference=paired.mean,
@@ -198,18 +204,19 @@ def chart_curves(
     by_arm: Mapping[str, Sequence[CampaignResult]], against: Truth
 ) -> dict[str, list[tuple[int, float, float]]]:
     """Per arm: (labels, mean misclassification over seeds, sd over seeds) per checkpoint."""
-    n = _n_points([r for runs in by_arm.values() for r in runs])
-    return {
-        arm: [
-            (
-                round(np.mean([r.points[i].labels for r in runs])),
-                float(np.mean([_scores(r.points[i], against).misclassification for r in runs])),
-                _sd([_scores(r.points[i], against).misclassification for r in runs]),
+    arms = list(by_arm)
+    every = [r for runs in by_arm.values() for r in runs]
+    curves: dict[str, list[tuple[int, float, float]]] = {arm: [] for arm in arms}
+    for points in aligned(every):
+        at = 0
+        for arm in arms:
+            mine = points[at : at + len(by_arm[arm])]
+            at += len(mine)
+            rates = [_scores(p, against).misclassification for p in mine]
+            curves[arm].append(
+                (round(np.mean([p.labels for p in mine])), float(np.mean(rates)), _sd(rates))
             )
-            for i in range(n)
-        ]
-        for arm, runs in by_arm.items()
-    }
+    return curves
 
 
 def _table(by_arm: Mapping[str, Sequence[CampaignResult]], against: Truth) -> list[str]:

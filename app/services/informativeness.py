@@ -22,7 +22,7 @@ import numpy as np
 from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
-from app.db import SessionFactory
+from app.db import SessionFactory, trajectory_rank
 from app.models import Environment, Trajectory, TrajectoryInformativeness, TrajectoryLoad
 from app.services import world
 from app.settings import Settings
@@ -136,17 +136,38 @@ def score_trajectories(
     return Scores(by_trajectory, time.perf_counter() - began)
 
 
+def unscored_band(n_bands: int) -> int:
+    """The band of a trajectory the score does not cover: the middle one."""
+    return (n_bands - 1) // 2
+
+
+def clear_scores(session: Session) -> None:
+    """Forget the stored scores and put every trajectory in band 0 (the active hand-out
+    is then balanced), for a current model that has none. Flushes."""
+    session.execute(delete(TrajectoryInformativeness))
+    session.execute(
+        update(TrajectoryLoad)
+        .where(TrajectoryLoad.band != 0)
+        .values(band=0)
+        .execution_options(synchronize_session=False)
+    )
+    session.flush()
+
+
 def store_scores(
     session: Session, model_version_id: int, scores: Mapping[str, float], n_bands: int
 ) -> None:
     """Replace the stored scores with ``scores`` of ``model_version_id`` and their bands
-    (:func:`planit.active.informativeness.bands`, ties by trajectory id), and set
-    ``trajectory_loads.band`` to them (0 for every trajectory not in ``scores``). Flushes.
+    (:func:`planit.active.informativeness.bands`, ties in the hand-out's own
+    pseudo-random order, :func:`app.db.trajectory_rank`, so tied scores do not put
+    whole rooms in one band), and set ``trajectory_loads.band`` to them. Every
+    trajectory not in ``scores`` (manipulation carries, gold) gets the middle band,
+    :func:`unscored_band`: neither served first nor held back. Flushes.
 
     Only the current version's rows are kept: every learn scores every trajectory,
     and keeping each version's would grow the table by that many rows per learn.
     """
-    ids = sorted(scores)
+    ids = sorted(scores, key=trajectory_rank)
     band = bands(np.array([scores[t] for t in ids], dtype=float), n_bands)
     session.execute(delete(TrajectoryInformativeness))
     if ids:
@@ -170,7 +191,7 @@ def store_scores(
         )
         .scalar_subquery()
     )
-    wanted = func.coalesce(stored, 0)
+    wanted = func.coalesce(stored, unscored_band(n_bands))
     # One statement for every row, writing only the rows whose band changes.
     session.execute(
         update(TrajectoryLoad)

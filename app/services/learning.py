@@ -405,10 +405,13 @@ def prepare(
 
     def switch(session: Session) -> None:
         make_current(session, version_id, rows, taken)
-        if scores is not None:  # with the version, so bands and the current model agree
+        # With the version, so the bands always belong to the current model.
+        if scores is not None:
             informativeness.store_scores(
                 session, version_id, scores.by_trajectory, settings.crowd_active_bands
             )
+        else:
+            informativeness.clear_scores(session)
 
     summary: dict[str, Any] = {
         "model_version": version.id,

@@ -16,8 +16,15 @@ from sqlalchemy import exists, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.models import Annotator, AnnotatorSource, Artefact, ModelVersion, ModelVersionAnnotator
-from app.services import jobs
+from app.models import (
+    Annotator,
+    AnnotatorSource,
+    Artefact,
+    ModelVersion,
+    ModelVersionAnnotator,
+    TrajectoryInformativeness,
+)
+from app.services import informativeness, jobs
 from app.services.errors import Conflict, NotFound
 from planit.affordance.params import AT_A_DISTANCE, TYPES, AffordanceParams, params_from_json
 
@@ -220,7 +227,9 @@ def make_current(session: Session, version_id: int) -> ModelVersion:
     NotFound if it does not exist; Conflict if it was never published (no
     ``published_at`` or no heatmaps), or if another version was made current at
     the same moment (the database's partial unique index refused the second).
-    A version already current is left as it is.
+    A version already current is left as it is. A version with no informativeness
+    scores of its own (they are kept for the current version only) clears the bands
+    (:func:`app.services.informativeness.clear_scores`).
     """
     version = get_version(session, version_id)
     has_heatmaps = session.scalar(select(exists().where(Artefact.model_version_id == version_id)))
@@ -246,6 +255,13 @@ def make_current(session: Session, version_id: int) -> ModelVersion:
         raise Conflict(
             "another model version was made current at the same moment; reload and try again"
         ) from None
+    has_scores = session.scalar(
+        select(exists().where(TrajectoryInformativeness.model_version_id == version_id))
+    )
+    if not has_scores:
+        # The bands belong to the current model: a version made current again without
+        # scores of its own leaves the active hand-out balanced until the next learn.
+        informativeness.clear_scores(session)
     session.refresh(version)
     return version
 
