@@ -329,17 +329,26 @@ def test_the_cap_and_order_hold_with_the_index(session_factory: SessionFactory) 
     ids = seed_trajectories(session_factory, 12)
     bands = _random_bands(ids, 4, seed=2)
     _set_bands(session_factory, bands)
-    policy = AssignmentPolicy(target=2, gold_rate=0.0, reservation_s=600.0, active=True)
+    order = sorted(ids, key=lambda t: (bands[t], trajectory_rank(t)))
+    policy = AssignmentPolicy(target=1, gold_rate=0.0, reservation_s=600.0, active=True)
+    # Another annotator takes the first two in the order to K (one label each) ...
+    other, _ = open_session(session_factory, "other", n_tasks=2)
+    for expected in order[:2]:
+        task = _next(session_factory, other, policy)
+        assert task is not None
+        assert task.trajectory_id == expected
+        _submit(session_factory, other, task)
+    # ... so the scan passes over them: one annotator sees the rest once, in the order
+    # of (band, rank) (all at load 0), and then nothing (the first two are at K).
     sid, _ = open_session(session_factory, "solo", n_tasks=13)
     got = []
-    for _ in range(12):
+    for _ in range(10):
         task = _next(session_factory, sid, policy)
         assert task is not None
         got.append(task.trajectory_id)
         _submit(session_factory, sid, task)
-    # One annotator sees each trajectory once, in the order of (band, rank): all at load 0.
-    assert got == sorted(ids, key=lambda t: (bands[t], trajectory_rank(t)))
-    assert _next(session_factory, sid, policy) is None  # a 13th: none left unseen
+    assert got == order[2:]
+    assert _next(session_factory, sid, policy) is None
 
 
 @pytest.mark.slow
