@@ -17,6 +17,7 @@ from app.db import SessionFactory, transaction
 from app.models import (
     Annotator,
     AnnotatorSource,
+    Assignment,
     GoldSegment,
     LabelingSession,
     LabelSegment,
@@ -26,10 +27,12 @@ from app.models import (
     Video,
     utcnow,
 )
-from app.services import annotators, world
+from app.services import annotators, assignment, labels, world
+from app.services.assignment import AssignmentPolicy
 from planit.dataset import EnvironmentRecord, TrajectoryRecord, generate_rooms, sample_room
 from planit.planning.sampler import SamplerConfig
 from planit.render.video import frame_count
+from planit.segments import Segment
 from planit.world.describe import describe
 from planit.world.spec import EnvironmentSpec
 from tests.world_fixtures import base_spec
@@ -118,6 +121,32 @@ def open_session(
 def load_session(factory: SessionFactory, session_id: int) -> LabelingSession:
     with factory() as session:
         return session.get_one(LabelingSession, session_id)
+
+
+def next_task(
+    factory: SessionFactory, session_id: int, policy: AssignmentPolicy, now: dt.datetime
+) -> Assignment | None:
+    """The session's task under ``policy`` (reserving one), in a transaction of its own."""
+    with transaction(factory) as session:
+        labeling = session.merge(load_session(factory, session_id))
+        return assignment.next_assignment(session, labeling, policy, now)
+
+
+def submit_task(
+    factory: SessionFactory, session_id: int, task: Assignment, now: dt.datetime
+) -> None:
+    """Label ``task`` of the session (one bad segment) through the labels service."""
+    with transaction(factory) as session:
+        labels.submit_labels(
+            session,
+            session.merge(load_session(factory, session_id)),
+            client_submission_id=f"sub-{task.id:08d}",
+            assignment_id=task.id,
+            trajectory_id=task.trajectory_id,
+            segments=[Segment(0.0, 1.0, "bad")],
+            max_segments=100,
+            now=now,
+        )
 
 
 def seed_sampled_rooms(

@@ -28,11 +28,16 @@ from app.models import (
     LabelSubmission,
     TrajectoryLoad,
 )
-from app.services import assignment, labels
+from app.services import assignment
 from app.services.assignment import AssignmentPolicy
 from app.settings import Settings
-from planit.segments import Segment
-from tests.crowd_fixtures import load_session, open_session, seed_trajectories
+from tests.crowd_fixtures import (
+    load_session,
+    next_task,
+    open_session,
+    seed_trajectories,
+    submit_task,
+)
 from tests.helpers import serving
 
 T0 = dt.datetime(2026, 12, 1, 12, 0, tzinfo=dt.UTC)
@@ -110,25 +115,13 @@ def _seen(factory: SessionFactory, session_id: int) -> set[str]:
 def _next(
     factory: SessionFactory, session_id: int, policy: AssignmentPolicy, now: dt.datetime = T0
 ) -> Assignment | None:
-    with transaction(factory) as session:
-        labeling = session.merge(load_session(factory, session_id))
-        return assignment.next_assignment(session, labeling, policy, now)
+    return next_task(factory, session_id, policy, now)
 
 
 def _submit(
     factory: SessionFactory, session_id: int, task: Assignment, now: dt.datetime = T0
 ) -> None:
-    with transaction(factory) as session:
-        labels.submit_labels(
-            session,
-            session.merge(load_session(factory, session_id)),
-            client_submission_id=f"sub-{task.id:08d}",
-            assignment_id=task.id,
-            trajectory_id=task.trajectory_id,
-            segments=[Segment(0.0, 1.0, "bad")],
-            max_segments=100,
-            now=now,
-        )
+    submit_task(factory, session_id, task, now)
 
 
 def _check_active_pick(

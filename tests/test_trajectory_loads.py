@@ -21,15 +21,16 @@ from app.models import (
     TrajectoryLoad,
     Video,
 )
-from app.services import annotator_stats, assignment, labels
+from app.services import annotator_stats, assignment
 from app.services.assignment import AssignmentPolicy
-from planit.segments import Segment
 from tests.crowd_fixtures import (
     add_annotator,
     add_submission,
     load_session,
+    next_task,
     open_session,
     seed_trajectories,
+    submit_task,
 )
 
 T0 = dt.datetime(2026, 12, 1, 12, 0, tzinfo=dt.UTC)
@@ -74,25 +75,13 @@ def _recounted(factory: SessionFactory, ids: list[str]) -> dict[str, tuple[int, 
 
 
 def _next(factory: SessionFactory, session_id: int, now: dt.datetime = T0) -> Assignment | None:
-    with transaction(factory) as session:
-        labeling = session.merge(load_session(factory, session_id))
-        return assignment.next_assignment(session, labeling, POLICY, now)
+    return next_task(factory, session_id, POLICY, now)
 
 
 def _submit(
     factory: SessionFactory, session_id: int, task: Assignment, now: dt.datetime = T0
 ) -> None:
-    with transaction(factory) as session:
-        labels.submit_labels(
-            session,
-            session.merge(load_session(factory, session_id)),
-            client_submission_id=f"sub-{task.id:08d}",
-            assignment_id=task.id,
-            trajectory_id=task.trajectory_id,
-            segments=[Segment(0.0, 1.0, "bad")],
-            max_segments=100,
-            now=now,
-        )
+    submit_task(factory, session_id, task, now)
 
 
 def test_every_trigger_exists_at_head(engine: Engine) -> None:
