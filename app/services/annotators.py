@@ -18,10 +18,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from sqlalchemy import Select, String, bindparam, func, select
-from sqlalchemy import insert as sql_insert
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
 from sqlalchemy.sql.dml import ReturningInsert
 
 from app.models import (
@@ -32,6 +32,7 @@ from app.models import (
     LabelingSession,
     SessionStatus,
 )
+from app.services.core_dml import insert_persistent, update_by_id
 from app.services.errors import Invalid, Unauthorized
 from app.services.signing import sign, unsign
 from app.services.text import control_character
@@ -157,32 +158,26 @@ def start_session(
     """
     annotator_id = touch_annotator(session, arrival.source, arrival.external_id, now)
     token = secrets.token_urlsafe(32)
-    # An ORM INSERT ... RETURNING: the persistent row in one statement, no flush.
-    labeling = session.scalars(
-        _open_statement(),
-        [
-            {
-                "annotator_id": annotator_id,
-                "status": SessionStatus.active,
-                "n_tasks": n_tasks,
-                "study_id": arrival.study_id,
-                "platform_session_id": arrival.platform_session_id,
-                "platform_assignment_id": arrival.platform_assignment_id,
-                "consented_at": now,
-                "token_hash": hash_token(token),
-                "address_hash": address_hash,
-                # Generated now, shown only once the session is complete.
-                "completion_code": secrets.token_hex(4).upper(),
-                "created_at": now,
-            }
-        ],
-    ).one()
+    # One Core INSERT ... RETURNING gives the persistent row (app.services.core_dml).
+    labeling = insert_persistent(
+        session,
+        LabelingSession,
+        {
+            "annotator_id": annotator_id,
+            "status": SessionStatus.active,
+            "n_tasks": n_tasks,
+            "study_id": arrival.study_id,
+            "platform_session_id": arrival.platform_session_id,
+            "platform_assignment_id": arrival.platform_assignment_id,
+            "consented_at": now,
+            "token_hash": hash_token(token),
+            "address_hash": address_hash,
+            # Generated now, shown only once the session is complete.
+            "completion_code": secrets.token_hex(4).upper(),
+            "created_at": now,
+        },
+    )
     return labeling, token
-
-
-@functools.cache
-def _open_statement() -> ReturningInsert[LabelingSession]:
-    return sql_insert(LabelingSession).returning(LabelingSession)
 
 
 def session_by_token(session: Session, token: str) -> LabelingSession | None:
@@ -230,9 +225,13 @@ def tasks_done(session: Session, labeling: LabelingSession) -> int:
 def complete_session(session: Session, labeling: LabelingSession, now: dt.datetime) -> None:
     """Mark the session finished; its completion code may now be shown."""
     if labeling.status is not SessionStatus.completed:
-        labeling.status = SessionStatus.completed
-        labeling.completed_at = now
-        session.flush()
+        # A Core UPDATE and the object told it is what is stored: no unit-of-work flush.
+        session.execute(
+            update_by_id(LabelingSession, ("status", "completed_at")),
+            {"row_id": labeling.id, "status": SessionStatus.completed, "completed_at": now},
+        )
+        set_committed_value(labeling, "status", SessionStatus.completed)
+        set_committed_value(labeling, "completed_at", now)
 
 
 def completion_url(template: str | None, labeling: LabelingSession) -> str | None:

@@ -82,14 +82,13 @@ from sqlalchemy import (
     bindparam,
     exists,
     func,
-    insert,
     select,
     text,
     true,
     update,
 )
 from sqlalchemy.orm import Session
-from sqlalchemy.sql.dml import ReturningInsert, Update
+from sqlalchemy.sql.dml import Update
 
 from app.models import (
     Annotator,
@@ -99,6 +98,7 @@ from app.models import (
     LabelSubmission,
     TrajectoryLoad,
 )
+from app.services.core_dml import insert_persistent, table_of
 from app.services.errors import Forbidden, RateLimited
 from app.settings import Settings
 
@@ -171,15 +171,17 @@ def is_gold_slot(session_id: int, position: int, rate: float) -> bool:
 
 @functools.cache
 def _expire_statement() -> Update:
-    """Expire every reservation due at ``:now`` (SQLite: the transaction is the writer)."""
+    """Expire every reservation due at ``:now`` (SQLite: the transaction is the writer).
+
+    On the table, not the entity: plain Core (app.services.core_dml)."""
+    assignments = table_of(Assignment)
     return (
-        update(Assignment)
+        update(assignments)
         .where(
-            Assignment.status == AssignmentStatus.reserved,
-            Assignment.expires_at <= bindparam("now", type_=Assignment.expires_at.type),
+            assignments.c.status == AssignmentStatus.reserved,
+            assignments.c.expires_at <= bindparam("now", type_=assignments.c.expires_at.type),
         )
         .values(status=AssignmentStatus.expired)
-        .execution_options(synchronize_session=False)
     )
 
 
@@ -427,29 +429,23 @@ def hand_out(
     )
     if chosen is None:
         return None, position
-    # An ORM INSERT ... RETURNING: one statement gives the persistent row, without the
-    # unit of work's flush machinery.
-    assignment = session.scalars(
-        _reserve_statement(),
-        [
-            {
-                "session_id": labeling.id,
-                "annotator_id": labeling.annotator_id,
-                "trajectory_id": chosen.trajectory_id,
-                "position": position,
-                "is_gold": chosen.is_gold,
-                "status": AssignmentStatus.reserved,
-                "reserved_at": now,
-                "expires_at": now + dt.timedelta(seconds=policy.reservation_s),
-            }
-        ],
-    ).one()
+    # One Core INSERT ... RETURNING gives the persistent row, without the ORM's flush
+    # or bulk-insert machinery (app.services.core_dml).
+    assignment = insert_persistent(
+        session,
+        Assignment,
+        {
+            "session_id": labeling.id,
+            "annotator_id": labeling.annotator_id,
+            "trajectory_id": chosen.trajectory_id,
+            "position": position,
+            "is_gold": chosen.is_gold,
+            "status": AssignmentStatus.reserved,
+            "reserved_at": now,
+            "expires_at": now + dt.timedelta(seconds=policy.reservation_s),
+        },
+    )
     return assignment, position
-
-
-@functools.cache
-def _reserve_statement() -> ReturningInsert[Assignment]:
-    return insert(Assignment).returning(Assignment)
 
 
 def check_address_cap(

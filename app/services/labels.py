@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, cast
 
-from sqlalchemy import Integer, Select, String, Table, bindparam, func, select, update
+from sqlalchemy import Float, Integer, Select, String, Table, bindparam, func, select, update
 from sqlalchemy import insert as sql_insert
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
@@ -42,6 +42,7 @@ from app.models import (
     Video,
 )
 from app.services.annotators import complete_session
+from app.services.core_dml import table_of, update_by_id
 from app.services.errors import Conflict, Invalid, NotFound
 from planit.segments import Segment, SegmentError, agreement, validate_segments
 
@@ -218,17 +219,23 @@ def _gold_score(
 
 def _add_gold_score(session: Session, annotator_id: int, score: float) -> None:
     # One statement, so two gold submissions of one annotator cannot lose an update.
-    session.execute(
-        update(Annotator)
-        .where(Annotator.id == annotator_id)
+    session.execute(_gold_score_statement(), {"annotator_id": annotator_id, "score": score})
+
+
+@functools.cache
+def _gold_score_statement() -> Update:
+    annotators = table_of(Annotator)  # plain Core (core_dml)
+    score = bindparam("score", type_=Float)
+    return (
+        update(annotators)
+        .where(annotators.c.id == bindparam("annotator_id", type_=Integer))
         .values(
             reliability=(
-                (func.coalesce(Annotator.reliability, 0.0) * Annotator.n_gold_scored + score)
-                / (Annotator.n_gold_scored + 1)
+                (func.coalesce(annotators.c.reliability, 0.0) * annotators.c.n_gold_scored + score)
+                / (annotators.c.n_gold_scored + 1)
             ),
-            n_gold_scored=Annotator.n_gold_scored + 1,
+            n_gold_scored=annotators.c.n_gold_scored + 1,
         )
-        .execution_options(synchronize_session=False)
     )
 
 
@@ -236,7 +243,8 @@ def _add_gold_score(session: Session, annotator_id: int, score: float) -> None:
 def _store_statement(dialect: str) -> ReturningInsert[int]:
     """Insert a submission unless either unique index already holds one like it."""
     insert = postgresql_insert if dialect == "postgresql" else sqlite_insert
-    columns = LabelSubmission.__table__.c
+    table = table_of(LabelSubmission)  # plain Core, not the ORM's bulk insert (core_dml)
+    columns = table.c
     names = (
         "client_submission_id",
         "assignment_id",
@@ -247,13 +255,13 @@ def _store_statement(dialect: str) -> ReturningInsert[int]:
         "created_at",
     )
     return (
-        insert(LabelSubmission)
+        insert(table)
         .values({name: bindparam(name, type_=columns[name].type) for name in names})
         .values(excluded=False)
         # Either unique index: a concurrent copy of this request, or another submission
         # of this assignment, committed first. What it stored decides the answer.
         .on_conflict_do_nothing()
-        .returning(LabelSubmission.id)
+        .returning(columns.id)
     )
 
 
@@ -261,19 +269,6 @@ def _store_statement(dialect: str) -> ReturningInsert[int]:
 def _segments_statement() -> Insert:
     # The table, not the entity: a plain Core executemany, no ORM bulk machinery.
     return sql_insert(cast(Table, LabelSegment.__table__))
-
-
-@functools.cache
-def _submitted_statement() -> Update:
-    return (
-        update(Assignment)
-        .where(Assignment.id == bindparam("assignment_id", type_=Integer))
-        .values(
-            status=AssignmentStatus.submitted,
-            submitted_at=bindparam("now", type_=Assignment.submitted_at.type),
-        )
-        .execution_options(synchronize_session=False)
-    )
 
 
 def submit_labels(
@@ -356,7 +351,10 @@ def submit_labels(
             for s in snapped
         ],
     )
-    session.execute(_submitted_statement(), {"assignment_id": assignment.id, "now": now})
+    session.execute(
+        update_by_id(Assignment, ("status", "submitted_at")),
+        {"row_id": assignment.id, "status": AssignmentStatus.submitted, "submitted_at": now},
+    )
     session.expire(assignment, ["status", "submitted_at"])
     if score is not None:
         _add_gold_score(session, annotator_id, score)
