@@ -9,22 +9,20 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-from fastapi import APIRouter, Depends, HTTPException, Request, Response, status
+from fastapi import APIRouter, HTTPException, Request, Response, status
 from sqlalchemy import Select, String, bindparam, select
 from sqlalchemy.orm import Session
 
-from app.api.csrf import JsonPostTokenDep, check_json_post
+from app.api.crowd_calls import HandoutCallDep, StartCallDep
+from app.api.csrf import JsonPostTokenDep
 from app.api.deps import (
     SESSION_COOKIE,
     SessionDep,
-    SessionTokenDep,
     SettingsDep,
     in_transaction,
 )
 from app.api.limits import (
     RATE_LIMIT_RESPONSES,
-    HandoutLimit,
-    StartLimit,
     address_hash,
     client_address,
 )
@@ -168,10 +166,9 @@ def set_session_cookie(response: Response, token: str, settings: Settings) -> No
     "/sessions",
     status_code=status.HTTP_201_CREATED,
     response_model=SessionOut,
-    dependencies=[StartLimit, Depends(check_json_post)],
     responses=RATE_LIMIT_RESPONSES,
 )
-async def start_session(body: SessionStartIn, request: Request, settings: SettingsDep) -> Response:
+async def start_session(body: SessionStartIn, request: Request, settings: StartCallDep) -> Response:
     """Start a labeling session; the token also comes back as the ``planit_session`` cookie.
 
     Without a platform id the annotator is a new anonymous one. Platform ids hold at
@@ -209,10 +206,9 @@ async def start_session(body: SessionStartIn, request: Request, settings: Settin
 @router.get(
     "/progress",
     response_model=ProgressOut,
-    dependencies=[HandoutLimit],
     responses=RATE_LIMIT_RESPONSES,
 )
-async def get_progress(request: Request, token: SessionTokenDep, settings: SettingsDep) -> Response:
+async def get_progress(request: Request, call: HandoutCallDep) -> Response:
     """The session's progress and its current task (reserved now if it holds none).
 
     ``task`` is null when the session is complete or no video is available yet.
@@ -223,7 +219,8 @@ async def get_progress(request: Request, token: SessionTokenDep, settings: Setti
     """
 
     def hand_out(session: Session) -> Response:
-        return model_response(progress(session, annotators.authenticate(session, token), settings))
+        labeling = annotators.authenticate(session, call.token)
+        return model_response(progress(session, labeling, call.settings))
 
     return await in_transaction(request, hand_out)
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response, status
 from sqlalchemy.orm import Session
 
-from app.api.csrf import JsonPostTokenDep
-from app.api.deps import SettingsDep, in_transaction
-from app.api.limits import RATE_LIMIT_RESPONSES, SubmissionLimit
+from app.api.crowd_calls import SubmissionCallDep
+from app.api.deps import in_transaction
+from app.api.limits import RATE_LIMIT_RESPONSES
 from app.api.responses import model_response
 from app.models import SegmentLabel, utcnow
 from app.schemas.crowd import LabelSubmissionIn, LabelSubmissionOut, SegmentOut
@@ -24,11 +24,10 @@ REPLAYED_HEADER = "Idempotent-Replayed"
     "/labels",
     status_code=status.HTTP_201_CREATED,
     response_model=LabelSubmissionOut,
-    dependencies=[SubmissionLimit],
     responses=RATE_LIMIT_RESPONSES,
 )
 async def submit_labels(
-    body: LabelSubmissionIn, request: Request, token: JsonPostTokenDep, settings: SettingsDep
+    body: LabelSubmissionIn, request: Request, call: SubmissionCallDep
 ) -> Response:
     """Store the segments of one task: all of them or none.
 
@@ -42,10 +41,12 @@ async def submit_labels(
     request must be ``application/json`` from this site (:mod:`app.api.csrf`).
     """
 
+    settings = call.settings
+
     def store(session: Session) -> Response:
         outcome = labels.submit_labels(
             session,
-            annotators.authenticate(session, token),
+            annotators.authenticate(session, call.token),
             client_submission_id=body.client_submission_id,
             assignment_id=body.assignment_id,
             trajectory_id=body.trajectory_id,
