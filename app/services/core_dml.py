@@ -1,13 +1,13 @@
 """Core INSERT and UPDATE statements on a mapped class's table, for the crowd's hot path.
 
 An INSERT or UPDATE written against the mapped class (``insert(Assignment)``)
-runs through the ORM's bulk-persistence layer; the same statement against its
-``Table`` is plain Core. On SQLite, per statement (``/work/bench``-style
-microbenchmark, 400 runs, a 2,000-trajectory database): an ``INSERT ...
-RETURNING`` of the entity cost 413 µs against 185 µs for the Core insert
-returning the columns (240 µs with the object built and attached below), and
-an ``UPDATE`` 144 µs against 62 µs. Each hand-out, submission and session
-start makes one or two of them, so the crowd routes use these.
+runs through the ORM's bulk-persistence layer, and setting attributes then
+flushing through the unit of work; the same statement against the ``Table`` is
+plain Core. ``benchmarks/bench_crowd_dml.py`` times both in alternating rounds
+(SQLite, a 2,000-trajectory database, 2026-12-23): reserving a task 512 against
+340 µs (Core / ORM 0.67), expiring reservations 185 against 95 µs (0.51),
+completing a session 254 against 89 µs (0.35). Each hand-out, submission and
+session start makes one or two of these writes, so the crowd routes use Core.
 """
 
 from __future__ import annotations
