@@ -107,6 +107,11 @@ def serve(host: str, port: int, workers: int) -> None:
         workers=workers,
         log_level=settings.log_level.lower(),
         proxy_headers=True,
+        # On SQLite the crowd's transactions run on the event loop's thread when the
+        # write lock is free (app.api.deps.in_transaction), so the loop is often busy;
+        # uvloop then accepts new connections slowly enough to starve newcomers for
+        # seconds, asyncio's loop does not (docs/load.md, "fourth pass").
+        loop="asyncio" if settings.is_sqlite else "auto",
         # uvicorn kills a worker that has not answered its supervisor within this
         # many seconds of starting (5 by default): on a busy machine importing the
         # app takes longer, and the workers were restarted forever.

@@ -32,6 +32,15 @@ POOL_TIMEOUT_S = 10
 #: The SQL name of :func:`trajectory_rank` on SQLite (PostgreSQL computes it in SQL).
 RANK_FUNCTION = "planit_rank"
 
+#: Execution option for a SQLite session's connection (``session.connection(
+#: execution_options={NO_WAIT: True})``): begin only if the write lock is free now,
+#: in this process and in every other, and raise :class:`WriterBusy` instead of waiting.
+NO_WAIT = "planit_sqlite_no_wait"
+
+
+class WriterBusy(Exception):
+    """A no-wait SQLite transaction found the write lock held (:data:`NO_WAIT`)."""
+
 
 def trajectory_rank(trajectory_id: str) -> int:
     """The trajectory's place in the fixed pseudo-random tie order of task hand-out.
@@ -117,6 +126,31 @@ class _WriterLockedConnection(sqlite3.Connection):
         if not self.holds_writer_lock:
             self.holds_writer_lock = self.writer_lock.acquire(timeout=self.lock_timeout_s)
 
+    def begin_without_waiting(self, busy_ms: int) -> None:
+        """``BEGIN IMMEDIATE`` if this process's writer lock and SQLite's write lock are
+        both free now; :class:`WriterBusy` (holding neither) otherwise.
+
+        SQLite's busy handler is off for the ``BEGIN`` alone (``busy_ms`` is put back):
+        another process's writer makes it fail at once rather than wait.
+        """
+        if not self.writer_lock.acquire(blocking=False):
+            raise WriterBusy("another transaction of this process is writing")
+        self.holds_writer_lock = True
+        try:
+            self.execute("PRAGMA busy_timeout=0")
+            try:
+                self.execute("BEGIN IMMEDIATE")
+            finally:
+                self.execute(f"PRAGMA busy_timeout={busy_ms}")
+        except sqlite3.OperationalError as exc:
+            self._let_go()
+            if exc.sqlite_errorcode == sqlite3.SQLITE_BUSY:
+                raise WriterBusy("another process is writing") from None
+            raise
+        except BaseException:
+            self._let_go()
+            raise
+
     def _let_go(self) -> None:
         if self.holds_writer_lock:
             self.holds_writer_lock = False
@@ -180,6 +214,11 @@ def _build_sqlite_engine(settings: Settings, database: str | None) -> Engine:
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
         dbapi_connection = connection.connection.dbapi_connection
+        if connection.get_execution_options().get(NO_WAIT) and isinstance(
+            dbapi_connection, _WriterLockedConnection
+        ):
+            dbapi_connection.begin_without_waiting(busy_ms)
+            return
         if isinstance(dbapi_connection, _WriterLockedConnection):
             dbapi_connection.take_writer_lock()
         try:

@@ -122,6 +122,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.engine = engine
             app.state.session_factory = build_session_factory(engine)
             app.state.db_slots = database_slots(settings)
+            app.state.sqlite_turn = anyio.Lock()  # app.api.deps._sqlite_turn
             app.state.head_revision = status.code_revision
             settings.resolved_secret_key()
             # /media is a StaticFiles mount: a missing directory would make every

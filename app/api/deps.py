@@ -28,7 +28,7 @@ from fastapi import Depends, Request
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
-from app.db import SessionFactory
+from app.db import NO_WAIT, SessionFactory, WriterBusy
 from app.settings import Settings
 
 T = TypeVar("T")
@@ -88,6 +88,9 @@ async def in_transaction(request: Request, work: Callable[[Session], T]) -> T:
     build their answer inside ``work`` (:func:`app.api.responses.model_response`).
     The commit still precedes the answer; an exception rolls everything back. It
     takes one of ``app.state.db_slots`` first, like ``SessionDep``.
+
+    On SQLite, see :func:`_sqlite_turn`: these calls take turns, and each runs on
+    the event loop's own thread when the write lock is free.
     """
     factory: SessionFactory = request.app.state.session_factory
     slots: anyio.CapacityLimiter = request.app.state.db_slots
@@ -98,11 +101,55 @@ async def in_transaction(request: Request, work: Callable[[Session], T]) -> T:
             session.commit()
             return result
 
-    async with slots:
-        # A client that disconnects must not leave a transaction (or a connection) open.
-        with anyio.CancelScope(shield=True):
-            result = await anyio.to_thread.run_sync(transaction)
-    return result
+    async def in_thread() -> T:
+        async with slots:
+            # A client that disconnects must not leave a transaction (or a connection) open.
+            with anyio.CancelScope(shield=True):
+                result = await anyio.to_thread.run_sync(transaction)
+        return result
+
+    if request.app.state.settings.is_sqlite:
+        return await _sqlite_turn(request.app.state.sqlite_turn, factory, work, in_thread)
+    return await in_thread()
+
+
+async def _sqlite_turn(
+    turn: anyio.Lock,
+    factory: SessionFactory,
+    work: Callable[[Session], T],
+    in_thread: Callable[[], Awaitable[T]],
+) -> T:
+    """SQLite: ``work`` in its turn, on the event loop's thread if the write lock is free.
+
+    SQLite has one writer at a time, so a worker thread buys these transactions
+    nothing but the hand-offs of the interpreter lock between it and the loop,
+    which cost more than the transaction (docs/load.md, "fourth pass"). So the
+    calls take turns (``turn``, first come first served; uncontended it costs no
+    trip round the loop), and in its turn a call begins without waiting
+    (:data:`app.db.NO_WAIT`): when this process and every other leave the write
+    lock free, the transaction runs right here and holds the loop for its own work
+    only. When the lock is held (by another process, or by a ``SessionDep``
+    request of this one) the call waits for it in a worker thread as every call
+    did before, still holding the turn, so the calls behind it wait without a
+    thread and then run on the loop again.
+    """
+    try:
+        turn.acquire_nowait()
+    except anyio.WouldBlock:
+        await turn.acquire()
+    try:
+        with factory() as session:  # closing rolls back what was not committed
+            try:
+                session.connection(execution_options={NO_WAIT: True})
+            except WriterBusy:
+                pass
+            else:
+                result = work(session)
+                session.commit()
+                return result
+        return await in_thread()
+    finally:
+        turn.release()
 
 
 async def session_token(request: Request) -> str | None:
