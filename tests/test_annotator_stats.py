@@ -6,12 +6,10 @@ the annotators it should leave out (or weigh)."""
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import Engine, event, func, select
+from sqlalchemy import Engine, func, select
 
 from app.db import SessionFactory, transaction
 from app.main import create_app
@@ -38,6 +36,7 @@ from tests.annotator_fixtures import (
     seed_crowd,
 )
 from tests.crowd_fixtures import open_session, seed_sampled_rooms, seed_trajectories
+from tests.helpers import recorded_statements
 
 
 @pytest.fixture
@@ -107,30 +106,16 @@ def test_filter_sort_and_pages(session_factory: SessionFactory, crowd: dict[str,
     assert past.total == 5
 
 
-@contextmanager
-def _count_queries(engine: Engine) -> Iterator[list[str]]:
-    statements: list[str] = []
-
-    def count(*args: object) -> None:
-        if str(args[2]).lstrip().upper().startswith("SELECT"):  # not SQLite's BEGIN IMMEDIATE
-            statements.append(str(args[2]))
-
-    event.listen(engine, "before_cursor_execute", count)
-    try:
-        yield statements
-    finally:
-        event.remove(engine, "before_cursor_execute", count)
-
-
 def test_a_page_costs_the_same_few_queries_however_many_annotators(
     engine: Engine, session_factory: SessionFactory
 ) -> None:
     (t0,) = seed_trajectories(session_factory, 1)
 
     def page_queries() -> int:
-        with session_factory() as session, _count_queries(engine) as statements:
+        with session_factory() as session, recorded_statements(engine) as statements:
             annotator_stats.list_annotators(session)
-        return len(statements)
+        # SELECTs only: not SQLite's BEGIN IMMEDIATE.
+        return sum(1 for sql in statements if sql.lstrip().upper().startswith("SELECT"))
 
     def add(n: int, start: int) -> None:
         with transaction(session_factory) as session:

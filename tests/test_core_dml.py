@@ -4,39 +4,25 @@ persistent and clean, nothing written twice."""
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Iterator
-from contextlib import contextmanager
 
-from sqlalchemy import event, inspect, select
-from sqlalchemy.orm import Session
+from sqlalchemy import Engine, inspect, select
 
 from app.db import SessionFactory, transaction
 from app.models import Assignment, AssignmentStatus, LabelingSession, SessionStatus
 from app.services import annotators
 from app.services.core_dml import insert_persistent
 from tests.crowd_fixtures import open_session, seed_trajectories
+from tests.helpers import recorded_statements
 
 T0 = dt.datetime(2026, 12, 1, 12, 0, tzinfo=dt.UTC)
 
 
-@contextmanager
-def statements(session: Session) -> Iterator[list[str]]:
-    """The SQL statements ``session``'s connection runs inside the block."""
-    seen: list[str] = []
-
-    def record(_conn: object, _cursor: object, statement: str, *_args: object) -> None:
-        seen.append(statement.split()[0].upper())
-
-    engine = session.get_bind()
-    event.listen(engine, "before_cursor_execute", record)
-    try:
-        yield seen
-    finally:
-        event.remove(engine, "before_cursor_execute", record)
+def first_words(statements: list[str]) -> list[str]:
+    return [sql.split()[0].upper() for sql in statements]
 
 
 def test_insert_persistent_gives_a_clean_persistent_object(
-    session_factory: SessionFactory,
+    engine: Engine, session_factory: SessionFactory
 ) -> None:
     [trajectory_id] = seed_trajectories(session_factory, 1)
     session_id, _token = open_session(session_factory, "core-dml")
@@ -51,7 +37,7 @@ def test_insert_persistent_gives_a_clean_persistent_object(
             "reserved_at": T0,
             "expires_at": T0 + dt.timedelta(minutes=10),
         }
-        with statements(session) as seen:
+        with recorded_statements(engine) as seen:
             task = insert_persistent(session, Assignment, values)
             assert inspect(task).persistent
             assert not session.dirty
@@ -61,7 +47,7 @@ def test_insert_persistent_gives_a_clean_persistent_object(
             assert task.submitted_at is None
             assert session.get(Assignment, task.id) is task  # in the identity map
             session.flush()
-        assert seen == ["INSERT"]  # nothing flushed for it afterwards
+        assert first_words(seen) == ["INSERT"]  # nothing flushed for it afterwards
         task_id = task.id
     with session_factory() as session:
         stored = session.get_one(Assignment, task_id)
@@ -71,19 +57,19 @@ def test_insert_persistent_gives_a_clean_persistent_object(
 
 
 def test_complete_session_is_one_update_and_the_object_knows(
-    session_factory: SessionFactory,
+    engine: Engine, session_factory: SessionFactory
 ) -> None:
     session_id, _token = open_session(session_factory, "core-dml-complete")
     with transaction(session_factory) as session:
         labeling = session.get_one(LabelingSession, session_id)
-        with statements(session) as seen:
+        with recorded_statements(engine) as seen:
             annotators.complete_session(session, labeling, T0)
             annotators.complete_session(session, labeling, T0)  # already complete: nothing
             assert labeling.status is SessionStatus.completed
             assert labeling.completed_at == T0
             assert not session.dirty
             session.flush()
-        assert seen == ["UPDATE"]
+        assert first_words(seen) == ["UPDATE"]
     with session_factory() as session:
         status, completed_at = session.execute(
             select(LabelingSession.status, LabelingSession.completed_at).where(
