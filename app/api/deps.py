@@ -81,7 +81,8 @@ def _end(session: Session, *, commit: bool) -> None:
 
 
 async def in_transaction(request: Request, work: Callable[[Session], T]) -> T:
-    """Run ``work`` with a new session in one worker thread, committing if it returns.
+    """Run ``work`` with a new session, committing if it returns: in one worker
+    thread, or on SQLite mostly on the event loop (below).
 
     What ``SessionDep`` does, in one trip to the thread pool instead of three (the
     route, serialising its answer, the commit): the crowd's hot routes use it, and
