@@ -87,8 +87,9 @@ async def in_transaction(request: Request, work: Callable[[Session], T]) -> T:
     What ``SessionDep`` does, in one trip to the thread pool instead of three (the
     route, serialising its answer, the commit): the crowd's hot routes use it, and
     build their answer inside ``work`` (:func:`app.api.responses.model_response`).
-    The commit still precedes the answer; an exception rolls everything back. It
-    takes one of ``app.state.db_slots`` first, like ``SessionDep``.
+    The commit still precedes the answer; an exception rolls everything back. A
+    call that goes to a thread takes one of ``app.state.db_slots`` first, like
+    ``SessionDep``.
 
     On SQLite, see :func:`_sqlite_turn`: these calls take turns, and each runs on
     the event loop's own thread when the write lock is free.

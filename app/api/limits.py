@@ -118,7 +118,6 @@ async def limit_submissions(request: Request) -> None:
 
 StartLimit = Depends(limit_starts)
 HandoutLimit = Depends(limit_handouts)
-SubmissionLimit = Depends(limit_submissions)
 
 _ERROR_SCHEMA = {
     "type": "object",
