@@ -32,6 +32,19 @@ objective (``EMConfig.safeguard``): a generalised EM whose objective never
 decreases. Several starts (one from the nearest instance of every waypoint,
 the others random); the best final objective wins.
 
+Optional background component (``TrainingSet.log_background``,
+:mod:`planit.manipulation.background`, switchable, off by default): a bad waypoint of
+scene E is explained either by no pair at all, with a fixed density b_E(t) and a global
+share π₀, or by the pairs' mixture,
+
+    p(t | E) = π₀ b_E(t) + (1 - π₀) Σ_i η_pair(i) / Σ_{j∈E} η_pair(j) · Ψ_pair(i)(t).
+
+b_E has no parameters; π₀'s update is its exact maximum, the background's share of the
+responsibilities (maximum likelihood: no prior on π₀), floored at
+:data:`BACKGROUND_SHARE_FLOOR` from 0 and 1. A waypoint's pair responsibilities then sum to
+1 - (the background's); the η fixed point counts each scene's pair mass, not its waypoints.
+The cost c(t | E) is the pairs' mixture alone: the background is not a preference.
+
 Optional row weights (``TrainingSet.weight``, :mod:`planit.manipulation.coverage`) scale
 each row's responsibility in the M-step's statistics and in η's scene totals; the trace
 and the restarts' comparison stay the unweighted log posterior (a stopping rule then:
@@ -67,6 +80,8 @@ PRIOR_DISTANCE_M = 0.3
 PRIOR_DISTANCE_SD_M = 0.3
 #: The reference Beta of the height prior.
 PRIOR_BETA = (2.0, 2.0)
+#: The background's share π₀ stays this far inside (0, 1), so both logs stay finite.
+BACKGROUND_SHARE_FLOOR = 1e-6
 
 
 class ConvergenceWarning(UserWarning):
@@ -108,6 +123,9 @@ class EMConfig:
     #: Beyond the note (PairParams.volume, docs/manipulation.md): the distance term as a
     #: density in space. On by default: measured to lift recovery and ranking (the docs).
     volume: bool = True
+    #: π₀ at every start when the data has a background (TrainingSet.log_background): half,
+    #: knowing nothing of how much of the crowd's bad labelling is noise.
+    background_start: float = 0.5
 
 
 def segment_poses(
@@ -129,7 +147,9 @@ class TrainingSet:
     ``pair`` (R,) the row's pair index; ``waypoint`` (R,); ``r``, ``hbar`` (R,), ``x`` (R, 2)
     its features; ``starts`` (W,) each waypoint's first row; ``scene`` (W,) each waypoint's
     scene; ``counts`` (S, P) how many instances of each pair every scene has; ``weight`` (R,)
-    optional row weights of the M-step (:mod:`planit.manipulation.coverage`), None: all 1.
+    optional row weights of the M-step (:mod:`planit.manipulation.coverage`), None: all 1;
+    ``log_background`` (W,) optional log density of the background component at each
+    waypoint (:mod:`planit.manipulation.background`), None: no background.
     """
 
     pair: IntArray
@@ -141,6 +161,7 @@ class TrainingSet:
     scene: IntArray
     counts: FloatArray
     weight: FloatArray | None = None
+    log_background: FloatArray | None = None
 
     @property
     def n_waypoints(self) -> int:
@@ -157,9 +178,13 @@ def training_set(
     positions: FloatArray,
     axes: FloatArray,
     scene: Sequence[int] | IntArray,
+    log_background: FloatArray | None = None,
+    waypoint_weight: FloatArray | None = None,
 ) -> TrainingSet:
     """The rows of waypoints at ``positions`` with ``axes`` (W, 3), of scenes ``scene`` (W,)
-    (indices into ``instances``, one per scene). Waypoints of scenes without instances
+    (indices into ``instances``, one per scene), with the background's log density at each
+    waypoint ``log_background`` (W,) and a weight per waypoint ``waypoint_weight`` (W,, every
+    row of the waypoint gets it) if given. Waypoints of scenes without instances
     are dropped; :class:`NothingToLearn` if none is left."""
     positions = np.asarray(positions, dtype=float).reshape(-1, 3)
     axes = np.asarray(axes, dtype=float).reshape(-1, 3)
@@ -167,7 +192,15 @@ def training_set(
     counts = np.zeros((len(instances), N_PAIRS))
     for s, inst in enumerate(instances):
         np.add.at(counts[s], inst.pair, 1.0)
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("pair", "r", "hbar", "x", "n", "scene")}
+    keys = ("pair", "r", "hbar", "x", "n", "scene", "background", "weight")
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    per_waypoint = {"background": log_background, "weight": waypoint_weight}
+    for name, values in per_waypoint.items():
+        if values is not None:
+            values = np.asarray(values, dtype=float).reshape(-1)
+            if values.shape != scene.shape:
+                raise ValueError(f"{name}: shape {values.shape}, expected {scene.shape}")
+            per_waypoint[name] = values
     for s in np.unique(scene):
         inst = instances[int(s)]
         here = np.flatnonzero(scene == s)
@@ -180,19 +213,25 @@ def training_set(
         parts["x"].append(x.reshape(-1, 2))
         parts["n"].append(np.full(len(here), len(inst)))
         parts["scene"].append(np.full(len(here), s))
+        for name, values in per_waypoint.items():
+            if values is not None:
+                parts[name].append(values[here])
     if not parts["n"]:
         raise NothingToLearn("no bad-labelled waypoint in a scene with any instance")
-    per_waypoint = np.concatenate(parts["n"]).astype(np.int64)
-    starts = np.concatenate([[0], np.cumsum(per_waypoint)[:-1]]).astype(np.int64)
+    n_rows = np.concatenate(parts["n"]).astype(np.int64)
+    starts = np.concatenate([[0], np.cumsum(n_rows)[:-1]]).astype(np.int64)
+    weight = None if waypoint_weight is None else np.repeat(np.concatenate(parts["weight"]), n_rows)
     return TrainingSet(
         pair=np.concatenate(parts["pair"]).astype(np.int64),
-        waypoint=np.repeat(np.arange(len(per_waypoint)), per_waypoint),
+        waypoint=np.repeat(np.arange(len(n_rows)), n_rows),
         r=np.concatenate(parts["r"]),
         hbar=np.concatenate(parts["hbar"]),
         x=np.concatenate(parts["x"]),
         starts=starts,
         scene=np.concatenate(parts["scene"]).astype(np.int64),
         counts=counts,
+        weight=weight,
+        log_background=None if log_background is None else np.concatenate(parts["background"]),
     )
 
 
@@ -205,15 +244,48 @@ def _log_norms(data: TrainingSet, eta: FloatArray) -> FloatArray:
         return np.asarray(np.log(data.counts @ eta), dtype=float)
 
 
-def e_step(data: TrainingSet, p: PairParams) -> tuple[FloatArray, float]:
-    """Responsibilities of every row (R,) and the log-likelihood Σ_w log c(t_w | E_w)."""
+def e_step(data: TrainingSet, p: PairParams, background: float = 0.0) -> tuple[FloatArray, float]:
+    """Responsibilities of every row (R,) and the log-likelihood Σ_w log p(t_w | E_w).
+
+    With the background's share ``background`` = π₀ > 0 (the data must then have
+    ``log_background``) p is the module docstring's mixture and a waypoint's rows sum to
+    1 - its background responsibility (:func:`background_responsibility`); with 0, p is
+    c(t | E)."""
     joint = np.log(p.eta[data.pair]) + log_psi(data.r, data.hbar, data.x, data.pair, p)
-    peak = np.maximum.reduceat(joint, data.starts)
+    if background <= 0.0:
+        peak = np.maximum.reduceat(joint, data.starts)
+        resp = np.exp(joint - peak[data.waypoint])
+        total = np.add.reduceat(resp, data.starts)
+        resp /= total[data.waypoint]
+        log_c = peak + np.log(total) - _log_norms(data, p.eta)[data.scene]
+        return resp, float(log_c.sum())
+    if data.log_background is None:
+        raise ValueError("a background share needs the data's log_background")
+    # log of (1 - π₀) p(z_i | E) Ψ_i(t) per row and of π₀ b_E(t) per waypoint.
+    joint += math.log1p(-background) - _log_norms(data, p.eta)[data.scene][data.waypoint]
+    own = math.log(background) + data.log_background
+    peak = np.maximum(np.maximum.reduceat(joint, data.starts), own)
     resp = np.exp(joint - peak[data.waypoint])
-    total = np.add.reduceat(resp, data.starts)
+    total = np.add.reduceat(resp, data.starts) + np.exp(own - peak)
     resp /= total[data.waypoint]
-    log_c = peak + np.log(total) - _log_norms(data, p.eta)[data.scene]
-    return resp, float(log_c.sum())
+    return resp, float((peak + np.log(total)).sum())
+
+
+def background_responsibility(data: TrainingSet, resp: FloatArray) -> FloatArray:
+    """Each waypoint's background responsibility (W,): 1 - the sum of its rows' ``resp``."""
+    return np.asarray(np.clip(1.0 - np.add.reduceat(resp, data.starts), 0.0, 1.0), dtype=float)
+
+
+def update_background(data: TrainingSet, resp: FloatArray) -> float:
+    """π₀ maximising Σ_w v_w [b_w log π₀ + (1 - b_w) log(1 - π₀)], b the background
+    responsibilities, v the waypoints' weights (with row weights, each waypoint's first row's:
+    a background needs weights common to a waypoint's rows, as ``training_set``'s
+    ``waypoint_weight`` gives; else 1): their weighted mean, kept
+    :data:`BACKGROUND_SHARE_FLOOR` inside (0, 1)."""
+    rho = background_responsibility(data, resp)
+    v = None if data.weight is None else data.weight[data.starts]
+    share = float(np.average(rho, weights=v))
+    return min(max(share, BACKGROUND_SHARE_FLOOR), 1.0 - BACKGROUND_SHARE_FLOOR)
 
 
 # ---- the statistics, the prior and each factor's objective ------------------------
@@ -295,9 +367,10 @@ def log_prior(data: TrainingSet, p: PairParams, prior: Prior) -> float:
     return value + prior.eta_count * float(np.log(p.eta[data.present]).sum())
 
 
-def log_posterior(data: TrainingSet, p: PairParams, prior: Prior) -> float:
-    """The objective EM climbs: the log-likelihood plus log p(θ)."""
-    return e_step(data, p)[1] + log_prior(data, p, prior)
+def log_posterior(data: TrainingSet, p: PairParams, prior: Prior, background: float = 0.0) -> float:
+    """The objective EM climbs: the log-likelihood (with the background's share
+    ``background``) plus log p(θ)."""
+    return e_step(data, p, background)[1] + log_prior(data, p, prior)
 
 
 # ---- M-step -------------------------------------------------------------------------
@@ -318,10 +391,11 @@ def _eta_q(
 
 
 def _scene_weight(data: TrainingSet, resp: FloatArray) -> FloatArray:
-    """ω_E, (S,): each scene's waypoints (its rows' weighted responsibilities with weights)."""
-    if data.weight is None:
+    """ω_E, (S,): each scene's pair mass, Σ of its rows' responsibilities (times the rows'
+    weights, if any); its number of waypoints without weights and background."""
+    if data.weight is None and data.log_background is None:
         return np.bincount(data.scene, minlength=len(data.counts)).astype(float)
-    per_waypoint = np.add.reduceat(resp * data.weight, data.starts)
+    per_waypoint = np.add.reduceat(resp if data.weight is None else resp * data.weight, data.starts)
     return np.bincount(data.scene, weights=per_waypoint, minlength=len(data.counts)).astype(float)
 
 
@@ -418,22 +492,31 @@ class FitResult:
     restart_objectives: list[float] = field(default_factory=list)
     #: Σ of the final responsibilities per pair, (P,): how much of the data each pair explains.
     pair_weight: FloatArray = field(default_factory=lambda: np.zeros(N_PAIRS))
+    #: The background's final share π₀ (0 without a background; pair_weight then sums to
+    #: the number of waypoints, with it to about (1 - π₀) times that).
+    background_share: float = 0.0
 
     @property
     def objective(self) -> float:
         return self.trace[-1]
 
 
-def _run(data: TrainingSet, start: PairParams, config: EMConfig) -> FitResult:
+def _run(
+    data: TrainingSet, start: PairParams, config: EMConfig, background: float = 0.0
+) -> FitResult:
+    """EM from ``start`` (and the background's share ``background``, > 0 only with a
+    background in the data; π₀ is then refitted every iteration)."""
     began = time.perf_counter()
     params = start.copy()
-    resp, ll = e_step(data, params)
+    resp, ll = e_step(data, params, background)
     trace = [(ll + log_prior(data, params, config.prior)) / data.n_waypoints]
     refused, converged, n_iter = 0, False, 0
     for n_iter in range(1, config.max_iter + 1):  # noqa: B007 - n_iter is reported
         params, refused_now = m_step(data, resp, params, config)
+        if background > 0.0:  # π₀'s part of Q is separate from the pairs': exact, monotone
+            background = update_background(data, resp)
         refused += refused_now
-        resp, ll = e_step(data, params)
+        resp, ll = e_step(data, params, background)
         trace.append((ll + log_prior(data, params, config.prior)) / data.n_waypoints)
         if abs(trace[-1] - trace[-2]) < config.tol:
             converged = True
@@ -448,12 +531,19 @@ def _run(data: TrainingSet, start: PairParams, config: EMConfig) -> FitResult:
         seconds=time.perf_counter() - began,
         refused=refused,
         pair_weight=np.bincount(data.pair, weights=resp, minlength=N_PAIRS).astype(float),
+        background_share=background,
     )
+
+
+def _background_start(data: TrainingSet, config: EMConfig) -> float:
+    """π₀ at a start: ``config.background_start`` when the data has a background, else 0."""
+    return 0.0 if data.log_background is None else config.background_start
 
 
 def fit_from(data: TrainingSet, start: PairParams, config: EMConfig | None = None) -> FitResult:
     """EM from the one start ``start`` (e.g. the truth, to ask whether EM keeps it)."""
-    return _run(data, start, config or EMConfig())
+    config = config or EMConfig()
+    return _run(data, start, config, _background_start(data, config))
 
 
 def fit(data: TrainingSet, rng: np.random.Generator, config: EMConfig | None = None) -> FitResult:
@@ -463,7 +553,7 @@ def fit(data: TrainingSet, rng: np.random.Generator, config: EMConfig | None = N
     starts = [nearest_start(data, rng, config)] if config.nearest_start else []
     while len(starts) < max(config.n_restarts, 1):
         starts.append(random_params(rng, volume=config.volume))
-    runs = [_run(data, s, config) for s in starts]
+    runs = [_run(data, s, config, _background_start(data, config)) for s in starts]
     best = max(runs, key=lambda r: r.objective)
     if not best.converged:
         warnings.warn(
