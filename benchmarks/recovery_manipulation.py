@@ -3,7 +3,7 @@
     python benchmarks/recovery_manipulation.py [--scenes 60] [--paths 8] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--bad-share 0.1] [--prior-strength 5]
         [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2] [--note-distance]
-        [--reach shoulder|ik] [--coverage]
+        [--reach shoulder|ik] [--coverage] [--background coverage|uniform]
 
 Per seed: scenes (planit.manipulation.generator, held kinds in turn: knife,
 glass of water, hot mug) get ``--paths`` diverse paths each; simulated
@@ -23,6 +23,9 @@ are fitted by EM (planit.manipulation.pipeline). Printed:
 ``--coverage`` weights each bad row by 1 / the coverage density of its pair
 (planit.manipulation.coverage); with it the principled distance term is the
 note's N(r) (``--note-distance``), since the coverage already counts the volume.
+``--background`` adds a background component to the mixture, a density of the
+scene's labelled waypoints (``coverage``) or uniform over its reachable workspace
+(``uniform``) (planit.manipulation.background); its share π₀ is printed per seed.
 
 Each seed's row, then the mean over seeds. About 15 s per seed at the defaults.
 """
@@ -36,6 +39,7 @@ from collections import defaultdict
 import numpy as np
 
 from planit.evaluation.metrics import paired_difference
+from planit.manipulation.background import BACKGROUNDS
 from planit.manipulation.baselines import BASELINES, evaluate_methods, learned_method, split_scenes
 from planit.manipulation.em import EMConfig, Prior
 from planit.manipulation.params import N_PAIRS, pair_name
@@ -72,6 +76,12 @@ def main() -> None:
         action="store_true",
         help="weight bad rows by 1 / the coverage density of all labelled waypoints",
     )
+    ap.add_argument(
+        "--background",
+        choices=BACKGROUNDS,
+        default=None,
+        help="a background component: density of the labelled waypoints, or uniform",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     began = time.perf_counter()
@@ -100,12 +110,14 @@ def main() -> None:
             rng,
             EMConfig(prior=Prior(args.prior_strength), volume=not args.note_distance),
             coverage=args.coverage,
+            background=args.background,
         )
         learned = result.params
         print(
             f"seed {seed}: {len(study.scenes)} scenes x {args.paths} paths, {len(train)} train / "
             f"{len(test)} test; {data.n_waypoints} bad waypoints; EM {result.n_iter} iterations, "
             f"converged {result.converged}, {result.seconds:.1f} s"
+            + (f"; background share {result.background_share:.3f}" if args.background else "")
         )
         shares += result.pair_weight / result.pair_weight.sum() / len(args.seeds)
         if args.preference == "pairs":

@@ -8,14 +8,25 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 
+from planit.manipulation.background import (
+    BACKGROUNDS,
+    log_coverage_density,
+    log_uniform_density,
+    pose_columns,
+    pose_coverage_weights,
+    reachable_volume,
+)
 from planit.manipulation.coverage import coverage_weights, log_kde, pair_columns, scott_bandwidths
 from planit.manipulation.em import (
+    BACKGROUND_SHARE_FLOOR,
     ConvergenceWarning,
     EMConfig,
     NothingToLearn,
     Prior,
     _run,
+    background_responsibility,
     e_step,
     fit,
     fit_from,
@@ -23,6 +34,7 @@ from planit.manipulation.em import (
     m_step,
     segment_poses,
     training_set,
+    update_background,
 )
 from planit.manipulation.generator import generate_scenes
 from planit.manipulation.model import Instances, instances_of, log_cost
@@ -300,3 +312,196 @@ def test_unit_weights_and_the_switch_off_reproduce_the_plain_fit() -> None:
     assert weighted.weight is not None
     assert weighted.weight.mean() == pytest.approx(1.0)
     assert not np.allclose(on.params.g, off.params.g)
+
+
+# ---- the background component (planit.manipulation.background) ----------------------
+
+
+def test_e_step_with_a_background_matches_a_naive_reference() -> None:
+    instances, positions, axes, scene_of = _random_data(20)
+    log_b = np.random.default_rng(21).normal(0.0, 1.0, len(positions))
+    data = training_set(instances, positions, axes, scene_of, log_b)
+    p = random_params(np.random.default_rng(22), volume=True)
+    p = p.replace(eta=np.random.default_rng(23).dirichlet(np.ones(N_PAIRS)))
+    share = 0.3
+    resp, ll = e_step(data, p, share)
+    rho = background_responsibility(data, resp)
+    order = np.concatenate([np.flatnonzero(scene_of == s) for s in np.unique(scene_of)])
+    np.testing.assert_array_equal(data.log_background, log_b[order])
+    naive_ll = 0.0
+    for w, original in enumerate(order):
+        inst = instances[scene_of[original]]
+        pos, ax = positions[original : original + 1], axes[original : original + 1]
+        weights = []
+        for i in range(len(inst)):
+            one = Instances(
+                inst.pair[i : i + 1],
+                inst.position[i : i + 1],
+                inst.height[i : i + 1],
+                inst.owner[i : i + 1],
+            )
+            psi_i = math.exp(float(log_cost(pos, ax, one, p)[0]))
+            weights.append((1 - share) * p.eta[inst.pair[i]] / p.eta[inst.pair].sum() * psi_i)
+        background = share * math.exp(log_b[original])
+        total = sum(weights) + background
+        naive_ll += math.log(total)
+        rows = slice(data.starts[w], data.starts[w] + len(inst))
+        np.testing.assert_allclose(resp[rows], np.array(weights) / total, rtol=1e-9, atol=1e-15)
+        assert rho[w] == pytest.approx(background / total, rel=1e-8, abs=1e-12)
+    assert ll == pytest.approx(naive_ll, rel=1e-10)
+    # No share: the plain likelihood; a share without the data's background is refused.
+    assert e_step(data, p, 0.0)[1] == pytest.approx(
+        e_step(training_set(instances, positions, axes, scene_of), p)[1], rel=1e-12
+    )
+    with pytest.raises(ValueError, match="log_background"):
+        e_step(training_set(instances, positions, axes, scene_of), p, share)
+
+
+@pytest.mark.parametrize(("strength", "volume"), [(0.0, True), (5.0, True), (5.0, False)])
+def test_the_objective_never_decreases_with_a_background(strength: float, volume: bool) -> None:
+    instances, positions, axes, scene_of = _random_data(24)
+    # A background of the order of Ψ's (uniform over about a cubic metre and the azimuth).
+    log_b = np.full(len(positions), -math.log(2 * math.pi)) + np.random.default_rng(25).normal(
+        0.0, 0.5, len(positions)
+    )
+    data = training_set(instances, positions, axes, scene_of, log_b)
+    config = EMConfig(prior=Prior(strength), volume=volume, max_iter=40, tol=0.0)
+    for seed in range(3):
+        start = random_params(np.random.default_rng(seed), volume=volume)
+        run = _run(data, start, config, config.background_start)
+        assert np.all(np.diff(run.trace) >= -1e-10 * np.abs(run.trace[1:])), run.trace
+        assert run.trace[-1] > run.trace[0]
+        assert BACKGROUND_SHARE_FLOOR <= run.background_share <= 1 - BACKGROUND_SHARE_FLOOR
+        assert run.trace[-1] == pytest.approx(
+            log_posterior(data, run.params, config.prior, run.background_share) / data.n_waypoints
+        )
+        # The pairs' responsibilities and the background's add up to the waypoints (π₀ is the
+        # mean of the last but one E-step's, converged by now).
+        assert run.pair_weight.sum() == pytest.approx(
+            data.n_waypoints * (1 - run.background_share), abs=0.02 * data.n_waypoints
+        )
+
+
+def test_update_background_is_the_exact_maximum() -> None:
+    instances, positions, axes, scene_of = _random_data(26, n=120)
+    data = training_set(instances, positions, axes, scene_of, np.zeros(len(positions)))
+    p = random_params(np.random.default_rng(27), volume=True)
+    resp, _ = e_step(data, p, 0.4)
+    rho = background_responsibility(data, resp)
+    best = update_background(data, resp)
+
+    def q(share: float) -> float:
+        return float(rho.sum() * math.log(share) + (1 - rho).sum() * math.log1p(-share))
+
+    assert best == pytest.approx(rho.mean())
+    for other in (best * 0.9, min(best * 1.02, 0.999), 0.5, 0.01):
+        assert q(best) >= q(other)
+
+
+def test_a_uniform_background_takes_the_share_of_uniform_noise() -> None:
+    # 300 bad waypoints close to the laptop (liquid held), 200 uniform over the workspace box:
+    # with the uniform background (its density the box's), π₀ comes out near 0.4 and the
+    # laptop's pairs keep the 300; without it, the pairs must explain the noise too.
+    scene = scene_with("glass_of_water")
+    inst = instances_of(scene)
+    rng = np.random.default_rng(28)
+    laptop = inst.position[list(inst.owner).index("laptop")]
+    lo, hi = (np.asarray(c) for c in scene.workspace)
+    near = laptop + rng.normal(0, 0.05, (300, 3)) + [0, 0, 0.1]
+    noise = rng.uniform(lo, hi, (200, 3))
+    positions = np.vstack([near, noise])
+    axes = rng.normal(size=(500, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    log_b = np.full(500, log_uniform_density(scene, lambda _p: True))
+    data = training_set([inst], positions, axes, np.zeros(500, dtype=int), log_b)
+    result = fit(data, rng, EMConfig(prior=Prior(1.0), volume=True))
+    assert result.background_share == pytest.approx(0.4, abs=0.06)
+    w = result.pair_weight
+    laptop_pairs = w[PAIR_INDEX[(A.liquid, A.electronic)]] + w[PAIR_INDEX[(A.liquid, A.fragile)]]
+    assert laptop_pairs == pytest.approx(300, rel=0.1)
+
+
+def test_reachable_volume_counts_the_cells_the_hook_accepts() -> None:
+    scene = scene_with()
+    lo, hi = (np.asarray(c) for c in scene.workspace)
+    box = float(np.prod(hi - lo))
+    everything = reachable_volume(scene, lambda _p: True, cell_m=0.05)
+    assert everything == pytest.approx(box, rel=0.08)  # whole cells whose centres are inside
+    half = reachable_volume(scene, lambda p: bool(p[0] < 0.0), cell_m=0.05)
+    assert half == pytest.approx(everything / 2, rel=0.05)
+    assert log_uniform_density(scene, lambda _p: True, cell_m=0.05) == pytest.approx(
+        -math.log(everything * 2 * math.pi)
+    )
+    with pytest.raises(ValueError, match="no reachable cell"):
+        reachable_volume(scene, lambda _p: False)
+
+
+def test_coverage_background_matches_a_naive_kernel_sum() -> None:
+    rng = np.random.default_rng(29)
+    sample_p = rng.uniform([-0.5, -0.4, 0.8], [0.5, 0.4, 1.5], (300, 3))
+    sample_a = rng.normal(size=(300, 3))
+    sample_a[0] = [0.0, 0.0, 1.0]  # a vertical axis counts as azimuth 0
+    points_p = np.vstack([sample_p[:3], rng.uniform([-0.5, -0.4, 0.8], [0.5, 0.4, 1.5], (3, 3))])
+    points_a = np.vstack([sample_a[:3], rng.normal(size=(3, 3))])
+    got = log_coverage_density(points_p, points_a, sample_p, sample_a)
+    bw = scott_bandwidths(pose_columns(sample_p, sample_a))
+    kappa = 1.0 / bw[3] ** 2
+
+    def azimuth(a: np.ndarray) -> float:
+        return 0.0 if math.hypot(a[0], a[1]) <= 1e-6 else math.atan2(a[1], a[0])
+
+    for j in range(len(points_p)):
+        total = 0.0
+        for s in range(len(sample_p)):
+            k = math.prod(stats.norm.pdf(points_p[j, d], sample_p[s, d], bw[d]) for d in range(3))
+            total += k * stats.vonmises.pdf(azimuth(points_a[j]), kappa, loc=azimuth(sample_a[s]))
+        assert got[j] == pytest.approx(math.log(total / len(sample_p)), rel=1e-9)
+
+
+def test_fit_study_with_a_background() -> None:
+    rng = np.random.default_rng(30)
+    study = simulate_study(rng, n_scenes=6, paths_per_scene=3)
+    config = EMConfig(prior=Prior(5.0), n_restarts=2)
+    _, off = fit_study(study, range(6), np.random.default_rng(31), config)
+    assert off.background_share == 0.0
+    for kind in BACKGROUNDS:
+        data, on = fit_study(study, range(6), np.random.default_rng(31), config, background=kind)
+        assert data.log_background is not None
+        assert np.isfinite(data.log_background).all()
+        assert 0.0 < on.background_share < 1.0
+        assert not np.allclose(on.params.g, off.params.g)
+    with pytest.raises(ValueError, match="not combined"):
+        fit_study(study, range(6), rng, config, coverage=True, background="uniform")
+
+
+def test_integer_waypoint_weights_with_a_background_equal_repeated_waypoints() -> None:
+    instances, positions, axes, scene_of = _random_data(32, n=120)
+    log_b = np.random.default_rng(33).normal(-1.0, 0.5, len(positions))
+    repeats = np.random.default_rng(34).integers(1, 4, len(positions))
+    weighted = training_set(instances, positions, axes, scene_of, log_b, repeats.astype(float))
+    assert weighted.weight is not None
+    # Every row of a waypoint carries its weight.
+    np.testing.assert_array_equal(
+        weighted.weight, weighted.weight[weighted.starts][weighted.waypoint]
+    )
+    idx = np.repeat(np.arange(len(positions)), repeats)
+    repeated = training_set(instances, positions[idx], axes[idx], scene_of[idx], log_b[idx])
+    start = random_params(np.random.default_rng(35), volume=True)
+    config = EMConfig(prior=Prior(5.0), safeguard=False)
+    resp_w, _ = e_step(weighted, start, 0.3)
+    resp_r, _ = e_step(repeated, start, 0.3)
+    a, _ = m_step(weighted, resp_w, start, config)
+    b, _ = m_step(repeated, resp_r, start, config)
+    for name in ("g", "s2", "mu", "kappa", "eta"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=1e-12)
+    assert update_background(weighted, resp_w) == pytest.approx(
+        update_background(repeated, resp_r), rel=1e-10
+    )
+
+
+def test_pose_coverage_weights_are_one_over_the_count_density() -> None:
+    log_cov = np.log([2.0, 4.0, 1.0])
+    n = np.array([10.0, 10.0, 20.0])
+    w = pose_coverage_weights(log_cov, n)
+    naive = 1.0 / (n * np.exp(log_cov))
+    np.testing.assert_allclose(w, naive / naive.mean(), rtol=1e-12)

@@ -13,6 +13,12 @@ from typing import Literal
 import numpy as np
 
 from planit.affordance.densities import FloatArray
+from planit.manipulation.background import (
+    BackgroundKind,
+    log_coverage_density,
+    log_uniform_density,
+    pose_coverage_weights,
+)
 from planit.manipulation.em import (
     EMConfig,
     FitResult,
@@ -23,6 +29,7 @@ from planit.manipulation.em import (
 )
 from planit.manipulation.generator import generate_scenes
 from planit.manipulation.model import instances_of
+from planit.manipulation.params import IntArray
 from planit.manipulation.simulator import (
     MANIPULATION_BAD_SHARE,
     PREFERENCES,
@@ -100,8 +107,9 @@ def simulate_study(
     return Study(scenes, paths, costs, labelled, scores, reachable)
 
 
-def bad_training_set(study: Study, scenes: Sequence[int]) -> TrainingSet:
-    """The training rows of the bad segments of the paths of ``scenes`` (indices)."""
+def bad_waypoints(study: Study, scenes: Sequence[int]) -> tuple[FloatArray, FloatArray, IntArray]:
+    """Positions, axes (W, 3) and scenes (W,) of the waypoints of the bad segments of the
+    paths of ``scenes`` (indices), k = WAYPOINTS_PER_SEGMENT per segment."""
     keep = set(scenes)
     positions, axes, scene_of = [], [], []
     for item in study.labelled:
@@ -114,13 +122,64 @@ def bad_training_set(study: Study, scenes: Sequence[int]) -> TrainingSet:
                     positions.append(p)
                     axes.append(a)
                     scene_of += [item.scene] * len(p)
-    instances = [instances_of(s) for s in study.scenes]
-    return training_set(
-        instances,
+    return (
         np.concatenate(positions) if positions else np.zeros((0, 3)),
         np.concatenate(axes) if axes else np.zeros((0, 3)),
-        scene_of,
+        np.asarray(scene_of, dtype=np.int64),
     )
+
+
+def _log_coverage(
+    study: Study, positions: FloatArray, axes: FloatArray, scene_of: IntArray
+) -> tuple[FloatArray, FloatArray]:
+    """The log coverage density (per m³ per radian) of each waypoint's scene at it, from the
+    scene's labelled paths, and the scene's number of labelled waypoints; (W,) each."""
+    log_cov, n_labelled = np.empty(len(scene_of)), np.empty(len(scene_of))
+    for s in np.unique(scene_of):
+        here = np.flatnonzero(scene_of == s)
+        paths = [item.path.arrays() for item in study.labelled if item.scene == s]
+        sample_p = np.concatenate([p for p, _, _ in paths])
+        sample_a = np.concatenate([a for _, a, _ in paths])
+        log_cov[here] = log_coverage_density(positions[here], axes[here], sample_p, sample_a)
+        n_labelled[here] = len(sample_p)
+    return log_cov, n_labelled
+
+
+def log_background_density(
+    study: Study,
+    kind: BackgroundKind,
+    positions: FloatArray,
+    axes: FloatArray,
+    scene_of: IntArray,
+) -> FloatArray:
+    """log b_E(t) of the background ``kind`` (:mod:`planit.manipulation.background`) at each
+    waypoint (W,) of scenes ``scene_of``: ``coverage`` from the scene's labelled paths,
+    ``uniform`` and ``rate`` over its reachable workspace (its paths' reachability hook)."""
+    if kind == "coverage":
+        return _log_coverage(study, positions, axes, scene_of)[0]
+    out = np.empty(len(scene_of))
+    for s in np.unique(scene_of):
+        out[scene_of == s] = log_uniform_density(study.scenes[s], study.reachable[s])
+    return out
+
+
+def bad_training_set(
+    study: Study, scenes: Sequence[int], background: BackgroundKind | None = None
+) -> TrainingSet:
+    """The training rows of the bad segments of the paths of ``scenes`` (indices); with
+    ``background`` each waypoint's log density under that background component, and for
+    ``rate`` each waypoint's weight 1 / its coverage (background.pose_coverage_weights)."""
+    positions, axes, scene_of = bad_waypoints(study, scenes)
+    log_b = (
+        None
+        if background is None
+        else log_background_density(study, background, positions, axes, scene_of)
+    )
+    weight = None
+    if background == "rate":
+        weight = pose_coverage_weights(*_log_coverage(study, positions, axes, scene_of))
+    instances = [instances_of(s) for s in study.scenes]
+    return training_set(instances, positions, axes, scene_of, log_b, weight)
 
 
 def coverage_training_set(study: Study, scenes: Sequence[int]) -> TrainingSet:
@@ -145,11 +204,16 @@ def fit_study(
     config: EMConfig,
     *,
     coverage: bool = False,
+    background: BackgroundKind | None = None,
 ) -> tuple[TrainingSet, FitResult]:
     """EM on the bad waypoints of ``scenes``; with ``coverage`` each bad row weighted by
     1 / the coverage density of its pair (:func:`planit.manipulation.coverage.coverage_weights`,
-    off by default: docs/manipulation.md has both measured)."""
-    data = bad_training_set(study, scenes)
+    off by default: docs/manipulation.md has both measured); with ``background`` a background
+    component of that density (:mod:`planit.manipulation.background`, off by default). The two
+    are not combined (ValueError): background.py's docstring says why."""
+    if coverage and background is not None:
+        raise ValueError("the coverage weights and a background component are not combined")
+    data = bad_training_set(study, scenes, background)
     if coverage:
         from planit.manipulation.coverage import coverage_weights
 
