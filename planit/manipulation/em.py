@@ -46,9 +46,12 @@ responsibilities (maximum likelihood: no prior on π₀), floored at
 The cost c(t | E) is the pairs' mixture alone: the background is not a preference.
 
 Optional row weights (``TrainingSet.weight``, :mod:`planit.manipulation.coverage`) scale
-each row's responsibility in the M-step's statistics and in η's scene totals; the trace
-and the restarts' comparison stay the unweighted log posterior (a stopping rule then:
-a row-weighted M-step climbs no single likelihood). None (the default) is the plain fit.
+each row's responsibility in the M-step's statistics and in η's scene totals (and, with a
+background, each waypoint's in π₀'s); the trace and the restarts' comparison stay the
+unweighted log posterior (a stopping rule then: weights that differ between a waypoint's
+rows make an M-step that climbs no single likelihood; one weight per waypoint,
+``training_set(waypoint_weight=)``, makes it an EM step of the weighted likelihood). None
+(the default) is the plain fit.
 """
 
 from __future__ import annotations
