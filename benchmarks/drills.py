@@ -212,9 +212,11 @@ async def load_with_fault(
 ) -> tuple[load_crowd.Tally, str, Probe, float]:
     """The load generator for ``duration`` s with ``fault`` run (in a thread) at ``fault_at``."""
     run = f"drill{secrets.token_hex(3)}"
-    args = argparse.Namespace(
-        url=url, annotators=annotators, duration=duration, warmup=0.0, timeout=60.0
-    )
+    # From the load generator's own parser, so an option it gains has its default here.
+    # httpx: a killed server process drops connections, which httpx reopens.
+    load = {"url": url, "annotators": annotators, "duration": duration, "warmup": 0}
+    argv = [f"--{name}={value}" for name, value in load.items()]
+    args = load_crowd.arguments().parse_args([*argv, "--timeout=60", "--client=httpx"])
     probe = Probe()
     began = time.perf_counter()
 

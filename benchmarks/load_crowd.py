@@ -263,8 +263,8 @@ async def _drive(args: argparse.Namespace, run: str, senders: list[Send]) -> tup
     return tally, time.perf_counter() - counted_from
 
 
-def main() -> None:
-    """Run the load and print what it measured."""
+def arguments() -> argparse.ArgumentParser:
+    """The command line of the load generator; the drills build their load from it too."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--url", default="http://127.0.0.1:8000")
     parser.add_argument("--annotators", type=int, default=200)
@@ -278,7 +278,12 @@ def main() -> None:
     parser.add_argument(
         "--client", choices=("lean", "httpx"), default="lean", help="the HTTP client (see above)"
     )
-    args = parser.parse_args()
+    return parser
+
+
+def main() -> None:
+    """Run the load and print what it measured."""
+    args = arguments().parse_args()
     run = f"load{secrets.token_hex(3)}"
     tally, elapsed = asyncio.run(run_load(args, run))
     n_ack = len(tally.acknowledged)
