@@ -38,7 +38,7 @@ from planit.manipulation.em import (
 )
 from planit.manipulation.generator import generate_scenes
 from planit.manipulation.model import Instances, instances_of, log_cost
-from planit.manipulation.params import HUMAN_PAIR, N_PAIRS, PAIR_INDEX, random_params
+from planit.manipulation.params import HUMAN_PAIR, N_PAIRS, PAIR_INDEX, PairParams, random_params
 from planit.manipulation.pipeline import bad_training_set, fit_study, simulate_study
 from planit.manipulation.spec import Attribute
 from tests.manipulation_fixtures import scene_with, straight_path
@@ -61,6 +61,24 @@ def _random_data(
     return instances, positions, axes, scene_of
 
 
+def _naive_instance_terms(
+    inst: Instances, pos: np.ndarray, ax: np.ndarray, p: PairParams
+) -> list[float]:
+    """By plain loops, each instance's prior times its Ψ at the one waypoint ``pos``, ``ax``
+    (1, 3): p(z_i | E) Ψ_i(t), normalised over the scene's instances."""
+    terms = []
+    for i in range(len(inst)):
+        one = Instances(
+            inst.pair[i : i + 1],
+            inst.position[i : i + 1],
+            inst.height[i : i + 1],
+            inst.owner[i : i + 1],
+        )
+        psi_i = math.exp(float(log_cost(pos, ax, one, p)[0]))  # a lone instance has prior 1
+        terms.append(p.eta[inst.pair[i]] / p.eta[inst.pair].sum() * psi_i)
+    return terms
+
+
 @pytest.mark.parametrize("volume", [False, True])
 def test_e_step_matches_a_naive_reference(volume: bool) -> None:
     instances, positions, axes, scene_of = _random_data(0)
@@ -74,17 +92,7 @@ def test_e_step_matches_a_naive_reference(volume: bool) -> None:
     for w, original in enumerate(order):
         inst = instances[scene_of[original]]
         pos, ax = positions[original : original + 1], axes[original : original + 1]
-        # Plain loops: the prior of each instance times its Ψ, normalised over the scene.
-        weights = []
-        for i in range(len(inst)):
-            one = Instances(
-                inst.pair[i : i + 1],
-                inst.position[i : i + 1],
-                inst.height[i : i + 1],
-                inst.owner[i : i + 1],
-            )
-            psi_i = math.exp(float(log_cost(pos, ax, one, p)[0]))  # a lone instance has prior 1
-            weights.append(p.eta[inst.pair[i]] / p.eta[inst.pair].sum() * psi_i)
+        weights = _naive_instance_terms(inst, pos, ax, p)
         total = sum(weights)
         naive_ll += math.log(total)
         rows = slice(data.starts[w], data.starts[w] + len(inst))
@@ -332,16 +340,7 @@ def test_e_step_with_a_background_matches_a_naive_reference() -> None:
     for w, original in enumerate(order):
         inst = instances[scene_of[original]]
         pos, ax = positions[original : original + 1], axes[original : original + 1]
-        weights = []
-        for i in range(len(inst)):
-            one = Instances(
-                inst.pair[i : i + 1],
-                inst.position[i : i + 1],
-                inst.height[i : i + 1],
-                inst.owner[i : i + 1],
-            )
-            psi_i = math.exp(float(log_cost(pos, ax, one, p)[0]))
-            weights.append((1 - share) * p.eta[inst.pair[i]] / p.eta[inst.pair].sum() * psi_i)
+        weights = [(1 - share) * w for w in _naive_instance_terms(inst, pos, ax, p)]
         background = share * math.exp(log_b[original])
         total = sum(weights) + background
         naive_ll += math.log(total)
