@@ -143,6 +143,14 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str, step: f
         time.sleep(step)
 
 
+def print_log_tails(workdir: Path, lines: int = 40) -> None:
+    """The last ``lines`` lines of every log the drill's processes wrote under ``workdir``."""
+    for log in sorted(workdir.rglob("*.log")):
+        tail = log.read_text(errors="replace").splitlines()[-lines:]
+        print(f"--- the last {len(tail)} lines of {log.name}")
+        print("\n".join(tail))
+
+
 def server_processes(pid: int) -> list[int]:
     """The live uvicorn worker processes under ``pid`` (its ``multiprocessing`` spawn
     children, not the resource tracker, not zombies), from Linux ``/proc``."""
@@ -578,7 +586,12 @@ def main() -> None:
     }
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="planit-drill-") as tmp:
-        ok = drills[args.drill](args, Path(tmp))
+        ok = False
+        try:
+            ok = drills[args.drill](args, Path(tmp))
+        finally:
+            if not ok:  # a failed drill shows what its processes logged before it goes
+                print_log_tails(Path(tmp))
     print(f"{args.drill}: {'PASS' if ok else 'FAIL'} in {time.perf_counter() - started:.0f} s")
     sys.exit(0 if ok else 1)
 
