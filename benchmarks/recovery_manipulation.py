@@ -3,7 +3,7 @@
     python benchmarks/recovery_manipulation.py [--scenes 60] [--paths 8] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--bad-share 0.1] [--prior-strength 5]
         [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2] [--note-distance]
-        [--reach shoulder|ik] [--coverage] [--background coverage|uniform]
+        [--reach shoulder|ik] [--coverage] [--background coverage|uniform|rate]
 
 Per seed: scenes (planit.manipulation.generator, held kinds in turn: knife,
 glass of water, hot mug) get ``--paths`` diverse paths each; simulated
@@ -24,8 +24,10 @@ are fitted by EM (planit.manipulation.pipeline). Printed:
 (planit.manipulation.coverage); with it the principled distance term is the
 note's N(r) (``--note-distance``), since the coverage already counts the volume.
 ``--background`` adds a background component to the mixture, a density of the
-scene's labelled waypoints (``coverage``) or uniform over its reachable workspace
-(``uniform``) (planit.manipulation.background); its share π₀ is printed per seed.
+scene's labelled waypoints (``coverage``), uniform over its reachable workspace
+(``uniform``), or uniform with each bad waypoint weighted by 1 / its coverage
+(``rate``) (planit.manipulation.background; not with ``--note-distance``); its share
+π₀ is printed per seed.
 
 Each seed's row, then the mean over seeds. About 15 s per seed at the defaults.
 """
@@ -80,7 +82,8 @@ def main() -> None:
         "--background",
         choices=BACKGROUNDS,
         default=None,
-        help="a background component: density of the labelled waypoints, or uniform",
+        help="a background component: the labelled waypoints' density, uniform, "
+        "or uniform with 1/coverage weights",
     )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()

@@ -20,7 +20,6 @@ from planit.manipulation.background import (
 )
 from planit.manipulation.coverage import coverage_weights, log_kde, pair_columns, scott_bandwidths
 from planit.manipulation.em import (
-    BACKGROUND_SHARE_FLOOR,
     ConvergenceWarning,
     EMConfig,
     NothingToLearn,
@@ -356,13 +355,18 @@ def test_e_step_with_a_background_matches_a_naive_reference() -> None:
         e_step(training_set(instances, positions, axes, scene_of), p, share)
 
 
-@pytest.mark.parametrize(("strength", "volume"), [(0.0, True), (5.0, True), (5.0, False)])
-def test_the_objective_never_decreases_with_a_background(strength: float, volume: bool) -> None:
+@pytest.mark.parametrize(
+    ("strength", "volume", "level"), [(0.0, True, -1.25), (5.0, True, -1.25), (5.0, False, 0.0)]
+)
+def test_the_objective_never_decreases_with_a_background(
+    strength: float, volume: bool, level: float
+) -> None:
     instances, positions, axes, scene_of = _random_data(24)
-    # A background of the order of Ψ's (uniform over about a cubic metre and the azimuth).
-    log_b = np.full(len(positions), -math.log(2 * math.pi)) + np.random.default_rng(25).normal(
-        0.0, 0.5, len(positions)
-    )
+    # A background about uniform over the azimuth and some cubic metres, at a level (log
+    # density per rad, more with the volume term's density in space) where π₀ ends well
+    # inside (0, 1), so the pairs and the background both take part in the climb.
+    log_b = np.full(len(positions), level - math.log(2 * math.pi))
+    log_b += np.random.default_rng(25).normal(0.0, 0.5, len(positions))
     data = training_set(instances, positions, axes, scene_of, log_b)
     config = EMConfig(prior=Prior(strength), volume=volume, max_iter=40, tol=0.0)
     for seed in range(3):
@@ -370,7 +374,7 @@ def test_the_objective_never_decreases_with_a_background(strength: float, volume
         run = _run(data, start, config, config.background_start)
         assert np.all(np.diff(run.trace) >= -1e-10 * np.abs(run.trace[1:])), run.trace
         assert run.trace[-1] > run.trace[0]
-        assert BACKGROUND_SHARE_FLOOR <= run.background_share <= 1 - BACKGROUND_SHARE_FLOOR
+        assert 0.05 < run.background_share < 0.95
         assert run.trace[-1] == pytest.approx(
             log_posterior(data, run.params, config.prior, run.background_share) / data.n_waypoints
         )
@@ -467,7 +471,13 @@ def test_fit_study_with_a_background() -> None:
         data, on = fit_study(study, range(6), np.random.default_rng(31), config, background=kind)
         assert data.log_background is not None
         assert np.isfinite(data.log_background).all()
-        assert 0.0 < on.background_share < 1.0
+        if kind == "coverage":
+            # The documented collapse (docs/manipulation.md): bad waypoints are labelled
+            # waypoints, so the coverage is densest where they lie and takes them all.
+            assert on.background_share > 0.99
+        else:
+            assert 0.05 < on.background_share < 0.95
+            assert on.pair_weight.sum() > 0.1 * data.n_waypoints
         assert not np.allclose(on.params.g, off.params.g)
     with pytest.raises(ValueError, match="not combined"):
         fit_study(study, range(6), rng, config, coverage=True, background="uniform")

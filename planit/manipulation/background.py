@@ -37,8 +37,11 @@ density in the same units. Two, chosen from two readings of the crowd's noise
   space, which is the mixture's reading if λ is a flat rate (the uniform
   background) plus the pairs' Ψ (densities in space: the volume term stays on).
   The weight is one per waypoint, common to its rows and to the background, so
-  the E-step is unchanged and the weighted M-step is an exact EM step of the
-  weighted log-likelihood.
+  the E-step is unchanged and the weighted M-step is a (generalised: κ and the
+  Beta are safeguarded approximate updates) EM step of the weighted
+  log-likelihood. EM's trace, its stopping rule and the choice among restarts
+  stay the *unweighted* log posterior (:mod:`planit.manipulation.em`), which
+  such a step need not raise.
 
 ``"coverage"`` and ``"uniform"`` are not combined with the per-pair coverage weights
 (:mod:`planit.manipulation.coverage`): those differ between a waypoint's rows, and a

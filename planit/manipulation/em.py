@@ -496,7 +496,8 @@ class FitResult:
     #: Σ of the final responsibilities per pair, (P,): how much of the data each pair explains.
     pair_weight: FloatArray = field(default_factory=lambda: np.zeros(N_PAIRS))
     #: The background's final share π₀ (0 without a background; pair_weight then sums to
-    #: the number of waypoints, with it to about (1 - π₀) times that).
+    #: the number of waypoints, with it to about (1 - π₀) times that, unweighted; with
+    #: waypoint weights π₀ is the weighted mean of the background's responsibilities).
     background_share: float = 0.0
 
     @property

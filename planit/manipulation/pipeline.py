@@ -210,9 +210,16 @@ def fit_study(
     1 / the coverage density of its pair (:func:`planit.manipulation.coverage.coverage_weights`,
     off by default: docs/manipulation.md has both measured); with ``background`` a background
     component of that density (:mod:`planit.manipulation.background`, off by default). The two
-    are not combined (ValueError): background.py's docstring says why."""
+    are not combined, nor is a background with the note's distance term (``config.volume``
+    off: Ψ is then no density in space, b_E is), ValueError: background.py's docstring says
+    why."""
     if coverage and background is not None:
         raise ValueError("the coverage weights and a background component are not combined")
+    if background is not None and not config.volume:
+        raise ValueError(
+            "a background component needs the volume term (EMConfig.volume): b_E is a density "
+            "in space, which the note's distance term is not"
+        )
     data = bad_training_set(study, scenes, background)
     if coverage:
         from planit.manipulation.coverage import coverage_weights
