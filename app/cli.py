@@ -18,7 +18,7 @@ from typing import Any
 import click
 from sqlalchemy import select
 
-from app import migrate
+from app import migrate, supervision
 from app.cli_admins import admins_group
 from app.cli_crowd import crowd_group, evaluate_command, gold_group, learn_command
 from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
@@ -99,6 +99,8 @@ def serve(host: str, port: int, workers: int) -> None:
 
     settings = get_settings()
     require_migrated(settings)
+    if workers > 1:
+        supervision.install()  # a process that dies mid-health-check is replaced at once
     uvicorn.run(
         "app.main:create_app",
         factory=True,
