@@ -7,7 +7,7 @@ app on a busy machine is not killed). The supervisor holds both ends of the
 pipe, so a process that dies after the ping and before its answer never closes
 it: the supervisor then sits out the whole timeout, replacing nothing and
 handling no signal, while one process fewer serves. The SQLite ``api-kill``
-drill (``benchmarks/drills.py``) ran into it in 2 of 29 runs: no replacement
+drill (``benchmarks/drills.py``) ran into it in 2 of 20 runs: no replacement
 within 60 s, and the survivor left running after the drill had stopped the
 server. :func:`install` makes the wait end as soon as the process is gone.
 """
