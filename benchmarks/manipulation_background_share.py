@@ -15,6 +15,8 @@ background responsibility; and the learned head pairs (docs/manipulation.md,
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -25,8 +27,8 @@ from planit.manipulation.params import HUMAN_PAIR, N_PAIRS, pair_name
 from planit.manipulation.pipeline import fit_study, simulate_study
 from planit.manipulation.spec import Attribute
 
-#: Bands of the distance to the nearest target (or head), m.
-BANDS = [(0.0, 0.2), (0.2, 0.3), (0.3, 0.4), (0.4, 0.6), (0.6, np.inf)]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from manipulation_coverage_rate import BANDS, nearest_distance  # the benchmark beside this file
 
 
 def main() -> None:
@@ -45,7 +47,7 @@ def main() -> None:
     )
     resp, _ = e_step(data, result.params, result.background_share)
     rho = background_responsibility(data, resp)
-    nearest = np.minimum.reduceat(data.r, data.starts)
+    nearest = nearest_distance(data)
     print(f"seed {args.seed}, {args.background}: π₀ = {result.background_share:.3f}")
     print(f"{'band (m)':12s} {'nearest target':>24s} {'nearest head':>24s}")
     head_rows = np.isin(data.pair, [a for a in range(N_PAIRS) if pair_name(a).endswith("head")])
