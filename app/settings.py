@@ -159,6 +159,11 @@ class Settings(BaseSettings):
         "VM · N(r) / r (beyond the paper; without it EM pushes their distance means out to "
         "cover the room; docs/learning.md).",
     )
+    learn_exposure: bool = Field(
+        False,
+        description="Refit as rates over where the crowd saw the robot go, marked or not "
+        "(beyond the paper; planit.affordance.exposure, docs/learning.md).",
+    )
     learn_prior_strength: float = Field(
         10.0,
         ge=0,

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planit.affordance import heatmaps
+from planit.affordance import exposure, heatmaps
 from planit.affordance.em import EMConfig, FitResult, fit, training_set
 from planit.affordance.features import Instances, instances_of
 from planit.affordance.params import (
@@ -130,7 +130,28 @@ def learn(
         f"{data.n_waypoints} bad waypoints ({data.n_dropped} unexplainable dropped), "
         f"{result.n_iter} iterations, converged {result.converged}, {result.seconds:.1f}s"
     )
-    return result
+    if not args.exposure:
+        return result
+    seen: dict[str, list[np.ndarray]] = defaultdict(list)
+    for t in trajectories:
+        seen[t.room.id].append(np.asarray(t.waypoints, dtype=float)[:, :2])
+    rooms = [
+        exposure.ExposureRoom(
+            bad[k][:, :2],
+            np.concatenate(seen[k]),
+            np.full(sum(len(s) for s in seen[k]), float(args.labels_per)),
+            instances[k],
+        )
+        for k in ids
+    ]
+    exposed = exposure.fit(
+        exposure.exposure_set(rooms, stride=args.exposure_stride), result.params, config
+    )
+    print(
+        f"exposure-normalised EM from that fit: {exposed.n_iter} iterations, converged "
+        f"{exposed.converged}, {exposed.safeguarded} refused, {exposed.seconds:.1f}s"
+    )
+    return exposed
 
 
 def typical_distances(instances: dict[str, Instances]) -> dict[int, float]:
@@ -227,6 +248,17 @@ def main() -> None:
     parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
     parser.add_argument(
         "--planar", action="store_true", help="Close-proximity terms as planar densities."
+    )
+    parser.add_argument(
+        "--exposure",
+        action="store_true",
+        help="Refit with the exposure-normalised EM (planit.affordance.exposure).",
+    )
+    parser.add_argument(
+        "--exposure-stride",
+        type=int,
+        default=exposure.EXPOSURE_STRIDE,
+        help="Every how many labelled waypoints one enters the exposure.",
     )
     parser.add_argument("--seed", type=int, default=0, help="Rooms, trajectories, crowd, EM.")
     parser.add_argument("--crowd-seed", type=int, help="Another crowd and EM on the same rooms.")

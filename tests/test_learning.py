@@ -30,7 +30,7 @@ from app.services import learning, simulation
 from app.services.jobs import Outcome
 from app.settings import Settings
 from planit.affordance.features import instances_of
-from planit.affordance.params import REFERENCE_PARAMS
+from planit.affordance.params import REFERENCE_PARAMS, params_from_json
 from planit.crowd_sim import SimulatedAnnotator, judge, thresholds, waypoint_costs
 from planit.world.spec import EnvironmentSpec
 from planit.world.vocabulary import ActivityType
@@ -268,3 +268,40 @@ def test_labels_through_the_api_produce_a_current_model_within_a_minute(
         assert picture.headers["content-type"] == "image/png"
         assert httpx.get(f"{base}/api/v1/models/{model['id']}").json()["id"] == model["id"]
         assert httpx.get(f"{base}/api/v1/models/9999").status_code == 404
+
+
+def test_an_exposure_learn_reads_every_labelled_waypoint(
+    session_factory: SessionFactory, learn_settings: Settings, rooms: list[str]
+) -> None:
+    exposed = learn_settings.model_copy(update={"learn_exposure": True})
+    crowd = simulation.CrowdSpec(n_annotators=6, labels_per_trajectory=3, noise=0.1, seed=1)
+    simulation.simulate_crowd(session_factory, exposed, crowd)
+    with session_factory() as session:
+        data = learning.snapshot(session, 10, presence=True)
+        seen = learning.labelled_waypoints(session, data.environment_ids)
+        labels = dict(
+            session.execute(
+                select(LabelSubmission.trajectory_id, func.count()).group_by(
+                    LabelSubmission.trajectory_id
+                )
+            ).all()
+        )
+        trajectories = session.scalars(
+            select(Trajectory).where(Trajectory.id.in_(list(labels)))
+        ).all()
+    assert data.environment_ids
+    assert len(seen) == len(data.rooms)
+    for env_id, (xy, n) in zip(data.environment_ids, seen, strict=True):
+        mine = [t for t in trajectories if t.environment_id == env_id]
+        assert len(xy) == sum(len(t.waypoints) for t in mine)
+        assert xy.shape[1] == 2
+        assert sorted(set(n.tolist())) == sorted({float(labels[t.id]) for t in mine})
+    learning.learn(session_factory, exposed)
+    with session_factory() as session:
+        version = session.scalars(select(ModelVersion)).one()
+    params = params_from_json(version.parameters)
+    assert params.exposure_normalised
+    assert version.is_current
+    assert version.learn_settings is not None
+    assert version.learn_settings["learn_exposure"] is True
+    assert np.all(np.diff(version.log_likelihood_trace) >= -1e-9)

@@ -61,6 +61,7 @@ def protocol_settings(
         presence=settings.learn_presence,
         corridor=settings.learn_corridor,
         planar_distance=settings.learn_planar_distance,
+        exposure=settings.learn_exposure,
     )
 
 

@@ -21,7 +21,7 @@ import datetime as dt
 import hashlib
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -52,7 +52,8 @@ from app.services import (
     world,
 )
 from app.settings import Settings
-from planit.affordance.em import EMConfig, fit, training_set
+from planit.affordance import exposure
+from planit.affordance.em import EMConfig, FitResult, fit, training_set
 from planit.affordance.em import NothingToLearn as NothingToLearn  # raised by learn()
 from planit.affordance.features import Instances, instances_of
 from planit.affordance.params import (
@@ -141,6 +142,9 @@ class Snapshot:
     submission_ids: tuple[int, ...] = ()
     #: The room of each entry of ``rooms``.
     environment_ids: tuple[str, ...] = ()
+    #: Per room (as ``rooms``), every waypoint of its labelled trajectories (M_r, 2) and how
+    #: many learnable labels saw it (M_r,): the exposure of :mod:`planit.affordance.exposure`.
+    seen: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
 def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
@@ -208,6 +212,36 @@ def snapshot(session: Session, k: int, *, presence: bool = False) -> Snapshot:
         tuple(int(submission_id) for submission_id, _ in taken),
         tuple(env_id for env_id, _ in ordered),
     )
+
+
+def labelled_waypoints(
+    session: Session, environment_ids: Sequence[str], weights: dict[int, float] | None = None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per room, every waypoint (M, 2) of its trajectories that learnable labels saw, with how
+    many did (M,), or the sum of their annotators' ``weights``: where the crowd watched the
+    robot go, marked or not (the exposure of :mod:`planit.affordance.exposure`)."""
+    counts = session.execute(
+        select(LabelSubmission.trajectory_id, LabelSubmission.annotator_id, func.count())
+        .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+        .join(Trajectory, Trajectory.id == LabelSubmission.trajectory_id)
+        .where(*learnable_submissions(), Trajectory.environment_id.in_(environment_ids))
+        .group_by(LabelSubmission.trajectory_id, LabelSubmission.annotator_id)
+    ).all()
+    saw: dict[str, float] = {}
+    for trajectory_id, annotator_id, n in counts:
+        weight = 1.0 if weights is None else weights.get(int(annotator_id), DEFAULT_WEIGHT)
+        saw[trajectory_id] = saw.get(trajectory_id, 0.0) + weight * int(n)
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for t in session.scalars(select(Trajectory).where(Trajectory.id.in_(list(saw)))):
+        xy = np.asarray(t.waypoints, dtype=float)[:, :2]
+        parts.setdefault(t.environment_id, []).append((xy, np.full(len(xy), saw[t.id])))
+    return [
+        (
+            np.concatenate([xy for xy, _ in parts[env_id]]),
+            np.concatenate([n for _, n in parts[env_id]]).astype(float),
+        )
+        for env_id in environment_ids
+    ]
 
 
 def annotator_weights(session: Session, settings: Settings) -> dict[int, float] | None:
@@ -339,6 +373,9 @@ def prepare(
         )
         warm = current_params(session)
         weights = annotator_weights(session, settings)
+        if settings.learn_exposure:
+            seen = labelled_waypoints(session, data.environment_ids, weights)
+            data = replace(data, seen=seen)
     if version is None:
         if not data.rooms:
             raise NothingToLearn("no bad-labelled segments yet: label some videos first")
@@ -346,6 +383,8 @@ def prepare(
             data.rooms, areas=data.areas, weights=waypoint_weights(data, weights)
         )
         result = fit(training, np.random.default_rng(seed), em_config(settings), init=warm)
+        if settings.learn_exposure:
+            result = refit_on_exposure(data, result, settings, waypoint_weights(data, weights))
         parameters = params_to_json(result.params)
         if manipulation_data is not None:
             parameters[manipulation_learning.KEY] = manipulation_learning.document(
@@ -425,6 +464,23 @@ def prepare(
         summary["scored"] = len(scores.by_trajectory)
         summary["scoring_seconds"] = round(scores.seconds, 3)
     return jobs.Outcome(summary, switch)
+
+
+def refit_on_exposure(
+    data: Snapshot,
+    mixture: FitResult,
+    settings: Settings,
+    weights: Sequence[np.ndarray] | None = None,
+) -> FitResult:
+    """The exposure-normalised EM (:mod:`planit.affordance.exposure`) from the paper's
+    mixture's fit ``mixture`` of the same labels (each room's bad waypoints weighted by
+    ``weights`` when given); its seconds include the mixture's."""
+    rooms = [
+        exposure.ExposureRoom(bad[:, :2], xy, n, instances, None if weights is None else weights[i])
+        for i, ((bad, instances), (xy, n)) in enumerate(zip(data.rooms, data.seen, strict=True))
+    ]
+    result = exposure.fit(exposure.exposure_set(rooms), mixture.params, em_config(settings))
+    return replace(result, seconds=result.seconds + mixture.seconds)
 
 
 def em_config(settings: Settings) -> EMConfig:

@@ -107,6 +107,7 @@ __all__ = [
     "sra_kappa",
     "sufficient_statistics",
     "training_set",
+    "update_priors",
     "weighted_moments",
 ]
 
@@ -304,11 +305,11 @@ def m_step(
             g, s2 = gaussian_from_sums(s, config.variance_floor)
             if accept(gaussian_objective(s, g, s2), gaussian_objective(s, old.g[a], old.s2[a])):
                 new.g[a], new.s2[a] = g, s2
-    _update_priors(data, data_stats, old, new, config, accept)
+    update_priors(data, data_stats, old, new, config, accept)
     return new, refused
 
 
-def _update_priors(
+def update_priors(
     data: TrainingSet,
     stats: FloatArray,
     old: AffordanceParams,

@@ -82,6 +82,10 @@ class AffordanceParams:
     #: plane, VM(x_h) N(r; g, σ²) / r, 0 for the paper's VM(x_h) N(r; g, σ²) (shape (1,);
     #: docs/learning.md, "Close-proximity terms as planar densities").
     distance_jacobian: FloatArray = field(default_factory=lambda: np.zeros(1))
+    #: Beyond the paper: 1 when fitted by the exposure-normalised EM
+    #: (:mod:`planit.affordance.exposure`), whose η₀ is a rate per labelled waypoint, not per
+    #: m² of floor; 0 for the paper's mixture (shape (1,)).
+    exposure: FloatArray = field(default_factory=lambda: np.zeros(1))
 
     @property
     def background(self) -> bool:
@@ -101,6 +105,12 @@ class AffordanceParams:
     def planar(self) -> bool:
         """Whether the close-proximity terms carry the 1/r Jacobian (planar densities)."""
         return bool(self.distance_jacobian[0] > 0)
+
+    @property
+    def exposure_normalised(self) -> bool:
+        """Whether the model was fitted as rates over where the robot was seen
+        (:mod:`planit.affordance.exposure`)."""
+        return bool(self.exposure[0] > 0)
 
     @property
     def components(self) -> list[int]:
@@ -153,6 +163,8 @@ def params_to_json(p: AffordanceParams) -> dict[str, Any]:
         doc["background_eta"] = float(p.eta0[0])
     if p.planar:
         doc["planar_distance"] = True
+    if p.exposure_normalised:
+        doc["exposure_normalised"] = True
     return doc
 
 
@@ -166,7 +178,7 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
     arrays = {
         k: np.full(N_TYPES, np.nan)
         for k in AffordanceParams.__dataclass_fields__
-        if k not in ("eta0", "distance_jacobian")
+        if k not in ("eta0", "distance_jacobian", "exposure")
     }
     presence = Component.presence.value in doc.get("activities", {})
     try:
@@ -199,12 +211,17 @@ def params_from_json(doc: dict[str, Any]) -> AffordanceParams:
     if not 0.0 <= eta0 < 1.0:
         raise ValueError(f"background_eta: {eta0} is not in [0, 1)")
     arrays["eta"] = eta / eta.sum() * (1.0 - eta0)
-    # Optional (absent: the paper's close-proximity term), so older documents read the same.
-    planar = doc.get("planar_distance", False)
-    if not isinstance(planar, bool):
-        raise ValueError(f"planar_distance: {planar!r} is not true or false")
+    flags = {}
+    for key in ("planar_distance", "exposure_normalised"):
+        # Optional (absent: the paper's form), so older documents read the same.
+        flags[key] = doc.get(key, False)
+        if not isinstance(flags[key], bool):
+            raise ValueError(f"{key}: {flags[key]!r} is not true or false")
     return AffordanceParams(
-        **arrays, eta0=np.array([eta0]), distance_jacobian=np.array([float(planar)])
+        **arrays,
+        eta0=np.array([eta0]),
+        distance_jacobian=np.array([float(flags["planar_distance"])]),
+        exposure=np.array([float(flags["exposure_normalised"])]),
     )
 
 

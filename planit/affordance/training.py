@@ -97,6 +97,9 @@ class TrainingSet:
     log_area: FloatArray | None = None
     #: Weight of each waypoint (W,), e.g. its annotator's reliability; None: all 1.
     weight: FloatArray | None = None
+    #: Where each stored pair was in the pairs given to :func:`assemble` (P,); None when the
+    #: order is unchanged. Lets a caller carry per-pair facts (e.g. the instance) along.
+    source: IntArray | None = None
 
     @property
     def n_waypoints(self) -> int:
@@ -111,6 +114,11 @@ class TrainingSet:
     def weights(self) -> FloatArray:
         """Each waypoint's weight (W,)."""
         return np.ones(self.n_waypoints) if self.weight is None else self.weight
+
+    @property
+    def pair_source(self) -> IntArray:
+        """Each stored pair's index among the pairs given to :func:`assemble` (P,)."""
+        return np.arange(len(self.waypoint)) if self.source is None else self.source
 
 
 def assemble(
@@ -176,6 +184,7 @@ def assemble(
         n_dropped=n_dropped + n - len(order),
         log_area=None if log_area is None else log_area[order],
         weight=None if weight is None else weight[order],
+        source=None if identity else index,
     )
 
 

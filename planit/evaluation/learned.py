@@ -14,7 +14,9 @@
   and longer paths rank as better (docs/evaluation.md).
 
 For ``product``, c_act(t) = Σ_i η_i Ψ_i(t) over the room's instances and
-c_bg = η₀ / area, both in the fitted mixture's own units. A model fitted without
+c_bg = η₀ / area, both in the fitted mixture's own units; for a model fitted by
+the exposure-normalised EM (:mod:`planit.affordance.exposure`) both are rates per
+labelled waypoint, and c_bg = η₀. A model fitted without
 the background component has no η₀; it then gets :data:`REFERENCE_BACKGROUND_SHARE`,
 the share the background starts EM with (``EMConfig.background_start``).
 """
@@ -50,7 +52,8 @@ def activity_to_background(
         raise ValueError(f"a room's area must be positive, got {area} m²")
     eta0 = float(params.eta0[0]) if params.background else REFERENCE_BACKGROUND_SHARE
     eta_room = float(params.eta[instances.type_index].sum())
-    return np.asarray(c * eta_room * area / eta0, dtype=float)
+    per = 1.0 if params.exposure_normalised else area  # η₀ per labelled waypoint, or per m²
+    return np.asarray(c * eta_room * per / eta0, dtype=float)
 
 
 def trajectory_cost(

@@ -26,6 +26,7 @@ from functools import partial
 
 import numpy as np
 
+from planit.affordance import exposure
 from planit.affordance.densities import FloatArray
 from planit.affordance.em import EMConfig, fit, training_set
 from planit.affordance.features import Instances, instances_of
@@ -118,6 +119,9 @@ class Settings:
     #: (EMConfig.planar_distance). On by default: without it EM moves sitting's,
     #: reaching's and presence's g out to 2 m or more as labels grow (docs/learning.md).
     planar_distance: bool = True
+    #: Beyond the paper: refit as rates over where the robot was seen
+    #: (:mod:`planit.affordance.exposure`), from the paper's mixture's fit.
+    exposure: bool = False
 
 
 def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
@@ -149,11 +153,22 @@ def fit_rooms(
         if settings.reliability_weights
         else {}
     )
-    data, areas, weights = [], [], []
+    data, areas, weights, exposed = [], [], [], []
     for room in rooms:
         parts, part_weights = [], []
+        seen, seen_weight = [], []
         for t in room.trajectories:
-            for annotator, segments in t.labels[:annotators]:
+            labels = t.labels[:annotators]
+            if labels:
+                # Every label saw every waypoint: the exposure, weighted as its waypoints are.
+                seen.append(np.asarray(t.waypoints, dtype=float)[:, :2])
+                saw = (
+                    sum(reliability.get(a, DEFAULT_WEIGHT) for a, _ in labels)
+                    if settings.reliability_weights
+                    else len(labels)
+                )
+                seen_weight.append(np.full(len(t.waypoints), float(saw)))
+            for annotator, segments in labels:
                 for s in segments:
                     if s.label == "bad":
                         points = segment_waypoints(t.waypoints, s.start_s, s.end_s, settings.k)
@@ -162,11 +177,19 @@ def fit_rooms(
                             np.full(len(points), reliability.get(annotator, DEFAULT_WEIGHT))
                         )
         if parts:
-            data.append(
-                (np.concatenate(parts), instances_of(room.spec, presence=settings.presence))
-            )
+            instances = instances_of(room.spec, presence=settings.presence)
+            data.append((np.concatenate(parts), instances))
             areas.append(geometry.polygon_area(room.spec.room.polygon))
             weights.append(np.concatenate(part_weights))
+            exposed.append(
+                exposure.ExposureRoom(
+                    data[-1][0][:, :2],
+                    np.concatenate(seen),
+                    np.concatenate(seen_weight),
+                    instances,
+                    weights[-1] if settings.reliability_weights else None,
+                )
+            )
     training = training_set(
         data,
         areas=areas if settings.background else None,
@@ -178,7 +201,10 @@ def fit_rooms(
         corridor=settings.corridor,
         planar_distance=settings.planar_distance,
     )
-    return fit(training, np.random.default_rng(seed), config).params
+    params = fit(training, np.random.default_rng(seed), config).params
+    if not settings.exposure:
+        return params
+    return exposure.fit(exposure.exposure_set(exposed), params, config).params
 
 
 @dataclass
