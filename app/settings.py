@@ -160,9 +160,10 @@ class Settings(BaseSettings):
         "cover the room; docs/learning.md).",
     )
     learn_exposure: bool = Field(
-        False,
+        True,
         description="Refit as rates over where the crowd saw the robot go, marked or not "
-        "(beyond the paper; planit.affordance.exposure, docs/learning.md).",
+        "(beyond the paper; planit.affordance.exposure; measured better on both simulated "
+        "crowds, docs/learning.md).",
     )
     learn_prior_strength: float = Field(
         10.0,

@@ -10,7 +10,8 @@ spammers, the seed) under each ``--crowd`` preference; with ``planit`` and
 seed 0 these are the labels of the committed report. For each crowd and
 category it prints, within category (5 folds), PlanIt's misclassification
 with the paper's close-proximity term (``planar_distance=False``) and with
-VM · N(r) / r (the default), their paired difference over rooms, TPP and GBM,
+VM · N(r) / r (the default), both fitted by the paper's mixture (no exposure
+refit, as when these figures were taken), their paired difference over rooms, TPP and GBM,
 and the paired margins of each variant's best aggregation over them; then
 cross category, and the g (metres) each variant fits to all rooms of a
 category. ``--curve`` adds PlanIt (max)'s learning curve for both variants
@@ -50,6 +51,12 @@ VARIANTS = {"paper": False, "planar": True}
 SHOWN = ("planit-product", "planit-mean", "planit-max")
 
 
+def variant(seed: int, planar: bool) -> Settings:
+    """The protocol's settings with or without the planar terms, fitted by the paper's
+    mixture alone (the exposure refit came later: these are the figures as measured)."""
+    return Settings(seed=seed, planar_distance=planar, exposure=False)
+
+
 def sampled_rooms(bedrooms: int, living_rooms: int, seed: int, cache: Path | None) -> list[Room]:
     """The rooms with their sampled trajectories, unlabelled (read from ``cache`` if there)."""
     if cache is not None and cache.exists():
@@ -86,7 +93,7 @@ def compare_within(rooms: Sequence[Room], category: str, seed: int) -> None:
         name: within_category(
             rooms,
             category,
-            Settings(seed=seed, planar_distance=on),
+            variant(seed, on),
             methods=(*LEARNED, "tpp", "gbm") if on else LEARNED,
             seed=seed,
         )
@@ -110,9 +117,7 @@ def compare_cross(rooms: Sequence[Room], category: str, seed: int) -> None:
     other = "bedroom" if category == "living_room" else "living_room"
     line = []
     for name, on in VARIANTS.items():
-        res = cross_category(
-            rooms, other, category, Settings(seed=seed, planar_distance=on), seed=seed
-        )
+        res = cross_category(rooms, other, category, variant(seed, on), seed=seed)
         line.append(f"{name} {res['planit-max']['misclassification']}")
     print(f"  cross category (trained on {other}s), {category}, PlanIt (max): " + ", ".join(line))
 
@@ -120,7 +125,7 @@ def compare_cross(rooms: Sequence[Room], category: str, seed: int) -> None:
 def fitted_distances(rooms: Sequence[Room], category: str, seed: int) -> None:
     mine = [r for r in rooms if r.category == category]
     for name, on in VARIANTS.items():
-        p = fit_rooms(mine, Settings(seed=seed, planar_distance=on), seed=seed)
+        p = fit_rooms(mine, variant(seed, on), seed=seed)
         near = [
             f"{t.value} {p.g[i]:.2f}±{np.sqrt(p.s2[i]):.2f}"
             for i, t in enumerate(TYPES)
@@ -131,9 +136,7 @@ def fitted_distances(rooms: Sequence[Room], category: str, seed: int) -> None:
 
 def curves(rooms: Sequence[Room], category: str, seed: int) -> None:
     for name, on in VARIANTS.items():
-        curve = learning_curve(
-            rooms, category, Settings(seed=seed, planar_distance=on), methods=("planit-max",)
-        )
+        curve = learning_curve(rooms, category, variant(seed, on), methods=("planit-max",))
         points = "  ".join(f"{n}: {mean:.3f} (sd {sd:.3f})" for n, mean, sd in curve["planit-max"])
         print(f"  curve, {category}, {name}, PlanIt (max): {points}")
 

@@ -2,13 +2,16 @@
 
     python benchmarks/recovery.py [--rooms 60] [--per-room 20] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--prior-strength 10] [--no-background]
+        [--presence] [--no-planar] [--no-exposure]
 
 Rooms are generated (half bedrooms, half living rooms), trajectories sampled,
 and simulated annotators (planit.crowd_sim, with their quirks) judge them
 under a true preference (``--preference``: ``planit``, the reference
 parameters, or ``proxemic``); their bad segments give the training waypoints (k = 10
 per segment) and EM fits them as the service does (MAP priors, background
-component, a random restart). Printed (planit.evaluation.recovery):
+component, planar close-proximity terms, three starts, then the exposure-normalised
+refit), except that the presence component is off unless ``--presence``: the
+``planit`` truth has none. Printed (planit.evaluation.recovery):
 
 - (``planit`` only) per activity type, the correlation of learned and true Ψ over the reachable
   cells of its local 2 m x 2 m grid (the target at the rooms' median
@@ -247,12 +250,17 @@ def main() -> None:
     parser.add_argument("--presence", action="store_true", help="Fit the presence component.")
     parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
     parser.add_argument(
-        "--planar", action="store_true", help="Close-proximity terms as planar densities."
+        "--planar",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="Close-proximity terms as planar densities (the service's default).",
     )
     parser.add_argument(
         "--exposure",
-        action="store_true",
-        help="Refit with the exposure-normalised EM (planit.affordance.exposure).",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="Refit with the exposure-normalised EM (planit.affordance.exposure; the "
+        "service's default).",
     )
     parser.add_argument(
         "--exposure-stride",

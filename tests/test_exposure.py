@@ -84,6 +84,24 @@ def test_the_likelihood_is_the_naive_loops(planar: bool) -> None:
     )
 
 
+@pytest.mark.parametrize("kind", [WORKING, WATCHING])
+def test_the_m_steps_gradient_is_the_objectives(kind: int) -> None:
+    rng = np.random.default_rng(8)
+    rooms = [_room(rng) for _ in range(5)]
+    p = _params(rng, planar=True)
+    x = exposure.exposure_set(rooms, stride=1)
+    stats = rng.uniform(0.5, 2.0, 10)
+    rest = rng.uniform(0.1, 1.0, x.n_rooms)
+    v = exposure._pack(p, kind)
+    _, gradient = exposure.type_objective(x, kind, v, p, stats, rest)
+    for k in range(len(v)):
+        step = np.zeros(len(v))
+        step[k] = 1e-5
+        up = exposure.type_objective(x, kind, v + step, p, stats, rest)[0]
+        down = exposure.type_objective(x, kind, v - step, p, stats, rest)[0]
+        assert gradient[k] == pytest.approx((up - down) / 2e-5, rel=1e-4, abs=1e-6)
+
+
 def test_the_log_posterior_never_decreases() -> None:
     rng = np.random.default_rng(5)
     rooms = [_room(rng) for _ in range(8)]

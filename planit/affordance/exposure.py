@@ -33,10 +33,12 @@ of the instance counts. Each step is kept only if it does not lower the
 objective (a generalised EM, as the paper's with its safeguard), and the
 MAP priors are the same pseudo-waypoints.
 
-The learned parameters are an ordinary :class:`AffordanceParams`: the cost
-map, heatmaps and aggregations read them as before, and the cost is the
-rate λ up to each room's scale. Off unless asked for (``benchmarks/recovery.py
---exposure``); it is not wired into the service (docs/learning.md).
+The learned parameters are an ordinary :class:`AffordanceParams`, flagged
+``exposure_normalised``: the cost map, heatmaps and aggregations read them as
+before, the cost is the rate λ up to each room's scale, and the product
+aggregation reads η₀ per labelled waypoint. The service and the protocols
+refit this way by default (``PLANIT_LEARN_EXPOSURE``, ``Settings.exposure``;
+docs/learning.md has the measurements).
 """
 
 from __future__ import annotations
@@ -76,6 +78,7 @@ __all__ = [
     "m_step",
     "rated",
     "room_masses",
+    "type_objective",
 ]
 
 IntArray = NDArray[np.int64]
@@ -85,6 +88,8 @@ LOG_KAPPA_MIN = np.log(1e-4)
 G_MAX_M = 4.0
 S2_MAX_M2 = 4.0
 LOG_SHAPE_RANGE = (np.log(0.05), np.log(200.0))
+#: Fixed-point steps of the η update (EMConfig.eta_steps, at least).
+ETA_STEPS = 50
 #: Relative slack when comparing objectives (float rounding of the optimiser).
 Q_RTOL = 1e-12
 #: Every how many labelled waypoints one enters the exposure. Z_i is a mean over them, and
@@ -134,6 +139,8 @@ class ExposureSet:
     run_instance: tuple[IntArray, ...]
     #: log of the total exposure weight of each instance's room (I,).
     log_room_exposure: FloatArray
+    #: The bad waypoints' weight in each room (rooms,): W_r.
+    room_weight: FloatArray
 
 
 def exposure_set(rooms: Sequence[ExposureRoom], *, stride: int = EXPOSURE_STRIDE) -> ExposureSet:
@@ -207,6 +214,9 @@ def exposure_set(rooms: Sequence[ExposureRoom], *, stride: int = EXPOSURE_STRIDE
         runs=tuple(runs),
         run_instance=tuple(run_instance),
         log_room_exposure=log_room_exposure,
+        room_weight=np.bincount(waypoint_room, weights=data.weights, minlength=len(kept)).astype(
+            float
+        ),
     )
 
 
@@ -299,20 +309,58 @@ def _bounds(a: int, p: AffordanceParams, config: EMConfig) -> list[tuple[float, 
     return [box[n] for n in _names(a, p)]
 
 
-def _type_objective(
+#: Step of the central differences of θ_a(v): only the closed-form map from the packed
+#: parameters to the natural ones is differenced, never the data.
+JACOBIAN_STEP = 1e-6
+
+
+def _natural_row(v: FloatArray, base: AffordanceParams, a: int) -> FloatArray:
+    return np.asarray(natural_params(_unpack(v, base, a))[a], dtype=float)
+
+
+def type_objective(
     x: ExposureSet,
     a: int,
+    v: FloatArray,
+    base: AffordanceParams,
     stats_a: FloatArray,
-    room_weight: FloatArray,
     rest: FloatArray,
-    eta_a: float,
-    p: AffordanceParams,
-) -> float:
-    """Type a's part of the expected log posterior: (S_a + pseudo_a) · θ_a - Σ_r W_r log N_r."""
-    theta_a = natural_params(p)[a]
-    mass = _room_masses_of_type(x, a, theta_a)
+) -> tuple[float, FloatArray]:
+    """Type a's part of the expected log posterior at packed parameters ``v``, and its gradient.
+
+    Q_a = (S_a + pseudo_a) · θ_a - Σ_r W_r log(rest_r + η_a Σ_{i∈r} Z_i), with ``stats_a``
+    (10,) the responsibilities' statistics plus the prior's pseudo-waypoints, ``rest``
+    (rooms,) every other component's part of each room's normaliser, W_r each room's bad
+    waypoints' weight. dQ/dθ_a takes one pass over the exposure
+    (dZ_i/dθ = mean of Ψ_i φ); dθ_a/dv, a closed form of a few numbers, is differenced.
+    """
+    theta = _natural_row(v, base, a)
+    eta_a = float(base.eta[a])
+    cols = x.type_cols[a]
+    design = x.design[:, cols]
+    runs = x.runs[a]
+    instance = x.run_instance[a]
+    e = theta @ design
+    peak = np.maximum.reduceat(e, runs)
+    lengths = np.diff(np.r_[runs, len(e)])
+    scaled = x.weight[cols] * np.exp(e - np.repeat(peak, lengths))
+    sums = np.add.reduceat(scaled, runs)
+    z = np.exp(peak + np.log(sums) - x.log_room_exposure[instance])
+    rooms = x.instance_room[instance]
+    room_weight = x.room_weight
+    normaliser = rest + eta_a * np.bincount(rooms, weights=z, minlength=x.n_rooms)
     with np.errstate(divide="ignore"):
-        return float(stats_a @ theta_a - room_weight @ np.log(rest + eta_a * mass))
+        value = float(stats_a @ theta - room_weight @ np.log(normaliser))
+    per_instance = room_weight[rooms] * eta_a / normaliser[rooms] * z / sums
+    gradient_theta = stats_a - design @ (scaled * np.repeat(per_instance, lengths))
+    jacobian = np.empty((len(theta), len(v)))
+    for k in range(len(v)):
+        step = np.zeros(len(v))
+        step[k] = JACOBIAN_STEP
+        jacobian[:, k] = (_natural_row(v + step, base, a) - _natural_row(v - step, base, a)) / (
+            2 * JACOBIAN_STEP
+        )
+    return value, gradient_theta @ jacobian
 
 
 def _wrap(p: AffordanceParams) -> AffordanceParams:
@@ -336,9 +384,6 @@ def m_step(
 
     data_stats = sufficient_statistics(data, resp)
     stats = data_stats + pseudo_statistics(config.prior)
-    room_weight = np.bincount(x.waypoint_room, weights=data.weights, minlength=x.n_rooms).astype(
-        float
-    )
     new = old.copy()
     masses = room_masses(x, new)
     eta0 = float(new.eta0[0])
@@ -347,22 +392,24 @@ def m_step(
             continue
         rest = masses @ new.eta - new.eta[a] * masses[:, a] + eta0
 
-        def objective(
-            v: FloatArray,
-            a: int = a,
-            rest: FloatArray = rest,
-            base: AffordanceParams = new,
-        ) -> float:
-            trial = _unpack(v, base, a)
-            return -_type_objective(x, a, stats[a], room_weight, rest, float(base.eta[a]), trial)
+        def negative(
+            v: FloatArray, a: int = a, rest: FloatArray = rest, base: AffordanceParams = new
+        ) -> tuple[float, FloatArray]:
+            value, gradient = type_objective(x, a, v, base, stats[a], rest)
+            return -value, -gradient
 
         start = _pack(new, a)
-        found = minimize(objective, start, method="L-BFGS-B", bounds=_bounds(a, new, config))
-        if accept(-float(found.fun), -objective(start)):
+        found = minimize(
+            negative, start, jac=True, method="L-BFGS-B", bounds=_bounds(a, new, config)
+        )
+        if accept(-float(found.fun), -negative(start)[0]):
             new = _unpack(np.asarray(found.x), new, a)
             masses[:, a] = _room_masses_of_type(x, a, natural_params(new)[a])
     new = _wrap(new)
-    update_priors(rated(x, new), data_stats, old, new, config, accept)
+    # The paper's share, where the fixed point starts, assumes masses of 1; exposure masses
+    # are far from it, so it takes more steps to get past the old η.
+    steps = replace(config, eta_steps=max(config.eta_steps, ETA_STEPS))
+    update_priors(rated(x, new), data_stats, old, new, steps, accept)
     return new, refused
 
 

@@ -120,8 +120,9 @@ class Settings:
     #: reaching's and presence's g out to 2 m or more as labels grow (docs/learning.md).
     planar_distance: bool = True
     #: Beyond the paper: refit as rates over where the robot was seen
-    #: (:mod:`planit.affordance.exposure`), from the paper's mixture's fit.
-    exposure: bool = False
+    #: (:mod:`planit.affordance.exposure`), from the paper's mixture's fit. On by default, as
+    #: in the service: it measured better on both crowds (docs/learning.md).
+    exposure: bool = True
 
 
 def annotator_reliability(rooms: Sequence[Room], how: Aggregate = "median") -> dict[str, float]:
