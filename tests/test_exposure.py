@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from planit.affordance import exposure
-from planit.affordance.em import EMConfig, fit
+from planit.affordance.em import ConvergenceWarning, EMConfig, fit
 from planit.affordance.features import Instances, grid_features
 from planit.affordance.model import log_psi
 from planit.affordance.params import (
@@ -107,7 +107,9 @@ def test_the_log_posterior_never_decreases() -> None:
     rooms = [_room(rng) for _ in range(8)]
     x = exposure.exposure_set(rooms)
     config = EMConfig(max_iter=12, tol=0.0, prior=Prior(10.0), planar_distance=True)
-    result = exposure.fit(x, _params(rng, planar=True), config)
+    with pytest.warns(ConvergenceWarning, match="did not converge in 12"):
+        # EXPOSURE_TOL still applies: a start this far off needs more than 12 steps.
+        result = exposure.fit(x, _params(rng, planar=True), config)
     trace = np.array(result.trace)
     assert len(trace) == 13
     assert (np.diff(trace) >= -1e-9 * np.abs(trace[:-1])).all(), np.diff(trace)

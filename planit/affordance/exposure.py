@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import itertools
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -56,6 +57,7 @@ from planit.affordance.densities import FloatArray
 from planit.affordance.design import ONE, design_matrix, natural_params
 from planit.affordance.em import (
     MIN_TYPE_WEIGHT,
+    ConvergenceWarning,
     EMConfig,
     FitResult,
     e_step,
@@ -88,6 +90,10 @@ LOG_KAPPA_MIN = np.log(1e-4)
 G_MAX_M = 4.0
 S2_MAX_M2 = 4.0
 LOG_SHAPE_RANGE = (np.log(0.05), np.log(200.0))
+#: The refit stops when its objective gains less than this per waypoint (EMConfig.tol, at
+#: least): at paper size 10⁻⁶ took 4x the iterations of 10⁻⁵ and moved no activity's grid
+#: correlation by more than 0.04 (docs/learning.md).
+EXPOSURE_TOL = 1e-5
 #: Fixed-point steps of the η update (EMConfig.eta_steps, at least).
 ETA_STEPS = 50
 #: Relative slack when comparing objectives (float rounding of the optimiser).
@@ -415,8 +421,11 @@ def m_step(
 
 def fit(x: ExposureSet, init: AffordanceParams, config: EMConfig | None = None) -> FitResult:
     """The exposure-normalised EM from ``init`` (for example the paper's fit of the same
-    waypoints); ``config``'s prior, floors, tolerance and iteration cap apply."""
+    waypoints); ``config``'s prior, floors and iteration cap apply, and its tolerance or
+    :data:`EXPOSURE_TOL`, whichever is larger. Warns (:class:`ConvergenceWarning`) when the
+    cap stops it."""
     config = config or EMConfig()
+    tol = max(config.tol, EXPOSURE_TOL)
     began = time.perf_counter()
     params = init.copy()
     objective = log_posterior(x, params, config.prior)
@@ -430,9 +439,16 @@ def fit(x: ExposureSet, init: AffordanceParams, config: EMConfig | None = None) 
         params, refused_now = m_step(x, resp, params, config)
         refused += refused_now
         trace.append(log_posterior(x, params, config.prior) / n)
-        if abs(trace[-1] - trace[-2]) < config.tol:
+        if abs(trace[-1] - trace[-2]) < tol:
             converged = True
             break
+    if not converged:
+        warnings.warn(
+            f"the exposure-normalised EM did not converge in {config.max_iter} iterations "
+            f"(last gain {trace[-1] - trace[-2]:.2e} per waypoint, tol {tol})",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
     return FitResult(
         params=params.replace(exposure=np.ones(1)),
         trace=trace,
