@@ -125,18 +125,16 @@ class ExposureSet:
     density is per unit of exposure) whose ``count_rows`` are replaced, each
     step, by the rooms' exposure masses per type (``waypoint_room`` (W,)
     gives each waypoint's room). Instances are numbered over all rooms
-    (``instance_room``, ``instance_type`` (I,)); ``pair_instance`` (P,) is
-    each stored pair's. The exposure pairs' design is stored transposed by
-    type (``design`` (10, Q), columns ``type_cols[a]``), with each column's
-    weight (Q,) and instance, and per type the start of each instance's run
-    (``runs[a]``, for reductions) and which instance it is (``run_instance[a]``).
+    (``instance_room`` (I,) gives each one's room). The exposure pairs'
+    design is stored transposed by type (``design`` (10, Q), columns
+    ``type_cols[a]``), with each column's weight (Q,), and per type the start
+    of each instance's run (``runs[a]``, for reductions) and which instance
+    it is (``run_instance[a]``).
     """
 
     data: TrainingSet
     waypoint_room: IntArray
-    pair_instance: IntArray
     instance_room: IntArray
-    instance_type: IntArray
     n_rooms: int
     design: FloatArray
     weight: FloatArray
@@ -167,11 +165,10 @@ def exposure_set(rooms: Sequence[ExposureRoom], *, stride: int = EXPOSURE_STRIDE
         else None,
     )
     inst_offset = np.concatenate([[0], np.cumsum([len(r.instances) for r in kept])])
-    pair_room, pair_inst = [], []
+    pair_room = []
     for k, r in enumerate(kept):
         n, m = len(r.bad), len(r.instances)
         pair_room.append(np.full(n * m, k, dtype=np.int64))
-        pair_inst.append(inst_offset[k] + np.tile(np.arange(m, dtype=np.int64), n))
     source = data.pair_source
     room_of_pair = np.concatenate(pair_room)[source]
     waypoint_room = np.zeros(data.n_waypoints, dtype=np.int64)
@@ -210,9 +207,7 @@ def exposure_set(rooms: Sequence[ExposureRoom], *, stride: int = EXPOSURE_STRIDE
     return ExposureSet(
         data=data,
         waypoint_room=waypoint_room,
-        pair_instance=np.concatenate(pair_inst)[source],
         instance_room=instance_room,
-        instance_type=instance_type,
         n_rooms=len(kept),
         design=np.ascontiguousarray(phi_all[order].T),
         weight=w_all[order],
