@@ -85,6 +85,11 @@ def main() -> None:
         help="a background component: the labelled waypoints' density, uniform, "
         "or uniform with 1/coverage weights",
     )
+    ap.add_argument(
+        "--exposure",
+        action="store_true",
+        help="refit as rates over where the held object was seen (planit.manipulation.exposure)",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     began = time.perf_counter()
@@ -114,6 +119,7 @@ def main() -> None:
             EMConfig(prior=Prior(args.prior_strength), volume=not args.note_distance),
             coverage=args.coverage,
             background=args.background,
+            exposure=args.exposure,
         )
         learned = result.params
         print(

@@ -355,7 +355,7 @@ def beta_q(s: FloatArray, alpha: float, beta: float) -> float:
     return float((alpha - 1.0) * s[LOGH] + (beta - 1.0) * s[LOG1H] - s[ONE] * betaln(alpha, beta))
 
 
-def _pair_q(s: FloatArray, p: PairParams, a: int) -> float:
+def pair_q(s: FloatArray, p: PairParams, a: int) -> float:
     q = vonmises_q(s, p.mu[a], p.kappa[a]) + gaussian_q(s, p.g[a], p.s2[a])
     return q + (beta_q(s, p.alpha[a], p.beta[a]) if HUMAN_PAIR[a] else 0.0)
 
@@ -366,7 +366,7 @@ def log_prior(data: TrainingSet, p: PairParams, prior: Prior) -> float:
     if prior.strength <= 0.0:
         return 0.0
     pseudo = pseudo_statistics(prior)
-    value = sum(_pair_q(pseudo[a], p, a) for a in range(N_PAIRS))
+    value = sum(pair_q(pseudo[a], p, a) for a in range(N_PAIRS))
     return value + prior.eta_count * float(np.log(p.eta[data.present]).sum())
 
 
@@ -402,7 +402,7 @@ def _scene_weight(data: TrainingSet, resp: FloatArray) -> FloatArray:
     return np.bincount(data.scene, weights=per_waypoint, minlength=len(data.counts)).astype(float)
 
 
-def _update_eta(
+def update_eta(
     data: TrainingSet, stats: FloatArray, old: FloatArray, config: EMConfig, resp: FloatArray
 ) -> FloatArray:
     """η maximising its part of Q on the simplex (PLANIT_MODEL.md's share, then fixed-point
@@ -458,7 +458,7 @@ def m_step(
                 new.alpha[a], new.beta[a] = alpha, beta
             else:
                 refused += 1
-    eta = _update_eta(data, data_stats, old.eta, config, resp)
+    eta = update_eta(data, data_stats, old.eta, config, resp)
     refused += int(eta is old.eta)
     return new.replace(eta=eta.copy()), refused
 

@@ -27,6 +27,8 @@ from planit.manipulation.em import (
     segment_poses,
     training_set,
 )
+from planit.manipulation.exposure import Exposure, exposure_of
+from planit.manipulation.exposure import fit as exposure_fit
 from planit.manipulation.generator import generate_scenes
 from planit.manipulation.model import instances_of
 from planit.manipulation.params import IntArray
@@ -197,6 +199,31 @@ def coverage_training_set(study: Study, scenes: Sequence[int]) -> TrainingSet:
                         np.concatenate(axes), scene_of)  # fmt: skip
 
 
+def study_exposure(study: Study, scenes: Sequence[int]) -> Exposure:
+    """Every waypoint of every labelled path of ``scenes``, each weighted by its path's number
+    of labels: where the crowd saw the held object go (:mod:`planit.manipulation.exposure`)."""
+    keep = set(scenes)
+    positions: list[list[FloatArray]] = [[] for _ in study.scenes]
+    axes: list[list[FloatArray]] = [[] for _ in study.scenes]
+    weights: list[list[FloatArray]] = [[] for _ in study.scenes]
+    for item in study.labelled:
+        if item.scene in keep and item.labels:
+            p, a, _ = item.path.arrays()
+            positions[item.scene].append(p)
+            axes[item.scene].append(a)
+            weights[item.scene].append(np.full(len(p), float(len(item.labels))))
+
+    def joined(parts: list[FloatArray], shape: tuple[int, ...]) -> FloatArray:
+        return np.concatenate(parts) if parts else np.zeros(shape)
+
+    return exposure_of(
+        [instances_of(s) for s in study.scenes],
+        [joined(p, (0, 3)) for p in positions],
+        [joined(a, (0, 3)) for a in axes],
+        [joined(w, (0,)) for w in weights],
+    )
+
+
 def fit_study(
     study: Study,
     scenes: Sequence[int],
@@ -205,6 +232,7 @@ def fit_study(
     *,
     coverage: bool = False,
     background: BackgroundKind | None = None,
+    exposure: bool = False,
 ) -> tuple[TrainingSet, FitResult]:
     """EM on the bad waypoints of ``scenes``; with ``coverage`` each bad row weighted by
     1 / the coverage density of its pair (:func:`planit.manipulation.coverage.coverage_weights`,
@@ -212,7 +240,10 @@ def fit_study(
     component of that density (:mod:`planit.manipulation.background`, off by default). The two
     are not combined, nor is a background with the note's distance term (``config.volume``
     off: Ψ is then no density in space, b_E is), ValueError: background.py's docstring says
-    why."""
+    why. With ``exposure`` the note's fit is refitted by the exposure-normalised EM
+    (:mod:`planit.manipulation.exposure`), with neither weights nor a background."""
+    if exposure and (coverage or background is not None):
+        raise ValueError("the exposure refit takes neither coverage weights nor a background")
     if coverage and background is not None:
         raise ValueError("the coverage weights and a background component are not combined")
     if background is not None and not config.volume:
@@ -226,4 +257,7 @@ def fit_study(
 
         weights = coverage_weights(data, coverage_training_set(study, scenes))
         data = replace(data, weight=weights)
-    return data, fit(data, rng, config)
+    result = fit(data, rng, config)
+    if exposure:
+        result = exposure_fit(data, study_exposure(study, scenes), result.params, config)
+    return data, result

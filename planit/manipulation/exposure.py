@@ -1,0 +1,303 @@
+"""Beyond the note: the attribute pairs fitted as rates over where the held object was seen.
+
+The navigation model's exposure-normalised EM (:mod:`planit.affordance.exposure`, whose
+docstring has the derivation) for the manipulation pairs: bad waypoints are read as a
+thinning of every waypoint of every labelled path (the exposure), marked at the rate
+Σ_i η_pair(i) Ψ_pair(i)(t), so each instance's prior is normalised by its exposure mass
+Z_i(θ), the weighted mean of Ψ_i over its scene's labelled waypoints, instead of by 1:
+
+    log p(t | E) = log Σ_i η Ψ_i(t) - log Σ_{i∈E} η Z_i(θ).
+
+The paper's model reads the density of bad waypoints as the preference, so where the
+sampled paths went leaks into the learned cost (docs/manipulation.md measured it: EM
+started at the truth walks away from it). The E-step is :func:`em.e_step` with the masses
+in place of the instance counts; each pair's factors are refitted by L-BFGS-B on its part
+of the expected log posterior (the same pseudo-waypoints as priors), the other pairs and η
+held; then η by :func:`em.update_eta` with the masses. Each step is kept only if it does not
+lower the objective, so the log posterior never decreases. No background component.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from planit.affordance.densities import FloatArray
+from planit.manipulation.densities import log_psi, pair_features
+from planit.manipulation.em import (
+    MIN_PAIR_WEIGHT,
+    ONE,
+    ConvergenceWarning,
+    EMConfig,
+    FitResult,
+    TrainingSet,
+    e_step,
+    log_prior,
+    pair_q,
+    pseudo_statistics,
+    statistics,
+    update_eta,
+)
+from planit.manipulation.model import Instances
+from planit.manipulation.params import HUMAN_PAIR, N_PAIRS, PairParams
+
+IntArray = NDArray[np.int64]
+
+#: Every how many labelled waypoints one enters the exposure (as for navigation).
+EXPOSURE_STRIDE = 2
+#: The refit stops when its objective gains less than this per waypoint (EMConfig.tol, at
+#: least), as the navigation refit does.
+EXPOSURE_TOL = 1e-5
+#: Fixed-point steps of η (EMConfig.eta_steps, at least): exposure masses are far from 1.
+ETA_STEPS = 50
+#: Bounds of the M-step's search.
+LOG_KAPPA_RANGE = (math.log(1e-4), math.log(500.0))
+G_RANGE_M = (0.0, 2.0)
+LOG_SHAPE_RANGE = (math.log(0.05), math.log(200.0))
+S2_MAX_M2 = 1.0
+Q_RTOL = 1e-12
+
+
+@dataclass(frozen=True)
+class Exposure:
+    """Every instance's exposure rows, by pair: features ``r``, ``hbar`` (Q,), ``x`` (Q, 2),
+    the weight of each row (Q,), and per pair the start of each instance's run (``runs[a]``)
+    with that instance's scene (``run_scene[a]``); ``log_scene_weight`` (S,) is the log of
+    each scene's total exposure weight."""
+
+    r: FloatArray
+    hbar: FloatArray
+    x: FloatArray
+    weight: FloatArray
+    pair_rows: tuple[slice, ...]
+    runs: tuple[IntArray, ...]
+    run_scene: tuple[IntArray, ...]
+    log_scene_weight: FloatArray
+    n_scenes: int
+
+
+def exposure_of(
+    instances: Sequence[Instances],
+    seen_positions: Sequence[FloatArray],
+    seen_axes: Sequence[FloatArray],
+    seen_weight: Sequence[FloatArray],
+    *,
+    stride: int = EXPOSURE_STRIDE,
+) -> Exposure:
+    """The exposure of each scene s (indices as the training set's): its labelled waypoints'
+    positions and axes (M_s, 3) with their weights (M_s,) (how many labels saw each), every
+    ``stride``-th of them."""
+    if stride < 1:
+        raise ValueError(f"stride must be at least 1, got {stride}")
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("r", "h", "x", "w", "pair", "inst")}
+    log_weight = np.full(len(instances), -np.inf)
+    inst_scene: list[int] = []
+    for s, inst in enumerate(instances):
+        positions = np.asarray(seen_positions[s], dtype=float).reshape(-1, 3)[::stride]
+        axes = np.asarray(seen_axes[s], dtype=float).reshape(-1, 3)[::stride]
+        weight = np.asarray(seen_weight[s], dtype=float)[::stride]
+        first = len(inst_scene)
+        inst_scene += [s] * len(inst)
+        if len(inst) == 0 or len(positions) == 0:
+            continue
+        log_weight[s] = math.log(float(weight.sum()))
+        r, hbar, x = pair_features(positions, axes, inst.position, inst.height)
+        rows["r"].append(r.ravel())
+        rows["h"].append(hbar.ravel())
+        rows["x"].append(x.reshape(-1, 2))
+        rows["w"].append(np.repeat(weight, len(inst)))
+        rows["pair"].append(np.tile(inst.pair, len(positions)))
+        rows["inst"].append(np.tile(np.arange(first, first + len(inst)), len(positions)))
+    empty = not rows["r"]
+    cat = {k: (np.zeros(0) if empty else np.concatenate(v)) for k, v in rows.items()}
+    pair = cat["pair"].astype(np.int64)
+    inst_all = cat["inst"].astype(np.int64)
+    order = np.lexsort((inst_all, pair))
+    pair, inst_all = pair[order], inst_all[order]
+    bounds = np.searchsorted(pair, np.arange(N_PAIRS + 1))
+    scene_of = np.asarray(inst_scene, dtype=np.int64)
+    pair_rows, runs, run_scene = [], [], []
+    for a in range(N_PAIRS):
+        cols = slice(int(bounds[a]), int(bounds[a + 1]))
+        mine = inst_all[cols]
+        starts = np.flatnonzero(np.r_[True, mine[1:] != mine[:-1]]) if len(mine) else mine
+        pair_rows.append(cols)
+        runs.append(starts.astype(np.int64))
+        run_scene.append(scene_of[mine[starts]] if len(mine) else mine)
+    return Exposure(
+        r=cat["r"][order],
+        hbar=cat["h"][order],
+        x=(np.zeros((0, 2)) if empty else cat["x"])[order],
+        weight=cat["w"][order],
+        pair_rows=tuple(pair_rows),
+        runs=tuple(runs),
+        run_scene=tuple(run_scene),
+        log_scene_weight=log_weight,
+        n_scenes=len(instances),
+    )
+
+
+def _pair_masses(x: Exposure, a: int, p: PairParams) -> FloatArray:
+    """Σ_i Z_i over each scene's instances of pair a, (S,)."""
+    rows = x.pair_rows[a]
+    if rows.stop == rows.start:
+        return np.zeros(x.n_scenes)
+    v = log_psi(x.r[rows], x.hbar[rows], x.x[rows], np.full(rows.stop - rows.start, a), p)
+    runs = x.runs[a]
+    peak = np.maximum.reduceat(v, runs)
+    lengths = np.diff(np.r_[runs, len(v)])
+    sums = np.add.reduceat(x.weight[rows] * np.exp(v - np.repeat(peak, lengths)), runs)
+    scenes = x.run_scene[a]
+    z = np.exp(peak + np.log(sums) - x.log_scene_weight[scenes])
+    return np.bincount(scenes, weights=z, minlength=x.n_scenes).astype(float)
+
+
+def masses(x: Exposure, p: PairParams) -> FloatArray:
+    """Σ_i Z_i(θ) over each scene's instances of each pair, (S, P): the scenes' normalisers."""
+    return np.stack([_pair_masses(x, a, p) for a in range(N_PAIRS)], axis=1)
+
+
+def rated(data: TrainingSet, x: Exposure, p: PairParams) -> TrainingSet:
+    """``data`` with the exposure masses as its scenes' counts."""
+    return replace(data, counts=masses(x, p))
+
+
+def log_posterior(data: TrainingSet, x: Exposure, p: PairParams, config: EMConfig) -> float:
+    """The objective the refit climbs: the exposure-normalised log-likelihood plus log p(θ)."""
+    return e_step(rated(data, x, p), p)[1] + log_prior(data, p, config.prior)
+
+
+_NAMES = ("mu", "kappa", "g", "s2")
+_LOG = frozenset({"kappa", "s2", "alpha", "beta"})
+
+
+def _names(a: int) -> tuple[str, ...]:
+    return (*_NAMES, "alpha", "beta") if HUMAN_PAIR[a] else _NAMES
+
+
+def _pack(p: PairParams, a: int) -> FloatArray:
+    return np.array(
+        [math.log(getattr(p, n)[a]) if n in _LOG else getattr(p, n)[a] for n in _names(a)]
+    )
+
+
+def _unpack(v: FloatArray, p: PairParams, a: int) -> PairParams:
+    changes = {}
+    for n, value in zip(_names(a), v, strict=True):
+        arr = getattr(p, n).copy()
+        arr[a] = math.exp(value) if n in _LOG else value
+        changes[n] = arr
+    return p.replace(**changes)
+
+
+def _bounds(a: int, config: EMConfig) -> list[tuple[float, float]]:
+    box = {
+        "mu": (-4 * math.pi, 4 * math.pi),
+        "kappa": LOG_KAPPA_RANGE,
+        "g": G_RANGE_M,
+        "s2": (math.log(config.variance_floor), math.log(S2_MAX_M2)),
+        "alpha": LOG_SHAPE_RANGE,
+        "beta": LOG_SHAPE_RANGE,
+    }
+    return [box[n] for n in _names(a)]
+
+
+def m_step(
+    data: TrainingSet, x: Exposure, resp: FloatArray, old: PairParams, config: EMConfig
+) -> tuple[PairParams, int]:
+    """New parameters from the responsibilities ``resp`` (R,), and how many updates were
+    refused."""
+    refused = 0
+
+    def accept(q_new: float, q_old: float) -> bool:
+        nonlocal refused
+        if q_new >= q_old - Q_RTOL * max(1.0, abs(q_old)):
+            return True
+        refused += 1
+        return False
+
+    data_stats = statistics(data, resp)
+    stats = data_stats + pseudo_statistics(config.prior)
+    scene_weight = np.bincount(
+        data.scene,
+        weights=np.add.reduceat(resp if data.weight is None else resp * data.weight, data.starts),
+        minlength=x.n_scenes,
+    ).astype(float)
+    used = scene_weight > 0
+    new = old.copy()
+    mass = masses(x, new)
+    for a in range(N_PAIRS):
+        if data_stats[a, ONE] < MIN_PAIR_WEIGHT:
+            continue
+        rest = mass @ new.eta - new.eta[a] * mass[:, a]
+
+        def negative(
+            v: FloatArray, a: int = a, rest: FloatArray = rest, base: PairParams = new
+        ) -> float:
+            trial = _unpack(v, base, a)
+            normaliser = rest[used] + base.eta[a] * _pair_masses(x, a, trial)[used]
+            with np.errstate(divide="ignore"):
+                return -(
+                    pair_q(stats[a], trial, a) - float(scene_weight[used] @ np.log(normaliser))
+                )
+
+        start = _pack(new, a)
+        found = minimize(negative, start, method="L-BFGS-B", bounds=_bounds(a, config))
+        if accept(-float(found.fun), -negative(start)):
+            new = _unpack(np.asarray(found.x), new, a)
+            mass[:, a] = _pair_masses(x, a, new)
+    new = new.replace(mu=np.angle(np.exp(1j * new.mu)))
+    steps = replace(config, eta_steps=max(config.eta_steps, ETA_STEPS), safeguard=True)
+    eta = update_eta(replace(data, counts=mass), data_stats, new.eta, steps, resp)
+    refused += int(eta is new.eta)
+    return new.replace(eta=np.asarray(eta, dtype=float).copy()), refused
+
+
+def fit(
+    data: TrainingSet, x: Exposure, init: PairParams, config: EMConfig | None = None
+) -> FitResult:
+    """The exposure-normalised EM from ``init`` (e.g. the note's fit of the same waypoints);
+    ``config``'s prior, floors and cap apply, its tolerance or :data:`EXPOSURE_TOL`, whichever
+    is larger. :class:`ConvergenceWarning` when the cap stops it."""
+    config = config or EMConfig()
+    if data.log_background is not None:
+        raise ValueError("the exposure-normalised EM takes no background component")
+    tol = max(config.tol, EXPOSURE_TOL)
+    began = time.perf_counter()
+    params = init.copy()
+    trace = [log_posterior(data, x, params, config) / data.n_waypoints]
+    refused, converged, n_iter = 0, False, 0
+    resp = e_step(rated(data, x, params), params)[0]
+    for n_iter in range(1, config.max_iter + 1):  # noqa: B007 - n_iter is reported
+        params, refused_now = m_step(data, x, resp, params, config)
+        refused += refused_now
+        resp, ll = e_step(rated(data, x, params), params)
+        trace.append((ll + log_prior(data, params, config.prior)) / data.n_waypoints)
+        if abs(trace[-1] - trace[-2]) < tol:
+            converged = True
+            break
+    if not converged:
+        warnings.warn(
+            f"the exposure-normalised EM did not converge in {config.max_iter} iterations "
+            f"(last gain {trace[-1] - trace[-2]:.2e} per waypoint, tol {tol})",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    return FitResult(
+        params=params,
+        trace=trace,
+        n_iter=n_iter,
+        converged=converged,
+        n_waypoints=data.n_waypoints,
+        n_rows=len(data.r),
+        seconds=time.perf_counter() - began,
+        refused=refused,
+        pair_weight=np.bincount(data.pair, weights=resp, minlength=N_PAIRS).astype(float),
+    )
