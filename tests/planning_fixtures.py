@@ -10,6 +10,7 @@ import numpy as np
 
 from planit.affordance.params import AffordanceParams
 from planit.planning.simulated_model import learned_on_living_rooms
+from planit.preferences import get_preference
 from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
 
@@ -81,6 +82,12 @@ def watching_room() -> EnvironmentSpec:
 def learned() -> AffordanceParams:
     """EM on a simulated crowd's labels in the 8 generated living rooms of seed 0 (~10 s)."""
     return learned_on_living_rooms(8, seed=0)
+
+
+def true_cost(path: np.ndarray, spec: EnvironmentSpec) -> float:
+    """The simulator's true (``planit``) cost of a (K, >=2) path as its crowd judges one: the
+    cost of its worst waypoint."""
+    return float(get_preference("planit")(np.asarray(path, dtype=float), spec).max())
 
 
 def crosses_line_of_sight(path: np.ndarray, spec: EnvironmentSpec) -> bool:

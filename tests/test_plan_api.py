@@ -26,6 +26,7 @@ from tests.planning_fixtures import (
     WEIGHT,
     crosses_line_of_sight,
     learned,
+    true_cost,
     watching_room,
 )
 from tests.research_fixtures import store_model
@@ -66,7 +67,9 @@ def test_the_api_plans_what_the_library_plans(client: TestClient, key: str) -> N
     assert np.allclose(np.array(grid["path"]), ours.path)
     assert grid["model_version"] == 1
     assert crosses_line_of_sight(np.array(served["shortest"]["path"]), watching_room())
-    assert not crosses_line_of_sight(np.array(grid["path"]), watching_room())
+    # As the crowd judges it (tests/test_preference_planning.py says why not "never crosses").
+    shortest = true_cost(np.array(served["shortest"]["path"]), watching_room())
+    assert true_cost(np.array(grid["path"]), watching_room()) <= 0.5 * shortest
     assert grid["cost"] < served["shortest"]["cost"]
 
 
