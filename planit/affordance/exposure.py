@@ -77,6 +77,7 @@ __all__ = [
     "fit",
     "log_likelihood",
     "log_posterior",
+    "log_sum_by_runs",
     "m_step",
     "rated",
     "room_masses",
@@ -221,19 +222,28 @@ def exposure_set(rooms: Sequence[ExposureRoom], *, stride: int = EXPOSURE_STRIDE
     )
 
 
+def log_sum_by_runs(
+    log_values: FloatArray, weight: FloatArray, runs: IntArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """log Σ w exp(v) over consecutive runs of ``log_values`` (Q,) starting at ``runs`` (K,),
+    weights ``weight`` (Q,), shifted per run so no exp overflows; with each value's shifted
+    weighted exp (Q,) and each run's sum of them (K,), for gradients."""
+    peak = np.maximum.reduceat(log_values, runs)
+    lengths = np.diff(np.r_[runs, len(log_values)])
+    scaled = weight * np.exp(log_values - np.repeat(peak, lengths))
+    sums = np.add.reduceat(scaled, runs)
+    with np.errstate(divide="ignore"):
+        return np.asarray(peak + np.log(sums), dtype=float), scaled, sums
+
+
 def _log_masses_of_type(x: ExposureSet, a: int, theta_a: FloatArray) -> FloatArray:
     """log Z_i of type a's instances, in ``x.run_instance[a]`` order: log of the exposure-weighted
     mean of Ψ_i over the room's labelled waypoints."""
     cols = x.type_cols[a]
     if cols.stop == cols.start:
         return np.zeros(0)
-    v = theta_a @ x.design[:, cols]
-    runs = x.runs[a]
-    peak = np.maximum.reduceat(v, runs)
-    lengths = np.diff(np.r_[runs, len(v)])
-    sums = np.add.reduceat(x.weight[cols] * np.exp(v - np.repeat(peak, lengths)), runs)
-    with np.errstate(divide="ignore"):
-        return np.asarray(peak + np.log(sums) - x.log_room_exposure[x.run_instance[a]], dtype=float)
+    log_sums, _, _ = log_sum_by_runs(theta_a @ x.design[:, cols], x.weight[cols], x.runs[a])
+    return np.asarray(log_sums - x.log_room_exposure[x.run_instance[a]], dtype=float)
 
 
 def _room_masses_of_type(x: ExposureSet, a: int, theta_a: FloatArray) -> FloatArray:
@@ -341,12 +351,9 @@ def type_objective(
     design = x.design[:, cols]
     runs = x.runs[a]
     instance = x.run_instance[a]
-    e = theta @ design
-    peak = np.maximum.reduceat(e, runs)
-    lengths = np.diff(np.r_[runs, len(e)])
-    scaled = x.weight[cols] * np.exp(e - np.repeat(peak, lengths))
-    sums = np.add.reduceat(scaled, runs)
-    z = np.exp(peak + np.log(sums) - x.log_room_exposure[instance])
+    log_sums, scaled, sums = log_sum_by_runs(theta @ design, x.weight[cols], runs)
+    lengths = np.diff(np.r_[runs, design.shape[1]])
+    z = np.exp(log_sums - x.log_room_exposure[instance])
     rooms = x.instance_room[instance]
     room_weight = x.room_weight
     normaliser = rest + eta_a * np.bincount(rooms, weights=z, minlength=x.n_rooms)

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 
 from planit.affordance.densities import FloatArray
+from planit.affordance.exposure import log_sum_by_runs
 from planit.manipulation.densities import log_psi, pair_features
 from planit.manipulation.em import (
     MIN_PAIR_WEIGHT,
@@ -150,12 +151,9 @@ def _pair_masses(x: Exposure, a: int, p: PairParams) -> FloatArray:
     if rows.stop == rows.start:
         return np.zeros(x.n_scenes)
     v = log_psi(x.r[rows], x.hbar[rows], x.x[rows], np.full(rows.stop - rows.start, a), p)
-    runs = x.runs[a]
-    peak = np.maximum.reduceat(v, runs)
-    lengths = np.diff(np.r_[runs, len(v)])
-    sums = np.add.reduceat(x.weight[rows] * np.exp(v - np.repeat(peak, lengths)), runs)
+    log_sums, _, _ = log_sum_by_runs(v, x.weight[rows], x.runs[a])
     scenes = x.run_scene[a]
-    z = np.exp(peak + np.log(sums) - x.log_scene_weight[scenes])
+    z = np.exp(log_sums - x.log_scene_weight[scenes])
     return np.bincount(scenes, weights=z, minlength=x.n_scenes).astype(float)
 
 
