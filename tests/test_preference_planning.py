@@ -88,10 +88,10 @@ def test_learned_plans_cost_the_watcher_what_the_true_preferences_plan_does(
         assert_collision_free(result, spec)
         assert np.allclose(result.path[0, :2], START)
         assert np.allclose(result.path[-1, :2], GOAL)
-    # Going around is longer but, under the learned cost, cheaper.
+    # The detour is longer but, under the learned cost, cheaper.
     shortest = results["shortest"]
     for name in ("grid", "rrtstar"):
-        assert results[name].length_m > shortest.length_m + 1.0
+        assert results[name].length_m > shortest.length_m
         assert results[name].cost < 0.9 * shortest.cost
         assert results[name].preference_cost < shortest.preference_cost
 

@@ -114,7 +114,11 @@ def test_the_reliability_weights_variant_fits_with_these_weights() -> None:
     reference's agreement of its annotator (0.5 for one who labelled alone)."""
     rooms = _rooms(np.random.default_rng(5))
     rooms[0].trajectories.append(_labelled("alone", 4.5, [("loner", "bad")]))
-    settings = Settings(reliability_weights=True, em=replace(Settings().em, n_restarts=1))
+    # The paper's mixture alone: this is about the weights reaching EM (the exposure refit
+    # takes them too, tests/test_exposure.py).
+    settings = Settings(
+        reliability_weights=True, em=replace(Settings().em, n_restarts=1), exposure=False
+    )
     crowd = [
         [(a, float(SCORE[segs[0].label])) for a, segs in t.labels] for t in rooms[0].trajectories
     ]
