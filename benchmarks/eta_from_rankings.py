@@ -87,7 +87,8 @@ def main() -> None:
     args = parser.parse_args()
     base = sampled_rooms(61, 61, args.seed, args.cache)
     rooms = relabel(base, spammers=args.spammers, preference=args.crowd, seed=args.seed)
-    settings = Settings(seed=args.seed, exposure=False)  # as measured: the paper's mixture
+    # As measured: the paper's mixture, no corridor term.
+    settings = Settings(seed=args.seed, exposure=False, corridor=False)
     folds = category_folds(rooms, args.category, settings, args.seed)
     em_values: list[float | None] = []
     ranked_values: list[float | None] = []

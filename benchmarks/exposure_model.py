@@ -23,16 +23,18 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from planar_distance import SHOWN, best, margin, sampled_rooms  # the benchmark beside this file
+from planar_distance import (  # the benchmark beside this file
+    add_paper_set_arguments,
+    compare_two_cross,
+    compare_two_within,
+    sampled_rooms,
+)
 
 from planit.evaluation.options import relabel
 from planit.evaluation.protocol import (
-    LEARNED,
     Room,
     Settings,
-    cross_category,
     learning_curve,
-    within_category,
 )
 
 CATEGORIES = ("bedroom", "living_room")
@@ -43,38 +45,8 @@ def settings(exposure: bool, args: argparse.Namespace) -> Settings:
     return Settings(seed=args.seed, exposure=exposure, presence=not args.no_presence)
 
 
-def compare_within(rooms: Sequence[Room], category: str, args: argparse.Namespace) -> None:
-    runs = {
-        name: within_category(
-            rooms,
-            category,
-            settings(on, args),
-            methods=(*LEARNED, "tpp", "gbm") if not on else LEARNED,
-            seed=args.seed,
-        )
-        for name, on in VARIANTS.items()
-    }
-    mixture, exposed = runs["mixture"], runs["exposure"]
-    print(f"  within category, {category}: misclassification (se over rooms)")
-    for m in SHOWN:
-        a, b = mixture[m]["misclassification"], exposed[m]["misclassification"]
-        print(f"    {m:15s} mixture {a}  exposure {b}  mixture - exposure {margin(a, b)}")
-    for m in ("tpp", "gbm"):
-        print(f"    {m:15s} {mixture[m]['misclassification']}")
-    for name, res in runs.items():
-        ours = res[best(res)]["misclassification"]
-        for m in ("tpp", "gbm"):
-            other = mixture[m]["misclassification"]
-            print(f"    {name} best ({best(res)}) over {m}: {margin(other, ours)}")
-
-
-def compare_cross(rooms: Sequence[Room], category: str, args: argparse.Namespace) -> None:
-    other = "bedroom" if category == "living_room" else "living_room"
-    line = []
-    for name, on in VARIANTS.items():
-        res = cross_category(rooms, other, category, settings(on, args), seed=args.seed)
-        line.append(f"{name} {res['planit-max']['misclassification']}")
-    print(f"  cross category (trained on {other}s), {category}, PlanIt (max): " + ", ".join(line))
+def variants(args: argparse.Namespace) -> dict[str, Settings]:
+    return {name: settings(on, args) for name, on in VARIANTS.items()}
 
 
 def curves(rooms: Sequence[Room], category: str, args: argparse.Namespace) -> None:
@@ -86,11 +58,7 @@ def curves(rooms: Sequence[Room], category: str, args: argparse.Namespace) -> No
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bedrooms", type=int, default=61)
-    parser.add_argument("--living-rooms", type=int, default=61)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--crowd", action="append", choices=("planit", "proxemic"))
-    parser.add_argument("--spammers", type=float, default=0.1)
+    add_paper_set_arguments(parser)
     parser.add_argument("--no-presence", action="store_true", help="Fit without presence.")
     parser.add_argument("--curve", action="store_true")
     parser.add_argument("--cache", type=Path)
@@ -101,8 +69,8 @@ def main() -> None:
         rooms = relabel(base, spammers=args.spammers, preference=preference, seed=args.seed)
         print(f"crowd {preference!r}, {args.spammers:.0%} spammers, {len(rooms)} rooms")
         for category in CATEGORIES:
-            compare_within(rooms, category, args)
-            compare_cross(rooms, category, args)
+            compare_two_within(rooms, category, variants(args), "mixture", args.seed)
+            compare_two_cross(rooms, category, variants(args), args.seed)
             if args.curve:
                 curves(rooms, category, args)
         print(f"  ({time.perf_counter() - began:.0f} s so far)", flush=True)

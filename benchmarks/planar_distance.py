@@ -53,8 +53,18 @@ SHOWN = ("planit-product", "planit-mean", "planit-max")
 
 def variant(seed: int, planar: bool) -> Settings:
     """The protocol's settings with or without the planar terms, fitted by the paper's
-    mixture alone (the exposure refit came later: these are the figures as measured)."""
-    return Settings(seed=seed, planar_distance=planar, exposure=False)
+    mixture alone, without the corridor term (the exposure refit and the corridor's default
+    came later: these are the figures as measured)."""
+    return Settings(seed=seed, planar_distance=planar, exposure=False, corridor=False)
+
+
+def add_paper_set_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that pick the paper-size set and its crowds (``--cache`` apart)."""
+    parser.add_argument("--bedrooms", type=int, default=61)
+    parser.add_argument("--living-rooms", type=int, default=61)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--crowd", action="append", choices=("planit", "proxemic"))
+    parser.add_argument("--spammers", type=float, default=0.1)
 
 
 def sampled_rooms(bedrooms: int, living_rooms: int, seed: int, cache: Path | None) -> list[Room]:
@@ -88,38 +98,55 @@ def best(results: dict[str, dict[str, Summary]]) -> str:
     return min(SHOWN, key=lambda m: results[m]["misclassification"].mean)
 
 
-def compare_within(rooms: Sequence[Room], category: str, seed: int) -> None:
+def compare_two_within(
+    rooms: Sequence[Room], category: str, variants: dict[str, Settings], baselines: str, seed: int
+) -> None:
+    """Within category, two variants' PlanIt aggregations, their paired difference, TPP and
+    GBM (trained with the settings of the variant named ``baselines``), and each variant's
+    best aggregation's paired margins over both. Shared by this file's siblings."""
+    a_name, b_name = variants
     runs = {
         name: within_category(
             rooms,
             category,
-            variant(seed, on),
-            methods=(*LEARNED, "tpp", "gbm") if on else LEARNED,
+            settings,
+            methods=(*LEARNED, "tpp", "gbm") if name == baselines else LEARNED,
             seed=seed,
         )
-        for name, on in VARIANTS.items()
+        for name, settings in variants.items()
     }
-    paper, planar = runs["paper"], runs["planar"]
     print(f"  within category, {category}: misclassification (se over rooms)")
     for m in SHOWN:
-        a, b = paper[m]["misclassification"], planar[m]["misclassification"]
-        print(f"    {m:15s} paper {a}  planar {b}  paper - planar {margin(a, b)}")
+        a, b = runs[a_name][m]["misclassification"], runs[b_name][m]["misclassification"]
+        print(f"    {m:15s} {a_name} {a}  {b_name} {b}  {a_name} - {b_name} {margin(a, b)}")
     for m in ("tpp", "gbm"):
-        print(f"    {m:15s} {planar[m]['misclassification']}")
+        print(f"    {m:15s} {runs[baselines][m]['misclassification']}")
     for name, res in runs.items():
         ours = res[best(res)]["misclassification"]
         for m in ("tpp", "gbm"):
-            other = planar[m]["misclassification"]
+            other = runs[baselines][m]["misclassification"]
             print(f"    {name} best ({best(res)}) over {m}: {margin(other, ours)}")
 
 
-def compare_cross(rooms: Sequence[Room], category: str, seed: int) -> None:
+def compare_two_cross(
+    rooms: Sequence[Room], category: str, variants: dict[str, Settings], seed: int
+) -> None:
+    """PlanIt (max) trained on the other category, for each variant."""
     other = "bedroom" if category == "living_room" else "living_room"
     line = []
-    for name, on in VARIANTS.items():
-        res = cross_category(rooms, other, category, variant(seed, on), seed=seed)
+    for name, settings in variants.items():
+        res = cross_category(rooms, other, category, settings, seed=seed)
         line.append(f"{name} {res['planit-max']['misclassification']}")
     print(f"  cross category (trained on {other}s), {category}, PlanIt (max): " + ", ".join(line))
+
+
+def compare_within(rooms: Sequence[Room], category: str, seed: int) -> None:
+    variants = {name: variant(seed, on) for name, on in VARIANTS.items()}
+    compare_two_within(rooms, category, variants, "planar", seed)
+
+
+def compare_cross(rooms: Sequence[Room], category: str, seed: int) -> None:
+    compare_two_cross(rooms, category, {n: variant(seed, on) for n, on in VARIANTS.items()}, seed)
 
 
 def fitted_distances(rooms: Sequence[Room], category: str, seed: int) -> None:
@@ -143,11 +170,7 @@ def curves(rooms: Sequence[Room], category: str, seed: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bedrooms", type=int, default=61)
-    parser.add_argument("--living-rooms", type=int, default=61)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--crowd", action="append", choices=("planit", "proxemic"))
-    parser.add_argument("--spammers", type=float, default=0.1)
+    add_paper_set_arguments(parser)
     parser.add_argument("--curve", action="store_true")
     parser.add_argument("--cache", type=Path)
     args = parser.parse_args()

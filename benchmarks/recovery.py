@@ -2,16 +2,17 @@
 
     python benchmarks/recovery.py [--rooms 60] [--per-room 20] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--prior-strength 10] [--no-background]
-        [--presence] [--no-planar] [--no-exposure]
+        [--presence] [--corridor] [--no-planar] [--no-exposure]
 
 Rooms are generated (half bedrooms, half living rooms), trajectories sampled,
 and simulated annotators (planit.crowd_sim, with their quirks) judge them
 under a true preference (``--preference``: ``planit``, the reference
 parameters, or ``proxemic``); their bad segments give the training waypoints (k = 10
 per segment) and EM fits them as the service does (MAP priors, background
-component, planar close-proximity terms, three starts, then the exposure-normalised
-refit), except that the presence component is off unless ``--presence``: the
-``planit`` truth has none. Printed (planit.evaluation.recovery):
+component, planar close-proximity terms, three starts, then the
+exposure-normalised refit), except that the presence component is off unless
+``--presence`` (the ``planit`` truth has none), and ``--corridor`` adds the
+corridor term, which the service leaves off by default. Printed (planit.evaluation.recovery):
 
 - (``planit`` only) per activity type, the correlation of learned and true Ψ over the reachable
   cells of its local 2 m x 2 m grid (the target at the rooms' median
@@ -126,6 +127,7 @@ def learn(
         prior=Prior(args.prior_strength),
         nearest_start=not args.random_starts,
         planar_distance=args.planar,
+        corridor=args.corridor,
     )
     seed = args.seed if args.crowd_seed is None else args.crowd_seed
     result = fit(data, np.random.default_rng(seed + 1), config)
@@ -248,6 +250,11 @@ def main() -> None:
     parser.add_argument("--no-background", action="store_true")
     parser.add_argument("--restarts", type=int, default=3)
     parser.add_argument("--presence", action="store_true", help="Fit the presence component.")
+    parser.add_argument(
+        "--corridor",
+        action="store_true",
+        help="The at-a-distance types' corridor term (off in the service by default).",
+    )
     parser.add_argument("--random-starts", action="store_true", help="No nearest-instance start.")
     parser.add_argument(
         "--planar",

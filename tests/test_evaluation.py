@@ -58,6 +58,7 @@ from planit.evaluation.protocol import (
 )
 from planit.evaluation.report import DISPLAY_NAMES, margin_lines, options_table, table_rows
 from planit.evaluation.scores import aggregate_scores, annotator_score
+from planit.evaluation.true_cost import TRUE_AGGREGATIONS, true_cost_rates
 from planit.segments import Segment
 from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
@@ -251,6 +252,36 @@ def _labelled(tid: str, labels: list[tuple[str, str]]) -> Labelled:
         _line(1.5, 2.9, 1.5, 3.9),
         [(a, [Segment(0.0, 1.0, lab)]) for a, lab in labels],
     )
+
+
+def test_the_true_cost_added_up_misranks_a_brief_spike_against_a_long_stretch() -> None:
+    # Costs ride in the heading column, so the preference can read them back.
+    def path(tid: str, costs: list[float], label: str) -> Labelled:
+        w = _line(1.5, 2.9, 1.5, 3.9, n=len(costs))
+        w[:, 2] = costs
+        return Labelled(tid, ROOM.id, w, [("x", [Segment(0.0, 1.0, label)])])
+
+    room = Room(
+        ROOM,
+        [
+            path("spike", [10.0] + [0.0] * 19, "bad"),  # worst moment bad: score 1
+            path("stretch", [2.0] * 20, "neutral"),  # near people throughout, never bad: 3
+            path("clear", [0.0] * 20, "good"),  # 5
+        ],
+    )
+    one_fold = Settings(folds=1)
+    by_category = true_cost_rates(
+        [room], lambda w, _spec: w[:, 2].copy(), ["living_room"], one_fold
+    )
+    rates = by_category["living_room"]
+    assert set(rates) == set(TRUE_AGGREGATIONS)
+    assert rates["max"].mean == 0.0
+    # The spike has two better-scored paths and adds up to less than the stretch: half
+    # of its comparisons are wrong; the stretch's one (against clear) is right.
+    assert rates["sum"].mean == pytest.approx(0.25)
+    assert rates["product"].mean == pytest.approx(0.25)
+    with pytest.raises(ValueError, match="costs nothing"):
+        true_cost_rates([room], lambda w, _spec: np.zeros(len(w)), ["living_room"], one_fold)
 
 
 def test_annotators_who_disagree_are_less_reliable() -> None:
@@ -477,5 +508,11 @@ def test_write_report_calls_progress_as_often_as_it_says(tmp_path: Path) -> None
     assert len(calls) == progress_steps(rooms, settings, crowds=2, compare_options=False)
     text = (tmp_path / "report.md").read_text()
     assert text.count("| PlanIt (max), within category |") == 2
+    why = text.split("## Why the paper-form (product) aggregation trails max")[1]
+    assert "| planit | living room |" in why
+    assert "| proxemic | living room |" in why
+    assert "labels, living rooms:" in why
+    assert "planit, living rooms:" in why
+    assert "- `planit` crowd, living rooms: the true cost (max)" in why
     with pytest.raises(ValueError, match="unknown preference 'nobody'"):
         crowds_of(rooms, ["nobody"], seed=0)

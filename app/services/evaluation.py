@@ -43,6 +43,8 @@ from planit.evaluation.protocol import (
     within_category,
 )
 from planit.evaluation.scores import Aggregate
+from planit.evaluation.true_cost import true_cost_rates
+from planit.preferences import get_preference
 from planit.segments import Segment
 from planit.world.spec import EnvironmentSpec
 
@@ -316,6 +318,16 @@ def write_report(
                 rooms, categories, settings, preference=crowd, tick=lambda: progress("option")
             )
             option_lines += report.options_table(compared, categories, crowd=crowd)
+    truths = {
+        name: true_cost_rates(
+            crowds.get(name)
+            or options.relabel(rooms, spammers=CROWD_SPAMMERS, preference=name, seed=settings.seed),
+            get_preference(name),
+            categories,
+            settings,
+        )
+        for name in OPTION_CROWDS
+    }
     pictures = _model_figures(rooms, settings, directory)
     progress("heatmaps")
     figures = _ndcg_figures(tables, categories, directory)
@@ -327,6 +339,7 @@ def write_report(
         *[f"![{f}]({f})" for f in figures],
         "",
         *_curve_lines(curves, directory, curve_seeds),
+        *report.true_cost_lines(truths, {n: t.within for n, t in tables.items()}, categories),
         *campaign_report.report_lines(directory),
         *option_lines,
         *_manipulation_lines(directory),

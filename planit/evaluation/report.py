@@ -138,6 +138,71 @@ def margin_lines(within: ByCategory, categories: Sequence[str]) -> list[str]:
     return lines
 
 
+def true_cost_lines(
+    truths: Mapping[str, Mapping[str, Mapping[str, Summary]]],
+    learned: Mapping[str, ByCategory],
+    categories: Sequence[str],
+) -> list[str]:
+    """Why the product trails max: the true cost's aggregations on each simulated crowd
+    (``truths``: crowd -> category -> aggregation -> misclassification,
+    :func:`planit.evaluation.true_cost.true_cost_rates`), beside PlanIt (product) minus
+    PlanIt (max) on each of Table I's crowds (``learned``: crowd -> its within results)."""
+    head = "| crowd | category | max | mean | sum | product | product - max (paired) |"
+    rows = [head, "|---|---|---|---|---|---|---|"]
+    for crowd, by_category in truths.items():
+        for c in categories:
+            r = by_category.get(c)
+            if r is None:
+                continue
+            gap = paired_difference(r["product"], r["max"])
+            rows.append(
+                f"| {crowd} | {c.replace('_', ' ')} | {cell(r['max'])} | {cell(r['mean'])} | "
+                f"{cell(r['sum'])} | {cell(r['product'])} | {gap.mean:+.3f} ({gap.se:.3f}) |"
+            )
+    gaps, ceilings = [], []
+    for crowd, within in learned.items():
+        for c in categories:
+            rates = _defined_rates(within, c)
+            if "planit-product" in rates and "planit-max" in rates:
+                d = paired_difference(rates["planit-product"], rates["planit-max"])
+                gaps.append(f"{crowd}, {plural(c)}: {d.mean:+.3f} ({d.se:.3f})")
+            true_max = truths.get(crowd, {}).get(c, {}).get("max")
+            if true_max is None or "tpp" not in rates or "planit-max" not in rates:
+                continue
+            rates = {**rates, "truth": true_max}
+            ceilings.append(
+                f"- `{crowd}` crowd, {plural(c)}: the true cost (max) {cell(true_max)}; over "
+                f"TPP {_paired('truth', 'tpp', rates)}; PlanIt (max) minus it "
+                f"{_paired('truth', 'planit-max', rates)}."
+            )
+    ceiling_lines = [
+        "Table I's margins have a ceiling: the crowd's own true cost (max), scored on the "
+        "same rooms in the same folds, paired:",
+        "",
+        *ceilings,
+        "",
+    ]
+    return [
+        "## Why the paper-form (product) aggregation trails max",
+        "",
+        "A simulated annotator scores a trajectory by its worst segment, so the labels say "
+        "how bad its worst moment was, not how long it stayed near people. Handed each "
+        "simulated crowd's own true waypoint cost (no annotator noise), the aggregations "
+        "rank the same labels as below (misclassification, se over rooms; `product` is "
+        "Σ log(1 + c / c_bad), c_bad the crowd's bad threshold, the learned product's "
+        "shape; `planit.evaluation.true_cost`). What the truth loses by adding waypoints "
+        "up, the learned product cannot be expected to win back.",
+        "",
+        *rows,
+        "",
+        "PlanIt (product) minus PlanIt (max), within category, paired over rooms (Table I): "
+        + ("; ".join(gaps) if gaps else "n/a")
+        + ".",
+        "",
+        *(ceiling_lines if ceilings else []),
+    ]
+
+
 def curve_table(curves: Mapping[str, Mapping[str, Sequence[CurvePoint]]]) -> list[str]:
     """Markdown, a table per category: a row per method, a column per training size."""
     lines: list[str] = []

@@ -28,9 +28,14 @@ TRAJECTORIES_PER_ROOM = 12
 
 
 def learned_params(
-    specs: Sequence[EnvironmentSpec], *, seed: int = 0, n_trajectories: int = TRAJECTORIES_PER_ROOM
+    specs: Sequence[EnvironmentSpec],
+    *,
+    seed: int = 0,
+    n_trajectories: int = TRAJECTORIES_PER_ROOM,
+    corridor: bool = False,
 ) -> AffordanceParams:
-    """EM on a simulated crowd's labels of trajectories sampled in ``specs``."""
+    """EM on a simulated crowd's labels of trajectories sampled in ``specs``; ``corridor``
+    adds the corridor term (``PLANIT_LEARN_CORRIDOR``, off in the service by default)."""
     config = SamplerConfig(n_trajectories=n_trajectories)
     rooms = []
     for spec in specs:
@@ -44,10 +49,13 @@ def learned_params(
     # The service's defaults (app/settings.py): 3 starts, 200 iterations, prior strength 10,
     # background and presence components.
     em = EMConfig(n_restarts=3, max_iter=200, prior=Prior(10.0))
-    settings = Settings(em=em, seed=seed, background=True, presence=True)
+    settings = Settings(em=em, seed=seed, background=True, presence=True, corridor=corridor)
     return fit_rooms(labelled, settings, seed=seed)
 
 
-def learned_on_living_rooms(n_rooms: int = 8, *, seed: int = 0) -> AffordanceParams:
+def learned_on_living_rooms(
+    n_rooms: int = 8, *, seed: int = 0, corridor: bool = False
+) -> AffordanceParams:
     """:func:`learned_params` on the generated living rooms ``living-room-s<seed>-000`` …"""
-    return learned_params([r.spec for r in generate_rooms(0, n_rooms, seed=seed)], seed=seed)
+    specs = [r.spec for r in generate_rooms(0, n_rooms, seed=seed)]
+    return learned_params(specs, seed=seed, corridor=corridor)
