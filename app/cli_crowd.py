@@ -370,7 +370,8 @@ def evaluate_command(
         from planit.manipulation.evaluation import StudySettings, write_manipulation_report
 
         click.echo("evaluating the manipulation model (simulated scenes and crowds) ...")
-        click.echo(f"wrote {write_manipulation_report(report_dir, StudySettings())}")
+        manipulation_study = StudySettings(exposure=get_settings().learn_exposure)
+        click.echo(f"wrote {write_manipulation_report(report_dir, manipulation_study)}")
     if campaign:
         import time
 

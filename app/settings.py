@@ -162,8 +162,9 @@ class Settings(BaseSettings):
     learn_exposure: bool = Field(
         True,
         description="Refit as rates over where the crowd saw the robot go, marked or not "
-        "(beyond the paper; planit.affordance.exposure; measured better on both simulated "
-        "crowds, docs/learning.md).",
+        "(beyond the paper; planit.affordance.exposure, and planit.manipulation.exposure for "
+        "the manipulation model; measured better on both simulated crowds of each, "
+        "docs/learning.md, docs/manipulation.md).",
     )
     learn_prior_strength: float = Field(
         10.0,

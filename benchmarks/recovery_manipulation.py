@@ -3,7 +3,7 @@
     python benchmarks/recovery_manipulation.py [--scenes 60] [--paths 8] [--annotators 30]
         [--labels-per 3] [--noise 0.1] [--bad-share 0.1] [--prior-strength 5]
         [--preference pairs|clearance] [--test-share 0.3] [--seeds 0 1 2] [--note-distance]
-        [--reach shoulder|ik] [--coverage] [--background coverage|uniform|rate]
+        [--reach shoulder|ik] [--coverage] [--background coverage|uniform|rate] [--no-exposure]
 
 Per seed: scenes (planit.manipulation.generator, held kinds in turn: knife,
 glass of water, hot mug) get ``--paths`` diverse paths each; simulated
@@ -27,7 +27,9 @@ note's N(r) (``--note-distance``), since the coverage already counts the volume.
 scene's labelled waypoints (``coverage``), uniform over its reachable workspace
 (``uniform``), or uniform with each bad waypoint weighted by 1 / its coverage
 (``rate``) (planit.manipulation.background; not with ``--note-distance``); its share
-π₀ is printed per seed.
+π₀ is printed per seed. Unless ``--no-exposure`` (or with ``--coverage`` or
+``--background``, which it does not combine with), the fit is then refitted by the
+exposure-normalised EM (planit.manipulation.exposure), as the service does.
 
 Each seed's row, then the mean over seeds. About 15 s per seed at the defaults.
 """
@@ -87,8 +89,10 @@ def main() -> None:
     )
     ap.add_argument(
         "--exposure",
-        action="store_true",
-        help="refit as rates over where the held object was seen (planit.manipulation.exposure)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="refit as rates over where the held object was seen (planit.manipulation.exposure;"
+        " the service's default; left out with --coverage or --background)",
     )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
@@ -119,7 +123,7 @@ def main() -> None:
             EMConfig(prior=Prior(args.prior_strength), volume=not args.note_distance),
             coverage=args.coverage,
             background=args.background,
-            exposure=args.exposure,
+            exposure=args.exposure and not args.coverage and args.background is None,
         )
         learned = result.params
         print(

@@ -20,12 +20,13 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 from app.db import SessionFactory, transaction
-from app.models import Artefact, ModelVersion
-from app.services import learning, manipulation, simulation
+from app.models import Artefact, LabelSubmission, ModelVersion, Trajectory
+from app.services import learning, manipulation, manipulation_learning, simulation
 from app.services.manipulation_learning import KEY, version_pair_params
 from app.services.manipulation_pictures import CLOUD_KIND
 from app.services.manipulation_sim import ManipulationCrowdSpec, simulate_manipulation_crowd
 from app.settings import Settings
+from planit.manipulation import exposure
 from planit.manipulation.model import cost, instances_of
 from planit.manipulation.params import HELD_ATTRIBUTES, N_PAIRS
 from tests.crowd_fixtures import seed_sampled_rooms
@@ -77,12 +78,46 @@ def test_the_learn_job_keeps_the_manipulation_model_in_the_version(
         assert learning.current_params(session) is not None
     assert params is not None
     assert params.volume is True
+    assert doc["exposure_normalised"] is True  # PLANIT_LEARN_EXPOSURE's default
     assert doc["n_labels"] > 0
     assert doc["n_waypoints"] > 0
     assert len(doc["pairs"]) == N_PAIRS
     assert math.isclose(float(params.eta.sum()), 1.0, rel_tol=1e-9)
     trace = doc["log_likelihood_trace"]
     assert all(b >= a - 1e-9 for a, b in itertools.pairwise(trace))
+
+
+def test_the_exposure_counts_every_held_pose_once_per_label(
+    session_factory: SessionFactory, settings: Settings, learned: int
+) -> None:
+    k = settings.learn_waypoints_per_segment
+    with session_factory() as session:
+        data = manipulation_learning.snapshot(
+            session, k, learning.learnable_submissions(), with_exposure=True
+        )
+        without = manipulation_learning.snapshot(session, k, learning.learnable_submissions())
+        # By hand: every path of a knife scene had the same number of labels, so a scene's
+        # weight is that number times its poses, every EXPOSURE_STRIDE-th of them in a row.
+        expected = {}
+        for scene_id in ("knife-0", "knife-1"):
+            paths = session.scalars(
+                select(Trajectory).where(Trajectory.environment_id == scene_id)
+            ).all()
+            labels = {
+                len(session.scalars(
+                    select(LabelSubmission.id).where(LabelSubmission.trajectory_id == t.id)
+                ).all())
+                for t in paths
+            }  # fmt: skip
+            assert len(labels) == 1
+            poses = sum(len(t.waypoints) for t in paths)
+            expected[scene_id] = labels.pop() * len(range(0, poses, exposure.EXPOSURE_STRIDE))
+    assert data is not None
+    assert data.seen is not None
+    assert data.seen.n_scenes == 2
+    assert sorted(np.exp(data.seen.log_scene_weight)) == pytest.approx(sorted(expected.values()))
+    assert without is not None
+    assert without.seen is None
 
 
 def test_the_learn_job_draws_the_reference_heat_clouds(

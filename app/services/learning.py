@@ -369,7 +369,10 @@ def prepare(
             session, settings.learn_waypoints_per_segment, presence=settings.learn_presence
         )
         manipulation_data = manipulation_learning.snapshot(
-            session, settings.learn_waypoints_per_segment, learnable_submissions()
+            session,
+            settings.learn_waypoints_per_segment,
+            learnable_submissions(),
+            with_exposure=settings.learn_exposure,
         )
         warm = current_params(session)
         weights = annotator_weights(session, settings)

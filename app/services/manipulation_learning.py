@@ -7,7 +7,10 @@ version: its parameters sit in the version's ``parameters`` under
 ``"manipulation"`` (:func:`document`), beside the navigation ones, which
 readers of those ignore. The fit is the benchmarks' (docs/manipulation.md):
 ``learn_waypoints_per_segment`` waypoints per bad segment, the volume term on,
-MAP priors of strength :data:`PRIOR_STRENGTH` pseudo-waypoints per pair.
+MAP priors of strength :data:`PRIOR_STRENGTH` pseudo-waypoints per pair; then,
+with ``learn_exposure`` (as for navigation), the exposure-normalised refit of
+:mod:`planit.manipulation.exposure` over every waypoint of the labelled paths of
+the scenes with bad labels, each counted once per learnable label.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.models import (
@@ -30,6 +33,7 @@ from app.models import (
     Trajectory,
 )
 from app.services import manipulation
+from planit.manipulation import exposure
 from planit.manipulation.em import (
     ConvergenceWarning,
     EMConfig,
@@ -54,11 +58,17 @@ PRIOR_STRENGTH = 5.0
 class ManipulationData:
     training: TrainingSet
     n_labels: int
+    #: Where the crowd saw the held object go, for the exposure refit; None: no refit.
+    seen: exposure.Exposure | None = None
 
 
-def snapshot(session: Session, k: int, learnable: list[Any]) -> ManipulationData | None:
+def snapshot(
+    session: Session, k: int, learnable: list[Any], *, with_exposure: bool = False
+) -> ManipulationData | None:
     """The bad segments of manipulation paths as EM's training rows (up to ``k`` waypoints a
-    segment), under the learn job's ``learnable`` filter; None when there are none."""
+    segment), under the learn job's ``learnable`` filter; None when there are none. With
+    ``with_exposure``, also every waypoint of those scenes' labelled paths
+    (:func:`labelled_poses`)."""
     rows = session.execute(
         select(
             LabelSubmission.id,
@@ -100,7 +110,47 @@ def snapshot(session: Session, k: int, learnable: list[Any]) -> ManipulationData
         )
     except NothingToLearn:  # every bad segment too short to hold a waypoint
         return None
-    return ManipulationData(data, len({row.id for row in rows}))
+    seen = labelled_poses(session, list(scene_index), scenes, learnable) if with_exposure else None
+    return ManipulationData(data, len({row.id for row in rows}), seen)
+
+
+def labelled_poses(
+    session: Session,
+    scene_ids: list[str],
+    scenes: list[ManipulationScene],
+    learnable: list[Any],
+) -> exposure.Exposure:
+    """Every held pose of the scenes' paths that learnable labels saw, each weighted by how
+    many did: the exposure of :mod:`planit.manipulation.exposure`, scenes in ``scene_ids``'
+    order (the training set's)."""
+    rows = session.execute(
+        select(LabelSubmission.trajectory_id, func.count())
+        .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
+        .join(Trajectory, Trajectory.id == LabelSubmission.trajectory_id)
+        .where(*learnable, Trajectory.environment_id.in_(scene_ids))
+        .group_by(LabelSubmission.trajectory_id)
+    )
+    counts = {trajectory_id: int(n) for trajectory_id, n in rows}
+    index = {scene_id: i for i, scene_id in enumerate(scene_ids)}
+    parts: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in scene_ids]
+    paths = session.scalars(
+        select(Trajectory).where(Trajectory.id.in_(list(counts))).order_by(Trajectory.id)
+    )
+    for t in paths:
+        positions, axes, _ = manipulation.held_path(t.waypoints).arrays()
+        n = float(counts[t.id])
+        parts[index[t.environment_id]].append((positions, axes, np.full(len(positions), n)))
+
+    def joined(s: int, j: int, width: int) -> np.ndarray:
+        got = [part[j] for part in parts[s]]
+        return np.concatenate(got) if got else np.zeros((0, width) if width else 0)
+
+    return exposure.exposure_of(
+        [instances_of(s) for s in scenes],
+        [joined(s, 0, 3) for s in range(len(scenes))],
+        [joined(s, 1, 3) for s in range(len(scenes))],
+        [joined(s, 2, 0) for s in range(len(scenes))],
+    )
 
 
 def document(data: ManipulationData, seed: int) -> dict[str, Any]:
@@ -110,8 +160,11 @@ def document(data: ManipulationData, seed: int) -> dict[str, Any]:
         # Not converging is recorded in the document ("converged"), as for navigation.
         warnings.simplefilter("ignore", ConvergenceWarning)
         result = fit(data.training, np.random.default_rng(seed), config)
+        if data.seen is not None:
+            result = exposure.fit(data.training, data.seen, result.params, config)
     return {
         "volume": result.params.volume,
+        "exposure_normalised": data.seen is not None,
         "pairs": params_to_json(result.params),
         "n_iter": result.n_iter,
         "converged": result.converged,

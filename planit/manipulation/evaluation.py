@@ -86,6 +86,10 @@ class StudySettings:
     #: Weight bad rows by 1 / their pair's coverage density (planit.manipulation.coverage);
     #: off by default (docs/manipulation.md). With it the distance term is the note's N(r).
     coverage: bool = False
+    #: Refit as rates over where the held object was seen (planit.manipulation.exposure), as
+    #: the service does (PLANIT_LEARN_EXPOSURE): it ranked better on both crowds
+    #: (docs/manipulation.md). Not with ``coverage``.
+    exposure: bool = True
 
 
 @dataclass
@@ -139,7 +143,14 @@ def run_crowd(crowd: str, settings: StudySettings) -> CrowdResult:
         )
         train, test = split_scenes(len(study.scenes), settings.test_share, rng)
         config = EMConfig(prior=Prior(settings.prior_strength), volume=not settings.coverage)
-        _, fitted = fit_study(study, train, rng, config, coverage=settings.coverage)
+        _, fitted = fit_study(
+            study,
+            train,
+            rng,
+            config,
+            coverage=settings.coverage,
+            exposure=settings.exposure and not settings.coverage,
+        )
         methods = {LEARNED: learned_method(fitted.params, "max"), **BASELINES}
         result.per_seed.append(evaluate_study(study, test, methods))
     for truth in TRUTHS:
@@ -226,7 +237,8 @@ def report_lines(results: Mapping[str, CrowdResult], settings: StudySettings) ->
         f"seed ({', '.join(map(str, settings.seeds))}), {settings.n_scenes} scenes x "
         f"{settings.paths_per_scene} paths ({REACH_NAMES[settings.reach]}), 30 annotators, "
         f"3 labels a path, 10 % label noise; EM (prior strength {settings.prior_strength:g}"
-        f"{', coverage weights, the note N(r)' if settings.coverage else ''}) "
+        f"{', coverage weights, the note N(r)' if settings.coverage else ''}"
+        f"{', then the exposure refit' if settings.exposure and not settings.coverage else ''}) "
         f"on the bad waypoints of {settings.n_scenes - n_test} training scenes, every method "
         f"scored on the other {n_test}. Misclassification (lower is better, chance 0.5) and "
         "nDCG over the full list, within each held-out scene, then the mean over the "
@@ -265,6 +277,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument(
         "--coverage", action="store_true", help="coverage-weighted EM (the note's N(r))"
     )
+    ap.add_argument(
+        "--exposure",
+        action=argparse.BooleanOptionalAction,
+        default=defaults.exposure,
+        help="refit as rates over where the held object was seen (not with --coverage)",
+    )
     args = ap.parse_args(argv)
     settings = StudySettings(
         seeds=tuple(args.seeds),
@@ -273,6 +291,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         reach=args.reach,
         crowds=tuple(args.crowds or CROWDS),
         coverage=args.coverage,
+        exposure=args.exposure,
     )
     print(f"wrote {write_manipulation_report(args.report, settings)}")
 
