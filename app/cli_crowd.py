@@ -309,7 +309,8 @@ def learn_command(seed: int) -> None:
     default=False,
     show_default=True,
     help="Also evaluate the manipulation model on simulated scenes (manipulation.md, "
-    "linked from report.md; two to three minutes).",
+    "linked from report.md; about eight minutes with the exposure refit, two to three "
+    "without).",
 )
 @click.option(
     "--campaign/--no-campaign",

@@ -45,15 +45,13 @@ CATEGORIES = ("bedroom", "living_room")
 VARIANTS = {"without": False, "corridor": True}
 
 
-def settings(corridor: bool, seed: int) -> Settings:
-    return Settings(seed=seed, corridor=corridor)
-
-
 def variants(seed: int) -> dict[str, Settings]:
-    return {name: settings(on, seed) for name, on in VARIANTS.items()}
+    """The protocol's defaults without and with the corridor term."""
+    return {name: Settings(seed=seed, corridor=on) for name, on in VARIANTS.items()}
 
 
 def compare_plans() -> None:
+    """Print each plan's length and its worst waypoint's cost under each crowd's truth."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' hand-built room
     from tests.planning_fixtures import GOAL, START, WEIGHT, watching_room
 
@@ -72,6 +70,7 @@ def compare_plans() -> None:
 
 
 def main() -> None:
+    """Table I's protocol without and with the corridor term, or (``--plans``) the plans."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_paper_set_arguments(parser)
     parser.add_argument("--cache", type=Path)

@@ -46,6 +46,7 @@ def settings(exposure: bool, args: argparse.Namespace) -> Settings:
 
 
 def variants(args: argparse.Namespace) -> dict[str, Settings]:
+    """The protocol's defaults fitted by the paper's mixture alone and with the refit."""
     return {name: settings(on, args) for name, on in VARIANTS.items()}
 
 

@@ -2,12 +2,13 @@
 
     python benchmarks/manipulation_heatcloud.py [--out docs/img/manip-knife-seated.png]
         [--scenes 60] [--paths 8] [--seed 0] [--truth] [--no-exposure]
+        [--heights 0.9 1.05 1.2 1.35]
 
 Fits the attribute-pair model as benchmarks/recovery_manipulation.py does (one
 seed, every scene for training), then draws, for a fixed scene (a table, a
 seated person on its +x side, a laptop and a book, the robot holding a knife
 on the -y side), the learned cost over the workspace: horizontal slices at
-three heights with the knife's axis pointing at the person (+x, top row) and
+four heights (``--heights``) with the knife's axis pointing at the person (+x, top row) and
 away from them (-x, bottom row), and the point cloud of the costliest tenth of
 the reachable cells with the axis at the person; the colour scale runs to the
 highest cost of a reachable cell (cells the arm cannot reach, greyed, may pass
@@ -137,7 +138,7 @@ def main() -> None:
     canvas[: left.shape[0], : left.shape[1]] = left
     canvas[: cloud.shape[0], left.shape[1] :] = cloud
     write_png(canvas, args.out)
-    print(f"wrote {args.out} ({canvas.shape[1]}x{canvas.shape[0]}); max cost {top:.3g}")
+    print(f"wrote {args.out} ({canvas.shape[1]}x{canvas.shape[0]}); top of scale {top:.3g}")
     report_peak(scene, g_at, g_away)
     for name in ("sharp-human_head", "sharp-human_body"):
         i = [pair_name(a) for a in range(N_PAIRS)].index(name)
@@ -155,24 +156,24 @@ NEAR_FACE_M = 0.3
 FACE_HEIGHT_M = 0.1
 
 
-def report_peak(scene: ManipulationScene, grid: CostGrid, away: CostGrid) -> None:
+def report_peak(scene: ManipulationScene, at: CostGrid, away: CostGrid) -> None:
     """Where the cost of the knife pointing at the person is highest among reachable cells,
     and the mean cost near the face pointing at the person and away."""
     person = scene.people[0]
-    points = grid.points()
+    points = at.points()
     near = (
-        grid.reachable.ravel()
+        at.reachable.ravel()
         & (np.linalg.norm(points - person.head, axis=1) <= NEAR_FACE_M)
         & (np.abs(points[:, 2] - person.head[2]) <= FACE_HEIGHT_M)
     )
-    at_face, away_face = (float(g.values.ravel()[near].mean()) for g in (grid, away))
-    elsewhere = float(grid.values.ravel()[grid.reachable.ravel() & ~near].mean())
+    at_face, away_face = (float(g.values.ravel()[near].mean()) for g in (at, away))
+    elsewhere = float(at.values.ravel()[at.reachable.ravel() & ~near].mean())
     print(
         f"  mean cost within {NEAR_FACE_M} m of the face and {FACE_HEIGHT_M} m of its height: "
         f"pointing at {at_face:.3f}, away "
         f"{away_face:.3f}; pointing at, elsewhere in reach {elsewhere:.3f}"
     )
-    values = np.where(grid.reachable.ravel(), grid.values.ravel(), -np.inf)
+    values = np.where(at.reachable.ravel(), at.values.ravel(), -np.inf)
     top_tenth = values >= np.quantile(values[np.isfinite(values)], 0.9)
     centre = np.average(points[top_tenth], axis=0, weights=values[top_tenth])
     for name, at in (("costliest cell", points[int(np.argmax(values))]), ("top tenth", centre)):

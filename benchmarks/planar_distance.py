@@ -53,8 +53,8 @@ SHOWN = ("planit-product", "planit-mean", "planit-max")
 
 def variant(seed: int, planar: bool) -> Settings:
     """The protocol's settings with or without the planar terms, fitted by the paper's
-    mixture alone, without the corridor term (the exposure refit and the corridor's default
-    came later: these are the figures as measured)."""
+    mixture alone (the exposure refit came later: these are the figures as measured); the
+    corridor term pinned off, as it was."""
     return Settings(seed=seed, planar_distance=planar, exposure=False, corridor=False)
 
 
@@ -99,18 +99,22 @@ def best(results: dict[str, dict[str, Summary]]) -> str:
 
 
 def compare_two_within(
-    rooms: Sequence[Room], category: str, variants: dict[str, Settings], baselines: str, seed: int
+    rooms: Sequence[Room],
+    category: str,
+    variants: dict[str, Settings],
+    baselines_from: str,
+    seed: int,
 ) -> None:
     """Within category, two variants' PlanIt aggregations, their paired difference, TPP and
-    GBM (trained with the settings of the variant named ``baselines``), and each variant's
-    best aggregation's paired margins over both. Shared by this file's siblings."""
+    GBM (trained with the settings of the variant named ``baselines_from``), and each
+    variant's best aggregation's paired margins over both. Shared by this file's siblings."""
     a_name, b_name = variants
     runs = {
         name: within_category(
             rooms,
             category,
             settings,
-            methods=(*LEARNED, "tpp", "gbm") if name == baselines else LEARNED,
+            methods=(*LEARNED, "tpp", "gbm") if name == baselines_from else LEARNED,
             seed=seed,
         )
         for name, settings in variants.items()
@@ -120,11 +124,11 @@ def compare_two_within(
         a, b = runs[a_name][m]["misclassification"], runs[b_name][m]["misclassification"]
         print(f"    {m:15s} {a_name} {a}  {b_name} {b}  {a_name} - {b_name} {margin(a, b)}")
     for m in ("tpp", "gbm"):
-        print(f"    {m:15s} {runs[baselines][m]['misclassification']}")
+        print(f"    {m:15s} {runs[baselines_from][m]['misclassification']}")
     for name, res in runs.items():
         ours = res[best(res)]["misclassification"]
         for m in ("tpp", "gbm"):
-            other = runs[baselines][m]["misclassification"]
+            other = runs[baselines_from][m]["misclassification"]
             print(f"    {name} best ({best(res)}) over {m}: {margin(other, ours)}")
 
 
@@ -141,11 +145,13 @@ def compare_two_cross(
 
 
 def compare_within(rooms: Sequence[Room], category: str, seed: int) -> None:
+    """:func:`compare_two_within` of the paper's close-proximity term and the planar one."""
     variants = {name: variant(seed, on) for name, on in VARIANTS.items()}
     compare_two_within(rooms, category, variants, "planar", seed)
 
 
 def compare_cross(rooms: Sequence[Room], category: str, seed: int) -> None:
+    """:func:`compare_two_cross` of the paper's close-proximity term and the planar one."""
     compare_two_cross(rooms, category, {n: variant(seed, on) for n, on in VARIANTS.items()}, seed)
 
 

@@ -50,15 +50,18 @@ from planit.evaluation.protocol import (
     Settings,
     TooFewRooms,
     annotator_reliability,
+    category_folds,
     curve_sizes,
     label_count,
     learning_curve,
     subsample_labels,
+    truth,
     within_category,
 )
 from planit.evaluation.report import DISPLAY_NAMES, margin_lines, options_table, table_rows
 from planit.evaluation.scores import aggregate_scores, annotator_score
-from planit.evaluation.true_cost import TRUE_AGGREGATIONS, true_cost_rates
+from planit.evaluation.true_cost import TRUE_AGGREGATIONS, bad_scale, true_cost_rates
+from planit.preferences import get_preference
 from planit.segments import Segment
 from planit.world.geometry import polygon_area
 from planit.world.spec import EnvironmentSpec
@@ -280,8 +283,32 @@ def test_the_true_cost_added_up_misranks_a_brief_spike_against_a_long_stretch() 
     # of its comparisons are wrong; the stretch's one (against clear) is right.
     assert rates["sum"].mean == pytest.approx(0.25)
     assert rates["product"].mean == pytest.approx(0.25)
-    with pytest.raises(ValueError, match="costs nothing"):
-        true_cost_rates([room], lambda w, _spec: np.zeros(len(w)), ["living_room"], one_fold)
+    # A crowd whose cost is 0 almost everywhere has a bad threshold of 0: the paper form
+    # then scales by the smallest positive cost; one that costs nothing ties everywhere.
+    assert bad_scale([np.zeros(19), np.array([0.0, 0.3, 2.0])]) == 0.3
+    nothing = true_cost_rates([room], lambda w, _spec: np.zeros(len(w)), ["living_room"], one_fold)
+    assert nothing["living_room"]["product"].mean == 0.5
+    assert true_cost_rates([], lambda w, _spec: w[:, 2], ["living_room"], one_fold) == {}
+
+
+def test_the_true_cost_rates_come_in_table_ones_fold_order() -> None:
+    rooms = _crowd_rooms(6)
+    settings = Settings(folds=3)
+    rates = true_cost_rates(rooms, get_preference("planit"), ["living_room"], settings)
+    in_folds = [r for fold in category_folds(rooms, "living_room", settings, 0) for r in fold]
+
+    def by_hand(order: list[Room]) -> tuple[float | None, ...]:
+        prefer = get_preference("planit")
+        return tuple(
+            misclassification_rate(
+                [float(prefer(t.waypoints, r.spec).sum()) for t in r.trajectories],
+                [truth(t) for t in r.trajectories],
+            )
+            for r in order
+        )
+
+    assert by_hand(in_folds) != by_hand(rooms)  # so the order is what is tested
+    assert rates["living_room"]["sum"].values == by_hand(in_folds)
 
 
 def test_annotators_who_disagree_are_less_reliable() -> None:

@@ -87,35 +87,49 @@ def test_the_learn_job_keeps_the_manipulation_model_in_the_version(
     assert all(b >= a - 1e-9 for a, b in itertools.pairwise(trace))
 
 
-def test_the_exposure_counts_every_held_pose_once_per_label(
+def test_the_exposure_counts_every_held_pose_once_per_learnable_label(
     session_factory: SessionFactory, settings: Settings, learned: int
 ) -> None:
     k = settings.learn_waypoints_per_segment
+    with transaction(session_factory) as session:  # an admin excludes one label of knife-1
+        first = session.scalars(
+            select(LabelSubmission)
+            .join(Trajectory, Trajectory.id == LabelSubmission.trajectory_id)
+            .where(Trajectory.environment_id == "knife-1")
+            .order_by(LabelSubmission.id)
+        ).first()
+        assert first is not None
+        first.excluded = True
     with session_factory() as session:
         data = manipulation_learning.snapshot(
             session, k, learning.learnable_submissions(), with_exposure=True
         )
         without = manipulation_learning.snapshot(session, k, learning.learnable_submissions())
-        # By hand: every path of a knife scene had the same number of labels, so a scene's
-        # weight is that number times its poses, every EXPOSURE_STRIDE-th of them in a row.
+        # By hand: each scene's paths in id order, each pose weighted by its path's
+        # learnable labels, every EXPOSURE_STRIDE-th pose of the scene in a row.
         expected = {}
         for scene_id in ("knife-0", "knife-1"):
             paths = session.scalars(
-                select(Trajectory).where(Trajectory.environment_id == scene_id)
+                select(Trajectory)
+                .where(Trajectory.environment_id == scene_id)
+                .order_by(Trajectory.id)
             ).all()
-            labels = {
-                len(session.scalars(
-                    select(LabelSubmission.id).where(LabelSubmission.trajectory_id == t.id)
-                ).all())
+            weights = [
+                np.full(len(t.waypoints), float(len(session.scalars(
+                    select(LabelSubmission.id).where(
+                        LabelSubmission.trajectory_id == t.id,
+                        LabelSubmission.excluded.is_(False),
+                    )
+                ).all())))
                 for t in paths
-            }  # fmt: skip
-            assert len(labels) == 1
-            poses = sum(len(t.waypoints) for t in paths)
-            expected[scene_id] = labels.pop() * len(range(0, poses, exposure.EXPOSURE_STRIDE))
+            ]  # fmt: skip
+            expected[scene_id] = float(np.concatenate(weights)[:: exposure.EXPOSURE_STRIDE].sum())
+    assert expected["knife-0"] != expected["knife-1"]  # so the scenes' order is tested
     assert data is not None
     assert data.seen is not None
-    assert data.seen.n_scenes == 2
-    assert sorted(np.exp(data.seen.log_scene_weight)) == pytest.approx(sorted(expected.values()))
+    assert set(data.scene_ids) == {"knife-0", "knife-1"}
+    got = np.exp(data.seen.log_scene_weight)
+    assert got == pytest.approx([expected[s] for s in data.scene_ids])
     assert without is not None
     assert without.seen is None
 

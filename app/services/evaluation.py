@@ -296,7 +296,9 @@ def write_report(
 
     ``crowds`` (default ``{LABELS: rooms}``, see :func:`crowds_of`) are the label
     sets Table I, its margins and nDCG are reported for; the learning curve, the
-    options comparison and the heatmaps use ``rooms``.
+    options comparison and the heatmaps use ``rooms``. The true-cost section scores each
+    of ``OPTION_CROWDS`` on its crowd in ``crowds``, or on ``rooms`` relabelled by it
+    (seconds: no fit).
     """
     began = time.perf_counter()
     directory.mkdir(parents=True, exist_ok=True)

@@ -60,6 +60,8 @@ class ManipulationData:
     n_labels: int
     #: Where the crowd saw the held object go, for the exposure refit; None: no refit.
     seen: exposure.Exposure | None = None
+    #: The training set's scenes, in its order.
+    scene_ids: tuple[str, ...] = ()
 
 
 def snapshot(
@@ -111,7 +113,7 @@ def snapshot(
     except NothingToLearn:  # every bad segment too short to hold a waypoint
         return None
     seen = labelled_poses(session, list(scene_index), scenes, learnable) if with_exposure else None
-    return ManipulationData(data, len({row.id for row in rows}), seen)
+    return ManipulationData(data, len({row.id for row in rows}), seen, tuple(scene_index))
 
 
 def labelled_poses(

@@ -138,6 +138,14 @@ def margin_lines(within: ByCategory, categories: Sequence[str]) -> list[str]:
     return lines
 
 
+def _signed(d: Summary) -> str:
+    """A paired difference as "+0.012 (0.004)"; "n/a" with no room, "(se n/a)" with one."""
+    if d.n == 0:
+        return "n/a"
+    se = f"{d.se:.3f}" if math.isfinite(d.se) else "se n/a"
+    return f"{d.mean:+.3f} ({se})"
+
+
 def true_cost_lines(
     truths: Mapping[str, Mapping[str, Mapping[str, Summary]]],
     learned: Mapping[str, ByCategory],
@@ -146,7 +154,9 @@ def true_cost_lines(
     """Why the product trails max: the true cost's aggregations on each simulated crowd
     (``truths``: crowd -> category -> aggregation -> misclassification,
     :func:`planit.evaluation.true_cost.true_cost_rates`), beside PlanIt (product) minus
-    PlanIt (max) on each of Table I's crowds (``learned``: crowd -> its within results)."""
+    PlanIt (max) on each of Table I's crowds (``learned``: crowd -> its within results);
+    then, for each crowd in both, Table I's ceiling: the true cost (max) over TPP and
+    PlanIt (max) minus it, paired over the same rooms."""
     head = "| crowd | category | max | mean | sum | product | product - max (paired) |"
     rows = [head, "|---|---|---|---|---|---|---|"]
     for crowd, by_category in truths.items():
@@ -157,7 +167,7 @@ def true_cost_lines(
             gap = paired_difference(r["product"], r["max"])
             rows.append(
                 f"| {crowd} | {c.replace('_', ' ')} | {cell(r['max'])} | {cell(r['mean'])} | "
-                f"{cell(r['sum'])} | {cell(r['product'])} | {gap.mean:+.3f} ({gap.se:.3f}) |"
+                f"{cell(r['sum'])} | {cell(r['product'])} | {_signed(gap)} |"
             )
     gaps, ceilings = [], []
     for crowd, within in learned.items():
@@ -165,7 +175,7 @@ def true_cost_lines(
             rates = _defined_rates(within, c)
             if "planit-product" in rates and "planit-max" in rates:
                 d = paired_difference(rates["planit-product"], rates["planit-max"])
-                gaps.append(f"{crowd}, {plural(c)}: {d.mean:+.3f} ({d.se:.3f})")
+                gaps.append(f"{crowd}, {plural(c)}: {_signed(d)}")
             true_max = truths.get(crowd, {}).get(c, {}).get("max")
             if true_max is None or "tpp" not in rates or "planit-max" not in rates:
                 continue

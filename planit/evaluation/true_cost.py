@@ -13,7 +13,10 @@ with no annotator noise; the scores are the labels' (:func:`protocol.truth`).
 The paper form is Σ log(1 + c / c_bad), with c_bad the population's bad
 threshold (:func:`planit.crowd_sim.thresholds`): the same shape as the
 learned ``product`` (:mod:`planit.evaluation.learned`), whose background plays
-c_bad's part, and a waypoint at the threshold adds log 2.
+c_bad's part, and a waypoint at the threshold adds log 2. Where that threshold
+is 0 (a crowd whose cost is 0 at most waypoints, e.g. the proxemic rules in a
+few sparse rooms), c_bad is the smallest positive cost instead; where no cost
+is positive every aggregation ties, and c_bad is 1.
 """
 
 from __future__ import annotations
@@ -41,6 +44,17 @@ def _aggregations(c_bad: float) -> dict[str, Callable[[FloatArray], float]]:
     }
 
 
+def bad_scale(costs: Sequence[FloatArray]) -> float:
+    """c_bad of the paper form for these waypoint costs (one (T_i,) array per trajectory):
+    the population's bad threshold, or the smallest positive cost, or 1 (module docstring)."""
+    c_bad, _ = thresholds(costs)
+    if c_bad > 0:
+        return float(c_bad)
+    every = np.concatenate([np.asarray(c, dtype=float).ravel() for c in costs])
+    positive = every[every > 0]
+    return float(positive.min()) if len(positive) else 1.0
+
+
 def true_cost_rates(
     rooms: Sequence[Room],
     preference: Preference,
@@ -54,14 +68,14 @@ def true_cost_rates(
     Rooms come in the order of :func:`protocol.within_category`'s folds for
     ``settings`` (TooFewRooms if a category is short), so each rate pairs
     (:func:`planit.evaluation.metrics.paired_difference`) with the others and with
-    the methods of a within-category run on the same rooms. ValueError if the
-    population's bad threshold is not positive (a preference that costs nothing).
+    the methods of a within-category run on the same rooms. No rooms: {}.
     """
-    costs = {r.id: [preference(t.waypoints, r.spec) for t in r.trajectories] for r in rooms}
-    c_bad, _ = thresholds([c for per_room in costs.values() for c in per_room])
-    if not c_bad > 0:
-        raise ValueError(f"the crowd's bad threshold is {c_bad}: its preference costs nothing")
-    ways = _aggregations(c_bad)
+    # Keyed by the Room object: folds hold the same objects, and ids need not be unique.
+    costs = {id(r): [preference(t.waypoints, r.spec) for t in r.trajectories] for r in rooms}
+    pooled = [c for per_room in costs.values() for c in per_room]
+    if not pooled:
+        return {}
+    ways = _aggregations(bad_scale(pooled))
     out: dict[str, dict[str, Summary]] = {}
     for category in categories:
         rates: dict[str, list[float | None]] = {name: [] for name in TRUE_AGGREGATIONS}
@@ -69,7 +83,7 @@ def true_cost_rates(
         for room in (r for fold in folds for r in fold):
             scores = [truth(t, settings.aggregate) for t in room.trajectories]
             for name, way in ways.items():
-                cost = [way(np.asarray(c, dtype=float)) for c in costs[room.id]]
+                cost = [way(np.asarray(c, dtype=float)) for c in costs[id(room)]]
                 rates[name].append(misclassification_rate(cost, scores))
         out[category] = {name: summarise(v) for name, v in rates.items()}
     return out
