@@ -8,16 +8,17 @@ Fits the attribute-pair model as benchmarks/recovery_manipulation.py does (one
 seed, every scene for training), then draws, for a fixed scene (a table, a
 seated person on its +x side, a laptop and a book, the robot holding a knife
 on the -y side), the learned cost over the workspace: horizontal slices at
-four heights (``--heights``) with the knife's axis pointing at the person (+x, top row) and
-away from them (-x, bottom row), and the point cloud of the costliest tenth of
-the reachable cells with the axis at the person; the colour scale runs to the
-highest cost of a reachable cell (cells the arm cannot reach, greyed, may pass
-it). ``--truth`` draws the true cost instead; the fit is refitted by the
-exposure-normalised EM (planit.manipulation.exposure) as in the service, unless
-``--no-exposure``. It prints where the costliest reachable cell pointing at the
-person is, and how far it and the costliest tenth's centre are from the
-person's face and chest, so two fits (or a fit and the truth) compare in
-numbers as well as in the picture.
+four heights (``--heights``) with the knife's axis pointing at the person (+x,
+top row) and away from them (-x, bottom row), and the point cloud of the
+costliest tenth of the reachable cells with the axis at the person. The colour
+scale runs to the 99th percentile of the reachable cells' costs
+(``SCALE_QUANTILE``), so a few costly cells do not darken the rest, and
+brighter cells saturate. ``--truth`` draws the true cost instead; the fit is
+refitted by the exposure-normalised EM (planit.manipulation.exposure) as in the
+service, unless ``--no-exposure``. It prints where the costliest reachable cell
+pointing at the person is, and how far it and the costliest tenth's centre are
+from the person's face and chest, so two fits (or a fit and the truth) compare
+in numbers as well as in the picture.
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ from planit.manipulation.spec import (
 from planit.world.draw import write_png
 
 HEIGHTS_M = (0.9, 1.05, 1.2, 1.35)
+#: The colour scale's top: this quantile of the reachable cells' costs (both rows), so a
+#: few costly cells do not darken the rest; cells above it saturate.
+SCALE_QUANTILE = 0.99
 
 
 def knife_scene() -> ManipulationScene:
@@ -110,7 +114,8 @@ def main() -> None:
     scene = knife_scene()
     at, away = (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)
     g_at, g_away = cost_grid(scene, params, at), cost_grid(scene, params, away)
-    top = float(max(g.values[g.reachable].max() for g in (g_at, g_away)))
+    reachable = np.concatenate([g.values[g.reachable] for g in (g_at, g_away)])
+    top = float(np.quantile(reachable, SCALE_QUANTILE))
     rows = [
         slices_image(
             scene,
