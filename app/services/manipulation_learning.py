@@ -125,23 +125,25 @@ def labelled_poses(
     """Every held pose of the scenes' paths that learnable labels saw, each weighted by how
     many did: the exposure of :mod:`planit.manipulation.exposure`, scenes in ``scene_ids``'
     order (the training set's)."""
-    rows = session.execute(
-        select(LabelSubmission.trajectory_id, func.count())
+    counted = (
+        select(LabelSubmission.trajectory_id, func.count().label("n"))
         .join(Annotator, Annotator.id == LabelSubmission.annotator_id)
         .join(Trajectory, Trajectory.id == LabelSubmission.trajectory_id)
         .where(*learnable, Trajectory.environment_id.in_(scene_ids))
         .group_by(LabelSubmission.trajectory_id)
+        .subquery()
     )
-    counts = {trajectory_id: int(n) for trajectory_id, n in rows}
+    paths = session.execute(
+        select(Trajectory.environment_id, Trajectory.waypoints, counted.c.n)
+        .join(counted, counted.c.trajectory_id == Trajectory.id)
+        .order_by(Trajectory.id)
+    )
     index = {scene_id: i for i, scene_id in enumerate(scene_ids)}
     parts: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in scene_ids]
-    paths = session.scalars(
-        select(Trajectory).where(Trajectory.id.in_(list(counts))).order_by(Trajectory.id)
-    )
-    for t in paths:
-        positions, axes, _ = manipulation.held_path(t.waypoints).arrays()
-        n = float(counts[t.id])
-        parts[index[t.environment_id]].append((positions, axes, np.full(len(positions), n)))
+    for scene_id, waypoints, n in paths:
+        positions, axes, _ = manipulation.held_path(waypoints).arrays()
+        weight = np.full(len(positions), float(n))
+        parts[index[scene_id]].append((positions, axes, weight))
 
     def joined(s: int, j: int, width: int) -> np.ndarray:
         got = [part[j] for part in parts[s]]
