@@ -36,12 +36,11 @@ from planar_distance import (  # the benchmark beside this file
 
 from planit.affordance.params import REFERENCE_PARAMS, AffordanceParams
 from planit.evaluation.options import relabel
-from planit.evaluation.protocol import Settings
+from planit.evaluation.protocol import CATEGORIES, Settings
 from planit.planning.preference import plan
 from planit.planning.simulated_model import learned_on_living_rooms
 from planit.preferences import PREFERENCE_NAMES, get_preference
 
-CATEGORIES = ("bedroom", "living_room")
 VARIANTS = {"without": False, "corridor": True}
 
 
