@@ -31,8 +31,8 @@ scene's labelled waypoints (``coverage``), uniform over its reachable workspace
 ``--background``, which it does not combine with), the fit is then refitted by the
 exposure-normalised EM (planit.manipulation.exposure), as the service does.
 
-Each seed's row, then the mean over seeds. About 15 s per seed with `--no-exposure`, 20 to
-70 s with the refit (its M-step's gradient is differenced).
+Each seed's row, then the mean over seeds. About 10 s per seed with the refit (31 s for
+the default three).
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from planit.manipulation import exposure
+from planit.manipulation.densities import log_psi
 from planit.manipulation.em import (
     ConvergenceWarning,
     EMConfig,
@@ -16,11 +17,14 @@ from planit.manipulation.em import (
     TrainingSet,
     e_step,
     log_prior,
+    pair_q,
+    pseudo_statistics,
+    statistics,
     training_set,
 )
 from planit.manipulation.generator import generate_scenes
 from planit.manipulation.model import Instances, instances_of, log_cost
-from planit.manipulation.params import N_PAIRS, PairParams, random_params
+from planit.manipulation.params import HUMAN_PAIR, N_PAIRS, PairParams, random_params
 from planit.manipulation.pipeline import fit_study, simulate_study
 
 
@@ -119,3 +123,40 @@ def test_fit_study_refits_on_the_exposure() -> None:
     assert not np.allclose(refit.params.g, plain.params.g)
     with pytest.raises(ValueError, match="neither"):
         fit_study(study, range(6), np.random.default_rng(31), config, exposure=True, coverage=True)
+
+
+@pytest.mark.parametrize("volume", [True, False])
+def test_the_pair_objective_gradient_is_the_differenced_value(volume: bool) -> None:
+    _, _, _, _, _, _, data, x = _data(4)
+    config = EMConfig(prior=Prior(5.0), volume=volume)
+    p = _params(5).replace(volume=volume)
+    resp = e_step(exposure.rated(data, x, p), p)[0]
+    stats = statistics(data, resp) + pseudo_statistics(config.prior)
+    scene_weight = np.bincount(
+        data.scene, weights=np.add.reduceat(resp, data.starts), minlength=x.n_scenes
+    ).astype(float)
+    mass = exposure.masses(x, p)
+    checked = {True: 0, False: 0}
+    for a in np.flatnonzero(np.bincount(data.pair, minlength=N_PAIRS) > 0):
+        rows = x.pair_rows[a]
+        rowwise = log_psi(x.r[rows], x.hbar[rows], x.x[rows], np.full(rows.stop - rows.start, a), p)
+        one_pair = exposure._log_psi_and_gradient(x.r[rows], x.hbar[rows], x.x[rows], p, int(a))
+        np.testing.assert_allclose(one_pair[0], rowwise, rtol=1e-12, atol=1e-12)
+        rest = mass @ p.eta - p.eta[a] * mass[:, a]
+        v = exposure._pack(p, int(a))
+        value, gradient = exposure.pair_objective(x, int(a), v, p, stats[a], rest, scene_weight)
+        # The value is the M-step's objective: pair a's part of Q at p itself.
+        normaliser = mass @ p.eta
+        used = scene_weight > 0
+        expected = pair_q(stats[a], p, int(a)) - scene_weight[used] @ np.log(normaliser[used])
+        assert value == pytest.approx(float(expected), rel=1e-10)
+        step = 1e-6
+        for k in range(len(v)):
+            e = np.zeros(len(v))
+            e[k] = step
+            up = exposure.pair_objective(x, int(a), v + e, p, stats[a], rest, scene_weight)[0]
+            down = exposure.pair_objective(x, int(a), v - e, p, stats[a], rest, scene_weight)[0]
+            assert gradient[k] == pytest.approx((up - down) / (2 * step), rel=1e-5, abs=1e-6)
+        checked[bool(HUMAN_PAIR[a])] += 1
+    assert checked[True], checked
+    assert checked[False], checked

@@ -12,9 +12,10 @@ The paper's model reads the density of bad waypoints as the preference, so where
 sampled paths went leaks into the learned cost (docs/manipulation.md measured it: EM
 started at the truth walks away from it). The E-step is :func:`em.e_step` with the masses
 in place of the instance counts; each pair's factors are refitted by L-BFGS-B on its part
-of the expected log posterior (the same pseudo-waypoints as priors), the other pairs and η
-held; then η by :func:`em.update_eta` with the masses. Each step is kept only if it does not
-lower the objective, so the log posterior never decreases. No background component.
+of the expected log posterior (the same pseudo-waypoints as priors) with its closed-form
+gradient (:func:`pair_objective`), the other pairs and η held; then η by
+:func:`em.update_eta` with the masses. Each step is kept only if it does not lower the
+objective, so the log posterior never decreases. No background component.
 """
 
 from __future__ import annotations
@@ -28,13 +29,21 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
+from scipy.special import betaln, digamma, i0e, i1e
+from threadpoolctl import threadpool_limits
 
-from planit.affordance.densities import FloatArray
+from planit.affordance.densities import LOG_2PI, FloatArray
 from planit.affordance.exposure import log_sum_by_runs
-from planit.manipulation.densities import log_psi, pair_features
+from planit.manipulation.densities import log_psi, log_shell, pair_features
 from planit.manipulation.em import (
+    LOG1H,
+    LOGH,
     MIN_PAIR_WEIGHT,
     ONE,
+    R1,
+    R2,
+    X0,
+    X1,
     ConvergenceWarning,
     EMConfig,
     FitResult,
@@ -64,6 +73,11 @@ G_RANGE_M = (0.0, 2.0)
 LOG_SHAPE_RANGE = (math.log(0.05), math.log(200.0))
 S2_MAX_M2 = 1.0
 Q_RTOL = 1e-12
+#: BLAS threads during the refit. Its searches are over 4-6 numbers, so threads buy nothing
+#: and, with another busy process on the machine (the web server beside the learn job), cost
+#: a lot: L-BFGS-B's threaded BLAS calls wait on each other, and one refit took 10.2 s with
+#: the default threads against 4.3 s with one (docs/manipulation.md).
+REFIT_BLAS_THREADS = 1
 
 
 @dataclass(frozen=True)
@@ -207,11 +221,122 @@ def _bounds(a: int, config: EMConfig) -> list[tuple[float, float]]:
     return [box[n] for n in _names(a)]
 
 
+def _log_psi_and_gradient(
+    r: FloatArray, hbar: FloatArray, x: FloatArray, p: PairParams, a: int
+) -> tuple[FloatArray, FloatArray]:
+    """log Ψ_a (Q,) of rows with features ``r``, ``hbar`` (Q,) and ``x`` (Q, 2), all of pair
+    a, as :func:`~planit.manipulation.densities.log_psi` has it, and its derivative by pair
+    a's packed parameters (Q, n) in :func:`_names` order (κ, σ², alpha, β by their logs).
+    One pair's parameters are scalars, so log I₀(κ) and the Beta's normaliser are taken once,
+    not once per row."""
+    mu, kappa, g, s2 = float(p.mu[a]), float(p.kappa[a]), float(p.g[a]), float(p.s2[a])
+    c, s = math.cos(mu), math.sin(mu)
+    along = c * x[:, 0] + s * x[:, 1]
+    d = r - g
+    squared = d * d / s2
+    log_i0 = math.log(float(i0e(kappa))) + kappa
+    value = kappa * along - 0.5 * squared - (1.5 * LOG_2PI + log_i0 + 0.5 * math.log(s2))
+    if p.volume:
+        value = value - log_shell(r)
+    columns = [
+        kappa * (c * x[:, 1] - s * x[:, 0]),
+        kappa * (along - float(i1e(kappa) / i0e(kappa))),
+        d / s2,
+        0.5 * (squared - 1.0),
+    ]
+    if HUMAN_PAIR[a]:
+        alpha, beta = float(p.alpha[a]), float(p.beta[a])
+        log_h, log_1h = np.log(hbar), np.log1p(-hbar)
+        value = value + (alpha - 1.0) * log_h + (beta - 1.0) * log_1h - float(betaln(alpha, beta))
+        both = float(digamma(alpha + beta))
+        columns.append(alpha * (log_h - float(digamma(alpha)) + both))
+        columns.append(beta * (log_1h - float(digamma(beta)) + both))
+    return value, np.stack(columns, axis=1)
+
+
+def _pair_q_gradient(stats_a: FloatArray, p: PairParams, a: int) -> FloatArray:
+    """d pair_q(stats_a) / d(packed parameters of pair a), (n,): the statistics' form of
+    :func:`_log_psi_and_gradient`'s summed over rows."""
+    mu, kappa, g, s2 = float(p.mu[a]), float(p.kappa[a]), float(p.g[a]), float(p.s2[a])
+    c, s = math.cos(mu), math.sin(mu)
+    n = stats_a[ONE]
+    squares = stats_a[R2] - 2.0 * g * stats_a[R1] + n * g * g
+    out = [
+        kappa * (c * stats_a[X1] - s * stats_a[X0]),
+        kappa * (c * stats_a[X0] + s * stats_a[X1] - n * float(i1e(kappa) / i0e(kappa))),
+        (stats_a[R1] - n * g) / s2,
+        0.5 * (squares / s2 - n),
+    ]
+    if HUMAN_PAIR[a]:
+        alpha, beta = float(p.alpha[a]), float(p.beta[a])
+        both = float(digamma(alpha + beta))
+        out.append(alpha * (stats_a[LOGH] - n * (float(digamma(alpha)) - both)))
+        out.append(beta * (stats_a[LOG1H] - n * (float(digamma(beta)) - both)))
+    return np.asarray(out, dtype=float)
+
+
+def pair_objective(
+    x: Exposure,
+    a: int,
+    v: FloatArray,
+    base: PairParams,
+    stats_a: FloatArray,
+    rest: FloatArray,
+    scene_weight: FloatArray,
+) -> tuple[float, FloatArray]:
+    """Pair a's part of the expected log posterior at packed parameters ``v`` (n,), and its
+    gradient (n,).
+
+    Q_a = pair_q(stats_a) - Σ_s W_s log(rest_s + η_a Σ_{i∈s, pair a} Z_i), with ``stats_a``
+    (9,) the responsibilities' statistics plus the prior's pseudo-waypoints, ``rest`` (S,)
+    every other pair's part of each scene's normaliser and ``scene_weight`` (S,) W_s, each
+    scene's bad waypoints' weight (scenes with none do not count). Both terms' gradients
+    are closed forms; dZ_i/dθ is the weighted mean of Ψ_i d log Ψ_i over the exposure, so
+    the gradient takes the same one pass over the exposure as the value.
+    """
+    trial = _unpack(v, base, a)
+    q = pair_q(stats_a, trial, a)
+    gradient = _pair_q_gradient(stats_a, trial, a)
+    rows = x.pair_rows[a]
+    used = scene_weight > 0
+    r, hbar, xs = x.r[rows], x.hbar[rows], x.x[rows]
+    runs, scenes = x.runs[a], x.run_scene[a]
+    eta_a = float(base.eta[a])
+    if len(r):
+        log_values, row_gradient = _log_psi_and_gradient(r, hbar, xs, trial, a)
+        log_sums, scaled, sums = log_sum_by_runs(log_values, x.weight[rows], runs)
+        z = np.exp(log_sums - x.log_scene_weight[scenes])
+    else:
+        scaled, sums, z = np.zeros(0), np.zeros(0), np.zeros(0)
+        row_gradient = np.zeros((0, len(v)))
+    normaliser = rest + eta_a * np.bincount(scenes, weights=z, minlength=x.n_scenes)
+    if not np.all(normaliser[used] > 0):
+        # A scene with bad waypoints has no mass left (every Z underflowed): θ is far from
+        # where the labels lie, so call it infeasible (the line search steps back) rather
+        # than the +inf that log 0 would make of Q.
+        return -math.inf, np.zeros_like(gradient)
+    value = q - float(scene_weight[used] @ np.log(normaliser[used]))
+    if len(r):
+        coefficient = np.where(used, scene_weight * eta_a / np.where(used, normaliser, 1.0), 0.0)
+        per_instance = coefficient[scenes] * z / sums
+        row_weight = scaled * np.repeat(per_instance, np.diff(np.r_[runs, len(r)]))
+        gradient -= row_weight @ row_gradient
+    return value, gradient
+
+
 def m_step(
-    data: TrainingSet, x: Exposure, resp: FloatArray, old: PairParams, config: EMConfig
+    data: TrainingSet,
+    x: Exposure,
+    resp: FloatArray,
+    old: PairParams,
+    config: EMConfig,
+    *,
+    differenced: bool = False,
 ) -> tuple[PairParams, int]:
     """New parameters from the responsibilities ``resp`` (R,), and how many updates were
-    refused."""
+    refused. ``differenced`` has L-BFGS-B difference the objective instead of taking its
+    gradient (what the refit did before it had one; ``benchmarks/bench_manipulation_refit.py``
+    times the two)."""
     refused = 0
 
     def accept(q_new: float, q_old: float) -> bool:
@@ -228,7 +353,6 @@ def m_step(
         weights=np.add.reduceat(resp if data.weight is None else resp * data.weight, data.starts),
         minlength=x.n_scenes,
     ).astype(float)
-    used = scene_weight > 0
     new = old.copy()
     mass = masses(x, new)
     for a in range(N_PAIRS):
@@ -238,17 +362,20 @@ def m_step(
 
         def negative(
             v: FloatArray, a: int = a, rest: FloatArray = rest, base: PairParams = new
-        ) -> float:
-            trial = _unpack(v, base, a)
-            normaliser = rest[used] + base.eta[a] * _pair_masses(x, a, trial)[used]
-            with np.errstate(divide="ignore"):
-                return -(
-                    pair_q(stats[a], trial, a) - float(scene_weight[used] @ np.log(normaliser))
-                )
+        ) -> tuple[float, FloatArray]:
+            value, gradient = pair_objective(x, a, v, base, stats[a], rest, scene_weight)
+            return -value, -gradient
 
         start = _pack(new, a)
-        found = minimize(negative, start, method="L-BFGS-B", bounds=_bounds(a, config))
-        if accept(-float(found.fun), -negative(start)):
+        if differenced:
+            found = minimize(
+                lambda v, f=negative: f(v)[0], start, method="L-BFGS-B", bounds=_bounds(a, config)
+            )
+        else:
+            found = minimize(
+                negative, start, jac=True, method="L-BFGS-B", bounds=_bounds(a, config)
+            )
+        if accept(-float(found.fun), -negative(start)[0]):
             new = _unpack(np.asarray(found.x), new, a)
             mass[:, a] = _pair_masses(x, a, new)
     new = new.replace(mu=np.angle(np.exp(1j * new.mu)))
@@ -259,11 +386,17 @@ def m_step(
 
 
 def fit(
-    data: TrainingSet, x: Exposure, init: PairParams, config: EMConfig | None = None
+    data: TrainingSet,
+    x: Exposure,
+    init: PairParams,
+    config: EMConfig | None = None,
+    *,
+    differenced: bool = False,
 ) -> FitResult:
     """The exposure-normalised EM from ``init`` (e.g. the note's fit of the same waypoints);
     ``config``'s prior, floors and cap apply, its tolerance or :data:`EXPOSURE_TOL`, whichever
-    is larger. :class:`ConvergenceWarning` when the cap stops it."""
+    is larger. :class:`ConvergenceWarning` when the cap stops it. ``differenced``: as
+    :func:`m_step`'s."""
     config = config or EMConfig()
     if data.log_background is not None:
         raise ValueError("the exposure-normalised EM takes no background component")
@@ -273,14 +406,15 @@ def fit(
     trace = [log_posterior(data, x, params, config) / data.n_waypoints]
     refused, converged, n_iter = 0, False, 0
     resp = e_step(rated(data, x, params), params)[0]
-    for n_iter in range(1, config.max_iter + 1):  # noqa: B007 - n_iter is reported
-        params, refused_now = m_step(data, x, resp, params, config)
-        refused += refused_now
-        resp, ll = e_step(rated(data, x, params), params)
-        trace.append((ll + log_prior(data, params, config.prior)) / data.n_waypoints)
-        if abs(trace[-1] - trace[-2]) < tol:
-            converged = True
-            break
+    with threadpool_limits(REFIT_BLAS_THREADS, user_api="blas"):
+        for n_iter in range(1, config.max_iter + 1):  # noqa: B007 - n_iter is reported
+            params, refused_now = m_step(data, x, resp, params, config, differenced=differenced)
+            refused += refused_now
+            resp, ll = e_step(rated(data, x, params), params)
+            trace.append((ll + log_prior(data, params, config.prior)) / data.n_waypoints)
+            if abs(trace[-1] - trace[-2]) < tol:
+                converged = True
+                break
     if not converged:
         warnings.warn(
             f"the exposure-normalised EM did not converge in {config.max_iter} iterations "
