@@ -31,7 +31,7 @@ scene's labelled waypoints (``coverage``), uniform over its reachable workspace
 ``--background``, which it does not combine with), the fit is then refitted by the
 exposure-normalised EM (planit.manipulation.exposure), as the service does.
 
-Each seed's row, then the mean over seeds. About 10 s per seed with the refit (31 s for
+Each seed's row, then the mean over seeds. About 8 s per seed with the refit (25 s for
 the default three).
 """
 

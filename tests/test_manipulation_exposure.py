@@ -135,13 +135,14 @@ def test_the_pair_objective_gradient_is_the_differenced_value(volume: bool) -> N
     scene_weight = np.bincount(
         data.scene, weights=np.add.reduceat(resp, data.starts), minlength=x.n_scenes
     ).astype(float)
+    scene_weight[-1] = 0.0  # as a scene without bad waypoints: its normaliser is not read
     mass = exposure.masses(x, p)
     checked = {True: 0, False: 0}
     for a in np.flatnonzero(np.bincount(data.pair, minlength=N_PAIRS) > 0):
         rows = x.pair_rows[a]
         rowwise = log_psi(x.r[rows], x.hbar[rows], x.x[rows], np.full(rows.stop - rows.start, a), p)
-        one_pair = exposure._log_psi_and_gradient(x.r[rows], x.hbar[rows], x.x[rows], p, int(a))
-        np.testing.assert_allclose(one_pair[0], rowwise, rtol=1e-12, atol=1e-12)
+        one_pair = exposure._log_psi_one(x.r[rows], x.hbar[rows], x.x[rows], p, int(a))
+        np.testing.assert_allclose(one_pair, rowwise, rtol=1e-12, atol=1e-12)
         rest = mass @ p.eta - p.eta[a] * mass[:, a]
         v = exposure._pack(p, int(a))
         value, gradient = exposure.pair_objective(x, int(a), v, p, stats[a], rest, scene_weight)
@@ -150,6 +151,10 @@ def test_the_pair_objective_gradient_is_the_differenced_value(volume: bool) -> N
         used = scene_weight > 0
         expected = pair_q(stats[a], p, int(a)) - scene_weight[used] @ np.log(normaliser[used])
         assert value == pytest.approx(float(expected), rel=1e-10)
+        alone = exposure.pair_objective(
+            x, int(a), v, p, stats[a], rest, scene_weight, gradient=False
+        )
+        assert alone[0] == value
         step = 1e-6
         for k in range(len(v)):
             e = np.zeros(len(v))

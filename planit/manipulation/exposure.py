@@ -34,7 +34,7 @@ from threadpoolctl import threadpool_limits
 
 from planit.affordance.densities import LOG_2PI, FloatArray
 from planit.affordance.exposure import log_sum_by_runs
-from planit.manipulation.densities import log_psi, log_shell, pair_features
+from planit.manipulation.densities import log_shell, pair_features
 from planit.manipulation.em import (
     LOG1H,
     LOGH,
@@ -75,8 +75,9 @@ S2_MAX_M2 = 1.0
 Q_RTOL = 1e-12
 #: BLAS threads during the refit. Its searches are over 4-6 numbers, so threads buy nothing
 #: and, with another busy process on the machine (the web server beside the learn job), cost
-#: a lot: L-BFGS-B's threaded BLAS calls wait on each other, and one refit took 10.2 s with
-#: the default threads against 4.3 s with one (docs/manipulation.md).
+#: a lot: L-BFGS-B's threaded BLAS calls wait on each other, and with the other core busy
+#: one refit took 8.7-15.2 s with the default threads against 3.2-3.5 s with one; on an idle
+#: machine both took 3.4 s (docs/manipulation.md).
 REFIT_BLAS_THREADS = 1
 
 
@@ -164,7 +165,7 @@ def _pair_masses(x: Exposure, a: int, p: PairParams) -> FloatArray:
     rows = x.pair_rows[a]
     if rows.stop == rows.start:
         return np.zeros(x.n_scenes)
-    v = log_psi(x.r[rows], x.hbar[rows], x.x[rows], np.full(rows.stop - rows.start, a), p)
+    v = _log_psi_one(x.r[rows], x.hbar[rows], x.x[rows], p, a)
     log_sums, _, _ = log_sum_by_runs(v, x.weight[rows], x.runs[a])
     scenes = x.run_scene[a]
     z = np.exp(log_sums - x.log_scene_weight[scenes])
@@ -221,42 +222,51 @@ def _bounds(a: int, config: EMConfig) -> list[tuple[float, float]]:
     return [box[n] for n in _names(a)]
 
 
-def _log_psi_and_gradient(
+def _log_psi_one(
     r: FloatArray, hbar: FloatArray, x: FloatArray, p: PairParams, a: int
-) -> tuple[FloatArray, FloatArray]:
-    """log Ψ_a (Q,) of rows with features ``r``, ``hbar`` (Q,) and ``x`` (Q, 2), all of pair
-    a, as :func:`~planit.manipulation.densities.log_psi` has it, and its derivative by pair
-    a's packed parameters (Q, n) in :func:`_names` order (κ, σ², alpha, β by their logs).
-    One pair's parameters are scalars, so log I₀(κ) and the Beta's normaliser are taken once,
-    not once per row."""
+) -> FloatArray:
+    """log Ψ_a (Q,) of rows with features ``r``, ``hbar`` (Q,) and ``x`` (Q, 2), all of pair a,
+    as :func:`~planit.manipulation.densities.log_psi` has it. One pair's parameters are
+    scalars, so log I₀(κ) and the Beta's normaliser are taken once, not once per row."""
+    mu, kappa, g, s2 = float(p.mu[a]), float(p.kappa[a]), float(p.g[a]), float(p.s2[a])
+    along = math.cos(mu) * x[:, 0] + math.sin(mu) * x[:, 1]
+    log_i0 = math.log(float(i0e(kappa))) + kappa
+    value = kappa * along - 0.5 * (r - g) ** 2 / s2
+    value -= 1.5 * LOG_2PI + log_i0 + 0.5 * math.log(s2)
+    if p.volume:
+        value -= log_shell(r)
+    if HUMAN_PAIR[a]:
+        alpha, beta = float(p.alpha[a]), float(p.beta[a])
+        value += (alpha - 1.0) * np.log(hbar) + (beta - 1.0) * np.log1p(-hbar)
+        value -= float(betaln(alpha, beta))
+    return np.asarray(value, dtype=float)
+
+
+def _log_psi_gradient(
+    r: FloatArray, hbar: FloatArray, x: FloatArray, p: PairParams, a: int
+) -> FloatArray:
+    """d log Ψ_a / d(pair a's packed parameters) of the rows of :func:`_log_psi_one`, (Q, n)
+    in :func:`_names` order (κ, σ², alpha, β by their logs)."""
     mu, kappa, g, s2 = float(p.mu[a]), float(p.kappa[a]), float(p.g[a]), float(p.s2[a])
     c, s = math.cos(mu), math.sin(mu)
-    along = c * x[:, 0] + s * x[:, 1]
     d = r - g
-    squared = d * d / s2
-    log_i0 = math.log(float(i0e(kappa))) + kappa
-    value = kappa * along - 0.5 * squared - (1.5 * LOG_2PI + log_i0 + 0.5 * math.log(s2))
-    if p.volume:
-        value = value - log_shell(r)
     columns = [
         kappa * (c * x[:, 1] - s * x[:, 0]),
-        kappa * (along - float(i1e(kappa) / i0e(kappa))),
+        kappa * (c * x[:, 0] + s * x[:, 1] - float(i1e(kappa) / i0e(kappa))),
         d / s2,
-        0.5 * (squared - 1.0),
+        0.5 * (d * d / s2 - 1.0),
     ]
     if HUMAN_PAIR[a]:
         alpha, beta = float(p.alpha[a]), float(p.beta[a])
-        log_h, log_1h = np.log(hbar), np.log1p(-hbar)
-        value = value + (alpha - 1.0) * log_h + (beta - 1.0) * log_1h - float(betaln(alpha, beta))
         both = float(digamma(alpha + beta))
-        columns.append(alpha * (log_h - float(digamma(alpha)) + both))
-        columns.append(beta * (log_1h - float(digamma(beta)) + both))
-    return value, np.stack(columns, axis=1)
+        columns.append(alpha * (np.log(hbar) - float(digamma(alpha)) + both))
+        columns.append(beta * (np.log1p(-hbar) - float(digamma(beta)) + both))
+    return np.stack(columns, axis=1)
 
 
 def _pair_q_gradient(stats_a: FloatArray, p: PairParams, a: int) -> FloatArray:
     """d pair_q(stats_a) / d(packed parameters of pair a), (n,): the statistics' form of
-    :func:`_log_psi_and_gradient`'s summed over rows."""
+    :func:`_log_psi_gradient`'s summed over rows."""
     mu, kappa, g, s2 = float(p.mu[a]), float(p.kappa[a]), float(p.g[a]), float(p.s2[a])
     c, s = math.cos(mu), math.sin(mu)
     n = stats_a[ONE]
@@ -283,9 +293,11 @@ def pair_objective(
     stats_a: FloatArray,
     rest: FloatArray,
     scene_weight: FloatArray,
+    *,
+    gradient: bool = True,
 ) -> tuple[float, FloatArray]:
     """Pair a's part of the expected log posterior at packed parameters ``v`` (n,), and its
-    gradient (n,).
+    gradient (n,) (an empty array with ``gradient`` False).
 
     Q_a = pair_q(stats_a) - Σ_s W_s log(rest_s + η_a Σ_{i∈s, pair a} Z_i), with ``stats_a``
     (9,) the responsibilities' statistics plus the prior's pseudo-waypoints, ``rest`` (S,)
@@ -296,32 +308,35 @@ def pair_objective(
     """
     trial = _unpack(v, base, a)
     q = pair_q(stats_a, trial, a)
-    gradient = _pair_q_gradient(stats_a, trial, a)
     rows = x.pair_rows[a]
     used = scene_weight > 0
     r, hbar, xs = x.r[rows], x.hbar[rows], x.x[rows]
     runs, scenes = x.runs[a], x.run_scene[a]
     eta_a = float(base.eta[a])
+    z = np.zeros(0)
     if len(r):
-        log_values, row_gradient = _log_psi_and_gradient(r, hbar, xs, trial, a)
-        log_sums, scaled, sums = log_sum_by_runs(log_values, x.weight[rows], runs)
+        log_sums, scaled, sums = log_sum_by_runs(
+            _log_psi_one(r, hbar, xs, trial, a), x.weight[rows], runs
+        )
         z = np.exp(log_sums - x.log_scene_weight[scenes])
-    else:
-        scaled, sums, z = np.zeros(0), np.zeros(0), np.zeros(0)
-        row_gradient = np.zeros((0, len(v)))
     normaliser = rest + eta_a * np.bincount(scenes, weights=z, minlength=x.n_scenes)
     if not np.all(normaliser[used] > 0):
         # A scene with bad waypoints has no mass left (every Z underflowed): θ is far from
-        # where the labels lie, so call it infeasible (the line search steps back) rather
-        # than the +inf that log 0 would make of Q.
-        return -math.inf, np.zeros_like(gradient)
+        # where the labels lie. Q would be +inf there (log 0); -inf instead makes L-BFGS-B
+        # end its search at its last finite point, which m_step's check then weighs
+        # against the old parameters.
+        return -math.inf, np.zeros(len(v) if gradient else 0)
     value = q - float(scene_weight[used] @ np.log(normaliser[used]))
+    if not gradient:
+        return value, np.zeros(0)
+    out = _pair_q_gradient(stats_a, trial, a)
     if len(r):
-        coefficient = np.where(used, scene_weight * eta_a / np.where(used, normaliser, 1.0), 0.0)
+        # scene_weight is 0 where a scene is not used, so its normaliser (maybe 0) is not read.
+        coefficient = scene_weight * eta_a / np.where(used, normaliser, 1.0)
         per_instance = coefficient[scenes] * z / sums
         row_weight = scaled * np.repeat(per_instance, np.diff(np.r_[runs, len(r)]))
-        gradient -= row_weight @ row_gradient
-    return value, gradient
+        out -= row_weight @ _log_psi_gradient(r, hbar, xs, trial, a)
+    return value, out
 
 
 def m_step(
@@ -368,9 +383,14 @@ def m_step(
 
         start = _pack(new, a)
         if differenced:
-            found = minimize(
-                lambda v, f=negative: f(v)[0], start, method="L-BFGS-B", bounds=_bounds(a, config)
-            )
+
+            def value_only(
+                v: FloatArray, a: int = a, rest: FloatArray = rest, base: PairParams = new
+            ) -> float:
+                args = (x, a, v, base, stats[a], rest, scene_weight)
+                return -pair_objective(*args, gradient=False)[0]
+
+            found = minimize(value_only, start, method="L-BFGS-B", bounds=_bounds(a, config))
         else:
             found = minimize(
                 negative, start, jac=True, method="L-BFGS-B", bounds=_bounds(a, config)
