@@ -52,6 +52,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from planit.affordance.densities import FloatArray
 from planit.affordance.design import ONE, design_matrix, natural_params
@@ -99,6 +100,12 @@ EXPOSURE_TOL = 1e-5
 ETA_STEPS = 50
 #: Relative slack when comparing objectives (float rounding of the optimiser).
 Q_RTOL = 1e-12
+#: BLAS threads during the refit. Its searches are over a handful of numbers per type, and
+#: with another busy process on the machine (the web server beside the learn job) threaded
+#: BLAS inside L-BFGS-B waits on itself: at paper size with presence, the other core busy,
+#: a refit took 9.3-10.1 s with the default threads against 1.6 s with one
+#: (docs/learning.md).
+REFIT_BLAS_THREADS = 1
 #: Every how many labelled waypoints one enters the exposure. Z_i is a mean over them, and
 #: waypoints 0.1 s apart lie 3-5 cm apart: every fourth gives the same fits (docs/learning.md)
 #: at a quarter of the memory and time.
@@ -436,14 +443,15 @@ def fit(x: ExposureSet, init: AffordanceParams, config: EMConfig | None = None) 
     refused = 0
     converged = False
     n_iter = 0
-    for n_iter in range(1, config.max_iter + 1):  # noqa: B007 - n_iter is reported
-        resp, _ = e_step(rated(x, params), params)
-        params, refused_now = m_step(x, resp, params, config)
-        refused += refused_now
-        trace.append(log_posterior(x, params, config.prior) / n)
-        if abs(trace[-1] - trace[-2]) < tol:
-            converged = True
-            break
+    with threadpool_limits(REFIT_BLAS_THREADS, user_api="blas"):
+        for n_iter in range(1, config.max_iter + 1):  # noqa: B007 - n_iter is reported
+            resp, _ = e_step(rated(x, params), params)
+            params, refused_now = m_step(x, resp, params, config)
+            refused += refused_now
+            trace.append(log_posterior(x, params, config.prior) / n)
+            if abs(trace[-1] - trace[-2]) < tol:
+                converged = True
+                break
     if not converged:
         warnings.warn(
             f"the exposure-normalised EM did not converge in {config.max_iter} iterations "
