@@ -266,7 +266,7 @@ def _log_psi_gradient(
 
 def _pair_q_gradient(stats_a: FloatArray, p: PairParams, a: int) -> FloatArray:
     """d pair_q(stats_a) / d(packed parameters of pair a), (n,): the statistics' form of
-    :func:`_log_psi_gradient`'s summed over rows."""
+    :func:`_log_psi_gradient` summed over rows."""
     mu, kappa, g, s2 = float(p.mu[a]), float(p.kappa[a]), float(p.g[a]), float(p.s2[a])
     c, s = math.cos(mu), math.sin(mu)
     n = stats_a[ONE]
