@@ -51,6 +51,9 @@ from tests.planning_fixtures import (
     watching_room,
 )
 
+#: RRT*'s iteration budget in the watching room (the test below says why).
+RRT_ITERATIONS = 2000
+
 
 @pytest.fixture(scope="module")
 def model() -> AffordanceParams:
@@ -72,8 +75,21 @@ def test_learned_plans_cost_the_watcher_what_the_true_preferences_plan_does(
     spec = watching_room()
     straight = np.array([START, GOAL])
     assert crosses_line_of_sight(straight, spec)
+    # RRT* by an iteration budget, so the plan depends on the seed alone: a wall-clock stop
+    # left it 720-800 iterations on a quiet machine and a J on either side of the bar below.
+    # 2,000 is where it has converged here (4,000 gives the same J), in about 0.4 s.
     results = {
-        name: plan(spec, model, START, GOAL, planner=name, weight=WEIGHT, time_limit_s=2.0, seed=3)
+        name: plan(
+            spec,
+            model,
+            START,
+            GOAL,
+            planner=name,
+            weight=WEIGHT,
+            time_limit_s=MAX_TIME_LIMIT_S,
+            seed=3,
+            max_iterations=RRT_ITERATIONS if name == "rrtstar" else None,
+        )
         for name in ("shortest", "grid", "rrtstar")
     }
     best = plan(spec, REFERENCE_PARAMS, START, GOAL, planner="grid", weight=WEIGHT, seed=3)
@@ -82,7 +98,6 @@ def test_learned_plans_cost_the_watcher_what_the_true_preferences_plan_does(
     grid = true_cost(results["grid"].path, spec)
     assert grid <= 0.5 * judged, (grid, judged)
     assert grid <= 1.05 * true_cost(best.path, spec)
-    # RRT* stops at its time limit, so how close it gets depends on the machine's load.
     assert true_cost(results["rrtstar"].path, spec) <= 0.75 * judged
     for result in results.values():
         assert_collision_free(result, spec)
