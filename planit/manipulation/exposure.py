@@ -29,9 +29,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
-from scipy.special import betaln, digamma, i0e, i1e
+from scipy.special import betaln, digamma, i0e
 from threadpoolctl import threadpool_limits
 
+from planit.affordance.closed_forms import bessel_ratio
 from planit.affordance.densities import LOG_2PI, FloatArray
 from planit.affordance.exposure import log_sum_by_runs
 from planit.manipulation.densities import log_shell, pair_features
@@ -252,7 +253,7 @@ def _log_psi_gradient(
     d = r - g
     columns = [
         kappa * (c * x[:, 1] - s * x[:, 0]),
-        kappa * (c * x[:, 0] + s * x[:, 1] - float(i1e(kappa) / i0e(kappa))),
+        kappa * (c * x[:, 0] + s * x[:, 1] - bessel_ratio(kappa)),
         d / s2,
         0.5 * (d * d / s2 - 1.0),
     ]
@@ -273,7 +274,7 @@ def _pair_q_gradient(stats_a: FloatArray, p: PairParams, a: int) -> FloatArray:
     squares = stats_a[R2] - 2.0 * g * stats_a[R1] + n * g * g
     out = [
         kappa * (c * stats_a[X1] - s * stats_a[X0]),
-        kappa * (c * stats_a[X0] + s * stats_a[X1] - n * float(i1e(kappa) / i0e(kappa))),
+        kappa * (c * stats_a[X0] + s * stats_a[X1] - n * bessel_ratio(kappa)),
         (stats_a[R1] - n * g) / s2,
         0.5 * (squares / s2 - n),
     ]
