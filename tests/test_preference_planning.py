@@ -51,7 +51,7 @@ from tests.planning_fixtures import (
     watching_room,
 )
 
-#: RRT*'s iteration budget in the watching room (the test below says why).
+#: RRT*'s iteration budget in the planning tests (the first test says why).
 RRT_ITERATIONS = 2000
 
 
@@ -166,8 +166,20 @@ def test_learned_plans_keep_out_of_the_line_of_sight_in_a_generated_room(
     spec, (start, goal) = chosen
     assert spec.id == "living-room-s0-001"  # the room docs/planning.md names
     assert crosses_line_of_sight(np.array([start, goal]), spec)
+    # An iteration budget here too, so the plan depends on the seed alone (seeds 3-5 keep
+    # out of the sight line at 1,000, 2,000 and 4,000 iterations, and on a 2 s stop).
     results = {
-        name: plan(spec, model, start, goal, planner=name, weight=WEIGHT, time_limit_s=2.0, seed=3)
+        name: plan(
+            spec,
+            model,
+            start,
+            goal,
+            planner=name,
+            weight=WEIGHT,
+            time_limit_s=MAX_TIME_LIMIT_S,
+            seed=3,
+            max_iterations=RRT_ITERATIONS if name == "rrtstar" else None,
+        )
         for name in ("shortest", "grid", "rrtstar")
     }
     assert crosses_line_of_sight(results["shortest"].path, spec)
