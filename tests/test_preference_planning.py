@@ -51,13 +51,41 @@ from tests.planning_fixtures import (
     watching_room,
 )
 
-#: RRT*'s iteration budget in the planning tests (the first test says why).
+#: RRT*'s iteration budget in the planning tests. A wall-clock stop left it 720-800
+#: iterations in the watching room on a quiet machine, and a J on either side of the first
+#: test's bar; 2,000 is where it has converged there (4,000 gives the same J), in about
+#: 0.4 s. In the generated living room seeds 3-5 keep out of the sight line at 1,000, 2,000
+#: and 4,000 iterations alike.
 RRT_ITERATIONS = 2000
 
 
 @pytest.fixture(scope="module")
 def model() -> AffordanceParams:
     return learned()
+
+
+def plan_each(
+    spec: EnvironmentSpec,
+    model: AffordanceParams,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+) -> dict[str, PlanResult]:
+    """Plans by each planner under ``model``, RRT* by its iteration budget, so each plan
+    depends on the seed alone."""
+    return {
+        name: plan(
+            spec,
+            model,
+            start,
+            goal,
+            planner=name,
+            weight=WEIGHT,
+            time_limit_s=MAX_TIME_LIMIT_S,
+            seed=3,
+            max_iterations=RRT_ITERATIONS if name == "rrtstar" else None,
+        )
+        for name in ("shortest", "grid", "rrtstar")
+    }
 
 
 def assert_collision_free(result: PlanResult, spec: EnvironmentSpec) -> None:
@@ -75,23 +103,7 @@ def test_learned_plans_cost_the_watcher_what_the_true_preferences_plan_does(
     spec = watching_room()
     straight = np.array([START, GOAL])
     assert crosses_line_of_sight(straight, spec)
-    # RRT* by an iteration budget, so the plan depends on the seed alone: a wall-clock stop
-    # left it 720-800 iterations on a quiet machine and a J on either side of the bar below.
-    # 2,000 is where it has converged here (4,000 gives the same J), in about 0.4 s.
-    results = {
-        name: plan(
-            spec,
-            model,
-            START,
-            GOAL,
-            planner=name,
-            weight=WEIGHT,
-            time_limit_s=MAX_TIME_LIMIT_S,
-            seed=3,
-            max_iterations=RRT_ITERATIONS if name == "rrtstar" else None,
-        )
-        for name in ("shortest", "grid", "rrtstar")
-    }
+    results = plan_each(spec, model, START, GOAL)
     best = plan(spec, REFERENCE_PARAMS, START, GOAL, planner="grid", weight=WEIGHT, seed=3)
     assert crosses_line_of_sight(results["shortest"].path, spec)
     judged = true_cost(results["shortest"].path, spec)
@@ -166,22 +178,7 @@ def test_learned_plans_keep_out_of_the_line_of_sight_in_a_generated_room(
     spec, (start, goal) = chosen
     assert spec.id == "living-room-s0-001"  # the room docs/planning.md names
     assert crosses_line_of_sight(np.array([start, goal]), spec)
-    # An iteration budget here too, so the plan depends on the seed alone (seeds 3-5 keep
-    # out of the sight line at 1,000, 2,000 and 4,000 iterations, and on a 2 s stop).
-    results = {
-        name: plan(
-            spec,
-            model,
-            start,
-            goal,
-            planner=name,
-            weight=WEIGHT,
-            time_limit_s=MAX_TIME_LIMIT_S,
-            seed=3,
-            max_iterations=RRT_ITERATIONS if name == "rrtstar" else None,
-        )
-        for name in ("shortest", "grid", "rrtstar")
-    }
+    results = plan_each(spec, model, start, goal)
     assert crosses_line_of_sight(results["shortest"].path, spec)
     assert not crosses_line_of_sight(results["grid"].path, spec)
     assert not crosses_line_of_sight(results["rrtstar"].path, spec)
