@@ -38,6 +38,7 @@ from app.pages import admin_data as admin_data_pages
 from app.pages import admin_envs as admin_env_pages
 from app.pages import admin_keys as admin_key_pages
 from app.pages import admin_models as admin_model_pages
+from app.pages import admin_scenes as admin_scene_pages
 from app.pages import admin_trajectories as admin_trajectory_pages
 from app.pages import crowd as crowd_pages
 from app.pages import explore as explore_pages
@@ -179,6 +180,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(admin_model_pages.router)
     app.include_router(admin_annotator_pages.router)
     app.include_router(admin_env_pages.router)
+    app.include_router(admin_scene_pages.router)
     app.include_router(admin_data_pages.router)
     app.include_router(admin_key_pages.router)
     app.include_router(admin_trajectory_pages.router)

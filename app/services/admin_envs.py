@@ -137,7 +137,7 @@ def get_environment(session: Session, env_id: str) -> Environment:
     if env is None:
         raise NotFound(f"no environment {env_id}")
     if env.category not in NAVIGATION_CATEGORIES:
-        raise NotFound(f"{env_id} is a manipulation scene; the room pages show navigation rooms")
+        raise NotFound(f"{env_id} is a manipulation scene: see /admin/scenes/{env_id}")
     return env
 
 
