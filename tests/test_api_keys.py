@@ -135,7 +135,7 @@ def test_names_are_checked(session_factory: SessionFactory) -> None:
             api_keys.create(session, "lab-a")
         with pytest.raises(Invalid, match="must not be a number"):
             api_keys.create(session, "42")
-        with pytest.raises(Invalid, match="1 to 100 characters"):
+        with pytest.raises(Invalid, match="1 to 100 printable characters"):
             api_keys.create(session, " ")
         with pytest.raises(Invalid, match="at least 1 request"):
             api_keys.create(session, "lab-b", rate_limit_per_minute=0)

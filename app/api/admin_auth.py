@@ -25,6 +25,7 @@ from urllib.parse import quote
 import anyio
 from fastapi import Depends, HTTPException, Request, status
 
+from app.api.limits import limit_admin
 from app.db import SessionFactory
 from app.services import admins
 from app.services.admin_sessions import (
@@ -143,8 +144,11 @@ async def admin_session(request: Request) -> AdminSession:
 
 
 async def require_admin(request: Request) -> AdminUser:
-    """The logged-in admin of this request; redirect to the login page (or 401) otherwise."""
-    return AdminUser((await admin_session(request)).name)
+    """The logged-in admin of this request; redirect to the login page (or 401) otherwise;
+    429 over :data:`app.api.limits.ADMIN_REQUESTS_PER_MINUTE`."""
+    name = (await admin_session(request)).name
+    limit_admin(request, name)
+    return AdminUser(name)
 
 
 def csrf_token(request: Request) -> str:

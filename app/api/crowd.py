@@ -23,6 +23,7 @@ from app.api.deps import (
 )
 from app.api.limits import (
     RATE_LIMIT_RESPONSES,
+    HandoutLimit,
     address_hash,
     client_address,
 )
@@ -225,7 +226,7 @@ async def get_progress(request: Request, call: HandoutCallDep) -> Response:
     return await in_transaction(request, hand_out)
 
 
-@router.post("/finish")
+@router.post("/finish", dependencies=[HandoutLimit], responses=RATE_LIMIT_RESPONSES)
 def finish_session(
     token: JsonPostTokenDep, session: SessionDep, settings: SettingsDep
 ) -> ProgressOut:
@@ -233,6 +234,7 @@ def finish_session(
 
     The answer is the completed progress with its completion code. A 409 while a
     task can be given (the progress then holds it) or before the first label; a 403
-    when an admin banned the annotator.
+    when an admin banned the annotator; a 429 over the hand-out rate limits (the check
+    runs the hand-out query).
     """
     return finish_early(session, annotators.authenticate(session, token), settings)

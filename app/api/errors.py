@@ -12,11 +12,15 @@ parser's recursion limit, for which FastAPI would answer a bare 400.
 
 When the database cannot be reached (a refused or dropped connection, a connect
 or statement timeout, no pooled connection free in time), the answer is 503 with
-``Retry-After``, never a 500: JSON under ``/api/``, a short page elsewhere.
+``Retry-After``, never a 500: JSON under ``/api/``, a short page elsewhere. A value the
+database refuses (a ``DataError``: PostgreSQL refuses NUL in text, SQLite does not) is
+a 422: the routes check what they bind, so one that reaches the database is logged as
+a missed check, but it is the client's value, not the server's fault.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,7 +28,7 @@ from fastapi import FastAPI, Request, status
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from sqlalchemy.exc import DBAPIError, OperationalError
+from sqlalchemy.exc import DataError, DBAPIError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException
 
@@ -38,6 +42,8 @@ from app.services.errors import (
     Unauthorized,
 )
 from app.web import templates
+
+log = logging.getLogger("planit.app")
 
 STATUS_OF: dict[type[ServiceError], int] = {
     Unauthorized: status.HTTP_401_UNAUTHORIZED,
@@ -132,11 +138,18 @@ async def _rate_limited(request: Request, exc: Exception) -> Response:
     code = status.HTTP_429_TOO_MANY_REQUESTS
     if request.url.path.startswith("/api/"):
         return JSONResponse({"detail": str(exc)}, status_code=code, headers=headers)
-    again = "/crowd/task" if request.url.path.startswith("/crowd/task") else "/crowd"
+    path = request.url.path
+    crowd = path == "/" or path.startswith("/crowd")
+    again = "/crowd/task" if path.startswith("/crowd/task") else "/crowd" if crowd else path
     return templates.TemplateResponse(
         request,
         "crowd/slow_down.html",
-        {"retry_after_s": exc.retry_after_s, "reason": str(exc), "again_url": again},
+        {
+            "retry_after_s": exc.retry_after_s,
+            "reason": str(exc),
+            "again_url": again,
+            "crowd": crowd,
+        },
         status_code=code,
         headers=headers,
     )
@@ -147,8 +160,14 @@ DATABASE_RETRY_AFTER_S = 5
 
 
 async def _database_unavailable(request: Request, exc: Exception) -> Response:
-    """503 with ``Retry-After`` while the database is unreachable; other database
-    errors (a constraint, a bug) stay 500s."""
+    """503 with ``Retry-After`` while the database is unreachable; 422 for a value it
+    refuses (``DataError``); other database errors (a constraint, a bug) stay 500s."""
+    if isinstance(exc, DataError):
+        log.warning("a request's value reached the database unchecked: %s", exc.orig)
+        return JSONResponse(
+            {"detail": "a value in this request cannot be stored or compared (e.g. a NUL)"},
+            status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
+        )
     if isinstance(exc, DBAPIError) and not (
         isinstance(exc, OperationalError) or exc.connection_invalidated
     ):

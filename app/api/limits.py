@@ -14,6 +14,19 @@ One place decides (docs/crowd.md "Rate limits and the reservation cap"):
   **submissions** (``POST /api/v1/labels``): ``PLANIT_CROWD_SUBMISSIONS_PER_MINUTE``
   per session; both together ``PLANIT_CROWD_ADDRESS_REQUESTS_PER_MINUTE`` per
   address. A session is its token (a hash of it), whether or not it is valid.
+- **The crowd's other routes**: ``POST /api/v1/crowd/finish`` and ``POST /crowd/finish``
+  run the hand-out query, so they take the hand-out limits; the pages ``GET /crowd`` and
+  ``GET /crowd/done`` take a token of the address's crowd bucket.
+- **Public pages** (``GET /models``, ``GET /models/heatcloud``) share the anonymous
+  research API's bucket per address (``PLANIT_API_ANONYMOUS_RATE_LIMIT``): they show
+  what its reads serve.
+- **The admin's login** (``GET`` and ``POST /admin/login``):
+  :data:`ADMIN_LOGIN_REQUESTS_PER_MINUTE` per address, besides the delay after failed
+  logins; **a logged-in admin**: :data:`ADMIN_REQUESTS_PER_MINUTE` per admin, on every
+  ``/admin`` route (:func:`app.api.admin_auth.require_admin`).
+- Not limited: ``/healthz``, ``/readyz`` (an orchestrator polls them; ``/readyz`` is one
+  ``SELECT 1``), ``/docs``, ``/redoc``, ``/openapi.json``, ``/explore`` (no database;
+  its plans are limited) and the files under ``/static`` and ``/media``.
 - ``PLANIT_RATE_LIMITS=off`` turns these, the research API's limits
   (:mod:`app.api.auth`) and the per-address reservation cap
   (:func:`app.services.assignment.check_address_cap`) off.
@@ -116,8 +129,55 @@ async def limit_submissions(request: Request) -> None:
     )
 
 
+#: Requests per minute to the admin's login page and form from one address: a person
+#: needs a few; the failed-login delay (:mod:`app.services.login_delay`) slows guessing.
+ADMIN_LOGIN_REQUESTS_PER_MINUTE = 30
+#: Requests per minute of one logged-in admin: pages, pictures and forms together.
+ADMIN_REQUESTS_PER_MINUTE = 600
+
+
+async def limit_crowd_pages(request: Request) -> None:
+    """A crowd page (entry, done): a token of the address's crowd bucket."""
+    settings: Settings = request.app.state.settings
+    limit(
+        request,
+        f"crowd-address:{client_address(request)}",
+        settings.crowd_address_requests_per_minute,
+        "crowd requests from one address",
+    )
+
+
+async def limit_public_pages(request: Request) -> None:
+    """A public page that reads what the research API serves: the anonymous reads' bucket."""
+    settings: Settings = request.app.state.settings
+    limit(
+        request,
+        f"ip:{client_address(request)}",
+        settings.api_anonymous_rate_limit,
+        "requests from one address",
+    )
+
+
+async def limit_admin_login(request: Request) -> None:
+    """The admin's login page and form, per client address."""
+    limit(
+        request,
+        f"admin-login:{client_address(request)}",
+        ADMIN_LOGIN_REQUESTS_PER_MINUTE,
+        "login requests from one address",
+    )
+
+
+def limit_admin(request: Request, name: str) -> None:
+    """One request of the logged-in admin ``name``."""
+    limit(request, f"admin:{name}", ADMIN_REQUESTS_PER_MINUTE, "requests of one admin")
+
+
 StartLimit = Depends(limit_starts)
 HandoutLimit = Depends(limit_handouts)
+CrowdPageLimit = Depends(limit_crowd_pages)
+PublicPageLimit = Depends(limit_public_pages)
+AdminLoginLimit = Depends(limit_admin_login)
 
 _ERROR_SCHEMA = {
     "type": "object",

@@ -27,6 +27,7 @@ from app.api.admin_auth import (
     safe_next,
 )
 from app.api.deps import SessionDep, SettingsDep
+from app.api.limits import AdminLoginLimit
 from app.services import admins
 from app.services.admin_sessions import (
     LOGIN_COOKIE,
@@ -96,7 +97,7 @@ def _login_page(
     return response
 
 
-@router.get("/admin/login", response_class=HTMLResponse)
+@router.get("/admin/login", response_class=HTMLResponse, dependencies=[AdminLoginLimit])
 def login_page(
     request: Request,
     settings: SettingsDep,
@@ -105,7 +106,7 @@ def login_page(
     return _login_page(request, settings, target=next)
 
 
-@router.post("/admin/login", response_class=HTMLResponse)
+@router.post("/admin/login", response_class=HTMLResponse, dependencies=[AdminLoginLimit])
 def login(
     request: Request,
     form: Annotated[LoginForm, Form()],

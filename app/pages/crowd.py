@@ -25,7 +25,13 @@ from app.api.deps import (
     SessionTokenDep,
     SettingsDep,
 )
-from app.api.limits import HandoutLimit, StartLimit, address_hash, client_address
+from app.api.limits import (
+    CrowdPageLimit,
+    HandoutLimit,
+    StartLimit,
+    address_hash,
+    client_address,
+)
 from app.models import SessionStatus, Video, utcnow
 from app.services import annotators
 from app.services.assignment import AnnotatorBanned
@@ -118,7 +124,7 @@ def home() -> RedirectResponse:
     return _redirect("/crowd")
 
 
-@router.get("/crowd", response_class=HTMLResponse)
+@router.get("/crowd", response_class=HTMLResponse, dependencies=[CrowdPageLimit])
 def entry(
     request: Request,
     session: SessionDep,
@@ -245,7 +251,7 @@ def task_page(
     )
 
 
-@router.post("/crowd/finish", response_model=None)
+@router.post("/crowd/finish", response_model=None, dependencies=[HandoutLimit])
 def finish(
     request: Request,
     form: Annotated[FinishForm, Form()],
@@ -280,7 +286,7 @@ def _refused(request: Request, settings: Settings, message: str, code: int) -> H
     return _page(request, settings, "crowd/refused.html", {"message": message}, status_code=code)
 
 
-@router.get("/crowd/done", response_model=None)
+@router.get("/crowd/done", response_model=None, dependencies=[CrowdPageLimit])
 def done(
     request: Request,
     session: SessionDep,

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse
 
 from app.api.deps import SessionDep
+from app.api.limits import PublicPageLimit
 from app.api.models import version_out
 from app.schemas.manipulation import HEAT_CLOUD_AXES, HEAT_CLOUD_CELL_M
 from app.schemas.research import ModelVersionId
@@ -21,7 +22,7 @@ from app.web import templates
 router = APIRouter(include_in_schema=False)
 
 
-@router.get("/models", response_class=HTMLResponse)
+@router.get("/models", response_class=HTMLResponse, dependencies=[PublicPageLimit])
 def models_page(request: Request, session: SessionDep) -> HTMLResponse:
     version = current_version(session)
     model = None if version is None else version_out(session, version)
@@ -33,7 +34,7 @@ def models_page(request: Request, session: SessionDep) -> HTMLResponse:
     )
 
 
-@router.get("/models/heatcloud", response_class=HTMLResponse)
+@router.get("/models/heatcloud", response_class=HTMLResponse, dependencies=[PublicPageLimit])
 def heat_cloud_page(
     request: Request,
     session: SessionDep,

@@ -92,10 +92,12 @@ def list_admins(session: Session) -> list[Admin]:
 
 
 def find(session: Session, name: str) -> Admin | None:
-    """The named admin called ``name``, or ``None``."""
-    if len(name) > MAX_NAME_CHARS:
+    """The named admin called ``name``, or ``None`` (also for a name no admin can have: too
+    long, or with a control character, which PostgreSQL would refuse as a value)."""
+    name = name.strip()
+    if len(name) > MAX_NAME_CHARS or not name.isprintable():
         return None
-    return session.scalar(select(Admin).where(Admin.name == name.strip()))
+    return session.scalar(select(Admin).where(Admin.name == name))
 
 
 def remove(session: Session, name: str) -> None:

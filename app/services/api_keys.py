@@ -61,8 +61,8 @@ def create(session: Session, name: str, *, rate_limit_per_minute: int | None = N
     the name is taken (revoked keys keep their names, so a log stays readable).
     """
     name = name.strip()
-    if not name or len(name) > MAX_NAME_CHARS:
-        raise Invalid(f"a key's name is 1 to {MAX_NAME_CHARS} characters", field="name")
+    if not name or len(name) > MAX_NAME_CHARS or not name.isprintable():
+        raise Invalid(f"a key's name is 1 to {MAX_NAME_CHARS} printable characters", field="name")
     if name.isdigit():
         raise Invalid("a key's name must not be a number (numbers are key ids)", field="name")
     if rate_limit_per_minute is not None and rate_limit_per_minute < 1:
@@ -93,6 +93,8 @@ def list_keys(session: Session) -> list[ApiKey]:
 def find(session: Session, name_or_id: str) -> ApiKey:
     """The key with this id (digits) or name; :class:`NotFound` otherwise."""
     text = name_or_id.strip()
+    if len(text) > MAX_NAME_CHARS or not text.isprintable():
+        raise NotFound(f"no API key with id or name {text!r} (see `planit keys list`)")
     query = select(ApiKey).where(
         ApiKey.id == int(text) if text.isdigit() and len(text) < 19 else ApiKey.name == text
     )

@@ -25,6 +25,7 @@ from app.models import Environment, EnvironmentCategory, ModelVersion, Trajector
 from app.models.enums import NAVIGATION_CATEGORIES
 from app.services.errors import Invalid, NotFound
 from app.services.learning import current_version
+from app.services.text import control_character
 from app.services.world import is_navigation
 from planit.affordance.params import AffordanceParams, params_from_json
 from planit.world.spec import EnvironmentSpec
@@ -188,6 +189,10 @@ def encode_cursor(last_id: str) -> str:
     return base64.urlsafe_b64encode(raw).decode().rstrip("=")
 
 
+#: The longest id a cursor can hold: a dataset id's (``app.api.params.DATASET_ID_MAX``).
+MAX_CURSOR_ID_CHARS = 64
+
+
 def decode_cursor(cursor: str) -> str:
     """The id a cursor from :func:`encode_cursor` continues after; Invalid (422) otherwise."""
     try:
@@ -195,7 +200,8 @@ def decode_cursor(cursor: str) -> str:
         after = json.loads(raw)["after"]
     except (binascii.Error, ValueError, KeyError, TypeError):
         after = None
-    if not isinstance(after, str):
+    # An id this API gave out has no control character (PostgreSQL refuses NUL as a value).
+    if not isinstance(after, str) or len(after) > MAX_CURSOR_ID_CHARS or control_character(after):
         raise Invalid("cursor: not a cursor this API gave out (use `next` as is)", field="cursor")
     return after
 

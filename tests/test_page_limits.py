@@ -1,0 +1,129 @@
+"""Rate limits on the routes that had none: the crowd's finish and pages, the public model
+pages, the admin's login and a logged-in admin (app/api/limits.py says which bucket each
+takes). Each over its limit answers 429 with ``Retry-After``: JSON under ``/api/``, a
+page elsewhere that leads back to where the visitor was."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from pydantic import SecretStr
+
+from app.api import limits
+from app.db import SessionFactory
+from app.main import create_app
+from app.settings import Settings
+from tests.admin_fixtures import ADMIN_PASSWORD
+from tests.crowd_fixtures import seed_trajectories
+
+ADDRESS = "198.51.100.7"
+OTHER = "203.0.113.70"
+
+
+def _client(settings: Settings, *, address: str = ADDRESS, **update: object) -> TestClient:
+    app = create_app(settings.model_copy(update=update))
+    return TestClient(app, client=(address, 50000), follow_redirects=False)
+
+
+def _assert_429_page(response: Any, again: str) -> None:
+    assert response.status_code == 429, response.text
+    assert int(response.headers["Retry-After"]) >= 1
+    assert response.headers["content-type"].startswith("text/html")
+    assert f'href="{again}"' in response.text
+
+
+def test_finishing_takes_the_handout_limits(
+    settings: Settings, session_factory: SessionFactory
+) -> None:
+    seed_trajectories(session_factory, 2)
+    with _client(settings, crowd_handouts_per_minute=2) as client:
+        token = client.post("/api/v1/crowd/sessions", json={"consent": True}).json()["token"]
+        auth = {"Authorization": f"Bearer {token}"}
+        # Before the first label a finish is refused (409), and it still costs a token.
+        assert [client.post("/api/v1/crowd/finish", headers=auth).status_code for _ in "ab"] == [
+            409,
+            409,
+        ]
+        refused = client.post("/api/v1/crowd/finish", headers=auth)
+        assert refused.status_code == 429
+        assert "task requests of one session" in refused.json()["detail"]
+        assert int(refused.headers["Retry-After"]) >= 1
+        # The page's form takes the same bucket, before its forgery check.
+        page = client.post("/crowd/finish", data={"csrf_token": "x"})
+        _assert_429_page(page, "/crowd")
+
+
+def test_the_crowd_pages_take_the_address_bucket(
+    settings: Settings, session_factory: SessionFactory
+) -> None:
+    with _client(settings, crowd_address_requests_per_minute=3) as client:
+        codes = [client.get("/crowd").status_code for _ in range(3)]
+        assert codes == [200, 200, 200]
+        _assert_429_page(client.get("/crowd"), "/crowd")
+        _assert_429_page(client.get("/crowd/done"), "/crowd")
+        assert "paused new tasks" in client.get("/crowd").text  # the crowd's wording
+
+
+def test_the_model_pages_share_the_anonymous_reads_bucket(
+    settings: Settings, session_factory: SessionFactory
+) -> None:
+    with _client(settings, api_anonymous_rate_limit=3) as client:
+        assert client.get("/models").status_code == 200
+        assert client.get("/api/v1/environments").status_code == 200
+        assert client.get("/models/heatcloud").status_code == 200
+        page = client.get("/models")
+        _assert_429_page(page, "/models")
+        assert "paused new tasks" not in page.text  # not a crowd page
+        assert client.get("/api/v1/environments").status_code == 429
+    with _client(settings, address=OTHER, api_anonymous_rate_limit=3) as other:
+        assert other.get("/models").status_code == 200  # another address, another bucket
+
+
+def test_the_login_is_limited_per_address(
+    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(limits, "ADMIN_LOGIN_REQUESTS_PER_MINUTE", 3)
+    admin: dict[str, Any] = {"admin_password": SecretStr(ADMIN_PASSWORD)}
+    with _client(settings, **admin) as client:
+        page = client.get("/admin/login")
+        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', page.text)
+        assert token
+        form = {"name": "nobody", "password": "wrong password", "csrf_token": token.group(1)}
+        assert client.post("/admin/login", data=form).status_code == 401
+        assert client.post("/admin/login", data={**form, "csrf_token": "stale"}).status_code == 403
+        # A stale form counted as much as a wrong password: the fourth request is refused.
+        _assert_429_page(client.post("/admin/login", data=form), "/admin/login")
+        _assert_429_page(client.get("/admin/login"), "/admin/login")
+
+
+def test_a_logged_in_admin_is_limited(
+    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(limits, "ADMIN_REQUESTS_PER_MINUTE", 3)
+    admin: dict[str, Any] = {"admin_password": SecretStr(ADMIN_PASSWORD)}
+    with _client(settings, **admin) as client:
+        page = client.get("/admin/login")
+        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', page.text)
+        assert token
+        form = {"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)}
+        assert client.post("/admin/login", data=form).status_code == 303
+        assert [client.get("/admin/jobs").status_code for _ in range(3)] == [200, 200, 200]
+        _assert_429_page(client.get("/admin/jobs"), "/admin/jobs")
+        _assert_429_page(client.get("/admin/environments"), "/admin/environments")
+
+
+def test_rate_limits_off_lifts_the_new_limits(
+    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(limits, "ADMIN_LOGIN_REQUESTS_PER_MINUTE", 1)
+    update: dict[str, Any] = {
+        "rate_limits": False,
+        "api_anonymous_rate_limit": 1,
+        "crowd_address_requests_per_minute": 1,
+    }
+    with _client(settings, **update) as client:
+        for path in ("/crowd", "/models", "/admin/login"):
+            assert {client.get(path).status_code for _ in range(3)} == {200}, path
