@@ -10,6 +10,7 @@ x-planit-env: &planit-env
   PLANIT_ENVIRONMENT: production
   PLANIT_DATABASE_URL: postgresql+psycopg://planit:planit@db:5432/planit
   PLANIT_MEDIA_ROOT: /data/media
+  PLANIT_DATASETS_DIR: /data/datasets
   PLANIT_VAR_DIR: /data/var
   PLANIT_SECRET_KEY: ${PLANIT_SECRET_KEY:?set PLANIT_SECRET_KEY}
   PLANIT_ADMIN_PASSWORD: ${PLANIT_ADMIN_PASSWORD:?set PLANIT_ADMIN_PASSWORD}

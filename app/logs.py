@@ -31,7 +31,8 @@ ACCESS_LOGGER = "uvicorn.access"
 
 
 def configure_logging(level: str) -> None:
-    """Log to stderr with timestamps at ``level`` (a logging level name)."""
+    """Log to stderr with timestamps at ``level``, one of :data:`app.settings.LOG_LEVELS`
+    (``PLANIT_LOG_LEVEL``, checked by the settings)."""
     logging.basicConfig(
         level=level,
         format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",

@@ -15,15 +15,32 @@ import shlex
 from enum import StrEnum
 from functools import lru_cache
 from pathlib import Path
-from typing import Annotated, Any, Literal, Self
+from typing import Annotated, Any, Literal, Self, get_args
 
 from pydantic import Field, SecretStr, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ArgumentError
 
-#: Placeholder values that must never protect a deployment.
+#: Placeholder values that must never protect a deployment, compared after
+#: :func:`placeholder_form` (so ``change-me``, ``Change_Me`` and ``CHANGE ME`` are ``changeme``).
 PLACEHOLDER_SECRETS = frozenset({"changethis", "changeme", "secret", "planit"})
 
+#: Log level names that both Python logging and uvicorn (``planit serve``) accept.
+LogLevel = Literal["CRITICAL", "ERROR", "WARNING", "INFO", "DEBUG"]
+LOG_LEVELS: tuple[str, ...] = get_args(LogLevel)
+#: Other spellings accepted for a level (logging's own alias).
+LOG_LEVEL_ALIASES = {"WARN": "WARNING"}
+
+#: The database backends the code builds engines for (app.db).
+DATABASE_BACKENDS = ("sqlite", "postgresql")
+
 SECRET_KEY_FILE = "secret_key"
+
+
+def placeholder_form(value: str) -> str:
+    """``value`` lower-cased with every character but letters and digits dropped."""
+    return "".join(c for c in value.lower() if c.isalnum())
 
 
 class Environment(StrEnum):
@@ -40,7 +57,12 @@ class Settings(BaseSettings):
     )
 
     environment: Environment = Environment.development
-    var_dir: Path = Field(Path("var"), description="Where the embedded database and secrets live.")
+    var_dir: Path = Field(
+        Path("var"),
+        description="Where the secret key is generated, as the file secret_key, when "
+        "PLANIT_SECRET_KEY is unset; nothing else is kept there (the SQLite database is "
+        "wherever PLANIT_DATABASE_URL says).",
+    )
     database_url: str = Field(
         "sqlite:///var/planit.db",
         description="SQLAlchemy URL: sqlite:///FILE or postgresql+psycopg://USER@HOST/DB.",
@@ -52,11 +74,20 @@ class Settings(BaseSettings):
         "datasets from and exports them to.",
     )
     secret_key: SecretStr | None = Field(
-        None, description="Signs cookies. Generated into var/secret_key when unset."
+        None,
+        description="Signs the admin session cookies, CSRF tokens, the annotator cookie and "
+        "the /explore plan grant, and keys the stored client-address hashes. Unset (or "
+        "empty): generated into PLANIT_VAR_DIR/secret_key.",
     )
-    admin_password: SecretStr | None = Field(None, description="Password of the admin dashboard.")
+    admin_password: SecretStr | None = Field(
+        None, description="Password of the admin dashboard's user admin; unset (or empty): none."
+    )
     public_base_url: str = Field("http://127.0.0.1:8000", description="Where browsers reach us.")
-    log_level: str = Field("INFO", description="Python logging level name.")
+    log_level: LogLevel = Field(
+        "INFO",
+        description="CRITICAL, ERROR, WARNING, INFO or DEBUG, any case (WARN means WARNING): "
+        "the names both Python logging and uvicorn accept.",
+    )
 
     db_pool_size: int = Field(5, ge=1, description="Database connections kept per process.")
     db_max_overflow: int = Field(10, ge=0, description="Extra database connections on bursts.")
@@ -200,7 +231,8 @@ class Settings(BaseSettings):
         120,
         ge=1,
         le=1_000_000,
-        description="Requests per minute per client address: keyless reads and wrong keys.",
+        description="Requests per minute per client address: keyless reads, wrong keys and "
+        "the /models pages.",
     )
     rate_limits: bool = Field(
         True,
@@ -214,7 +246,8 @@ class Settings(BaseSettings):
         60,
         ge=1,
         le=1_000_000,
-        description="Task hand-outs (progress, the labeling page) per minute per labeling session.",
+        description="Task hand-outs (progress, the labeling page, finishing early) per minute "
+        "per labeling session.",
     )
     crowd_submissions_per_minute: int = Field(
         30, ge=1, le=1_000_000, description="Label submissions per minute per labeling session."
@@ -223,7 +256,8 @@ class Settings(BaseSettings):
         600,
         ge=1,
         le=1_000_000,
-        description="Hand-outs and submissions together per minute per client address.",
+        description="Hand-outs, finishes, submissions and the crowd's entry and done pages "
+        "together per minute per client address.",
     )
     crowd_max_reservations_per_address: int = Field(
         20,
@@ -243,13 +277,32 @@ class Settings(BaseSettings):
     job_backoff_base_s: float = Field(2.0, ge=0, description="Retry delay, doubled per attempt.")
     job_backoff_max_s: float = Field(300.0, ge=0, description="Longest retry delay.")
 
+    @field_validator("secret_key", "admin_password", mode="before")
+    @classmethod
+    def _empty_is_unset(cls, value: Any) -> Any:
+        """An empty or blank secret (``PLANIT_ADMIN_PASSWORD=``) counts as unset."""
+        text = value.get_secret_value() if isinstance(value, SecretStr) else value
+        if isinstance(text, str) and not text.strip():
+            return None
+        return value
+
     @field_validator("database_url")
     @classmethod
     def _use_psycopg3(cls, url: str) -> str:
-        """Route bare PostgreSQL URLs to psycopg 3, the only driver we install."""
+        """Route bare PostgreSQL URLs to psycopg 3, the only driver we install; refuse
+        anything SQLAlchemy cannot parse or whose backend is neither SQLite nor PostgreSQL."""
         for prefix in ("postgres://", "postgresql://"):
             if url.startswith(prefix):
-                return "postgresql+psycopg://" + url[len(prefix) :]
+                url = "postgresql+psycopg://" + url[len(prefix) :]
+                break
+        try:
+            backend = make_url(url).get_backend_name()
+        except ArgumentError:
+            raise ValueError(
+                "not a SQLAlchemy URL (sqlite:///FILE or postgresql+psycopg://USER@HOST/DB)"
+            ) from None
+        if backend not in DATABASE_BACKENDS:
+            raise ValueError(f"backend {backend!r} is neither sqlite nor postgresql")
         return url
 
     @field_validator("cors_origins", mode="before")
@@ -264,10 +317,18 @@ class Settings(BaseSettings):
             return [str(o).strip().rstrip("/") for o in value if str(o).strip()]
         return value
 
-    @field_validator("log_level")
+    @field_validator("log_level", mode="before")
     @classmethod
-    def _upper_log_level(cls, level: str) -> str:
-        return level.upper()
+    def _known_log_level(cls, level: Any) -> Any:
+        """Upper-cased and checked here, so a bad name is the one-line settings error and
+        not a traceback from logging or (``planit serve``) uvicorn."""
+        if not isinstance(level, str):
+            return level
+        name = level.strip().upper()
+        name = LOG_LEVEL_ALIASES.get(name, name)
+        if name not in LOG_LEVELS:
+            raise ValueError(f"must be one of {', '.join(LOG_LEVELS)} (any case; WARN is WARNING)")
+        return name
 
     @model_validator(mode="after")
     def _refuse_placeholders(self) -> Self:
@@ -275,7 +336,10 @@ class Settings(BaseSettings):
             return self
         for name in ("secret_key", "admin_password"):
             value: SecretStr | None = getattr(self, name)
-            if value is not None and value.get_secret_value().lower() in PLACEHOLDER_SECRETS:
+            if (
+                value is not None
+                and placeholder_form(value.get_secret_value()) in PLACEHOLDER_SECRETS
+            ):
                 raise ValueError(
                     f"PLANIT_{name.upper()} is a known placeholder; set a real value "
                     f"(for example `python -c 'import secrets; print(secrets.token_urlsafe())'`)"
@@ -287,7 +351,8 @@ class Settings(BaseSettings):
         return self.database_url.startswith("sqlite")
 
     def resolved_secret_key(self) -> str:
-        """The configured secret key, or the one generated into ``var_dir`` on first use."""
+        """The configured secret key, or (unset or empty) the one generated into ``var_dir``
+        on first use."""
         if self.secret_key is not None:
             return self.secret_key.get_secret_value()
         path = self.var_dir / SECRET_KEY_FILE
@@ -315,7 +380,7 @@ MAX_SHOWN_VALUE = 80
 def describe_invalid(exc: ValidationError) -> str:
     """One line for a person: each bad setting's variable, its value and the rule it breaks,
     e.g. ``PLANIT_CROWD_LABELS_PER_TRAJECTORY=1000000: input should be less than or equal
-    to 100``. Values of secrets are not repeated."""
+    to 100``. Values of secrets, and the password in a database URL, are not repeated."""
     parts: list[str] = []
     for error in exc.errors(include_url=False):
         rule = str(error["msg"]).removeprefix("Value error, ")
@@ -332,11 +397,21 @@ def describe_invalid(exc: ValidationError) -> str:
         else:
             value = error.get("input")
             text = value if isinstance(value, str) else json.dumps(value, default=str)
+            if name == "database_url":
+                text = _without_password(text)
             if len(text) > MAX_SHOWN_VALUE:
                 text = text[:MAX_SHOWN_VALUE] + "…"
             shown = shlex.quote(text)
         parts.append(f"PLANIT_{name.upper()}={shown}: {rule}")
     return "invalid setting: " + "; ".join(parts)
+
+
+def _without_password(url: str) -> str:
+    """``url`` with its password, if it parses as a URL with one, shown as ``***``."""
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except ArgumentError:
+        return url
 
 
 @lru_cache(maxsize=1)

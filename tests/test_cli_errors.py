@@ -112,6 +112,31 @@ def test_a_bad_setting_is_one_line_for_every_command(
     assert not (fresh_settings / "empty.db").exists()
 
 
+#: Bad values that once passed the settings and failed later with a traceback (from
+#: logging, from uvicorn in ``serve`` alone, or from SQLAlchemy), and their one line.
+LATE_FAILURES = {
+    ("PLANIT_LOG_LEVEL", "LOUD"): "must be one of CRITICAL, ERROR, WARNING, INFO, DEBUG "
+    "(any case; WARN is WARNING)",
+    ("PLANIT_LOG_LEVEL", "trace"): "must be one of CRITICAL, ERROR, WARNING, INFO, DEBUG "
+    "(any case; WARN is WARNING)",
+    ("PLANIT_DATABASE_URL", "nonsense"): "not a SQLAlchemy URL "
+    "(sqlite:///FILE or postgresql+psycopg://USER@HOST/DB)",
+}
+
+
+@pytest.mark.parametrize("command", ["db current", "db upgrade", "serve", "worker", "keys list"])
+@pytest.mark.parametrize(("name", "value"), sorted(LATE_FAILURES))
+def test_a_bad_log_level_or_database_url_is_one_line(
+    command: str, name: str, value: str, fresh_settings: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv(name, value)
+    result = CliRunner().invoke(cli, _words(command, fresh_settings))
+    assert result.exit_code == 1, result.output
+    rule = LATE_FAILURES[name, value]
+    assert result.output.strip() == f"Error: invalid setting: {name}={value}: {rule}"
+    assert not (fresh_settings / "empty.db").exists()
+
+
 @pytest.mark.parametrize("command", sorted(DATABASE_COMMANDS))
 def test_every_database_command_on_an_unmigrated_database_names_the_upgrade(
     command: str, fresh_settings: Path
@@ -152,6 +177,17 @@ def test_a_bad_setting_stops_a_real_process_in_one_line(command: list[str], tmp_
     assert done.returncode == 1
     assert done.stdout == ""
     assert done.stderr.strip() == BAD_LINE
+    assert not (tmp_path / "empty.db").exists()
+
+
+@pytest.mark.slow
+def test_a_bad_log_level_stops_a_real_serve_in_one_line(tmp_path: Path) -> None:
+    """A level name logging or uvicorn does not know never reaches them."""
+    bad = {"PLANIT_LOG_LEVEL": "LOUD"}
+    done = run_planit(_process_settings(tmp_path), "serve", timeout_s=120, extra_env=bad)
+    assert done.returncode == 1
+    rule = LATE_FAILURES["PLANIT_LOG_LEVEL", "LOUD"]
+    assert done.stderr.strip() == f"Error: invalid setting: PLANIT_LOG_LEVEL=LOUD: {rule}"
     assert not (tmp_path / "empty.db").exists()
 
 

@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 import yaml
 
-from app.settings import Settings
+from app.settings import PLACEHOLDER_SECRETS, Settings, placeholder_form
 from tests.helpers import REPO_ROOT
 
 
@@ -81,6 +81,8 @@ def test_roles_share_database_and_media(compose: dict[str, Any]) -> None:
     assert services["api"]["volumes"] == services["worker"]["volumes"] == ["media:/data"]
     assert "media" in compose["volumes"]  # a named volume, not a host path
     assert env["PLANIT_VAR_DIR"].startswith("/data/")
+    # /admin/data: the api checks the folder, a worker imports from it or exports to it.
+    assert env["PLANIT_DATASETS_DIR"] == "/data/datasets"
     # Secrets must be supplied, never defaulted.
     assert env["PLANIT_SECRET_KEY"].startswith("${PLANIT_SECRET_KEY:?")
 
@@ -100,6 +102,13 @@ def test_the_readme_explains_running_at_scale(compose: dict[str, Any]) -> None:
         assert f"`{service}`" in section
     for words in ("planit db upgrade", "--workers", "planit worker", "PLANIT_MEDIA_ROOT"):
         assert words in section
+    env = compose["services"]["api"]["environment"]
+    for name in ("PLANIT_MEDIA_ROOT", "PLANIT_DATASETS_DIR", "PLANIT_VAR_DIR"):
+        assert f"`{name}={env[name]}`" in section
+    # The command to copy sets real secrets: compose runs in production, which refuses
+    # placeholders.
+    for value in re.findall(r"PLANIT_(?:ADMIN_PASSWORD|SECRET_KEY)=(\S+)", section):
+        assert placeholder_form(value.strip("\"'")) not in PLACEHOLDER_SECRETS, value
 
 
 def test_dockerfile_installs_the_console_script() -> None:

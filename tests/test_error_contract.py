@@ -101,6 +101,18 @@ def test_an_unparsable_body_is_a_documented_422(
     ]
 
 
+@pytest.mark.parametrize("path", ["/crowd/start", "/crowd/finish", "/admin/login"])
+def test_an_unreadable_form_is_a_422(client: TestClient, path: str) -> None:
+    """A multipart body without a boundary, which Starlette answers with a bare 400."""
+    response = client.post(path, content=b"x", headers={"content-type": "multipart/form-data"})
+    assert response.status_code == 422, response.text
+    message = "not a readable form: Missing boundary in multipart."
+    assert response.json() == {
+        "detail": f"body: {message}",
+        "errors": [{"field": "body", "message": message, "type": "form_invalid"}],
+    }
+
+
 def test_a_syntax_error_says_where(client: TestClient, document: dict[str, Any]) -> None:
     response = client.post(
         "/api/v1/labels", content=b"{bad", headers={"content-type": "application/json"}

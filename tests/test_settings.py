@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ast
+import logging
 import stat
 import threading
 from pathlib import Path
@@ -9,7 +11,7 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from app.settings import Settings
+from app.settings import LOG_LEVELS, Settings, get_settings
 
 
 def test_defaults_are_the_embedded_setup(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -35,15 +37,79 @@ def test_postgres_urls_use_psycopg3(url: str) -> None:
     assert Settings(database_url=url).database_url == "postgresql+psycopg://u@h/d"
 
 
+@pytest.mark.parametrize("url", ["nonsense", "", "mysql://u@h/d"])
+def test_a_database_url_sqlalchemy_cannot_use_is_refused(url: str) -> None:
+    with pytest.raises(ValidationError, match="database_url"):
+        Settings(_env_file=None, database_url=url)
+    assert Settings(_env_file=None, database_url="sqlite:///x.db").is_sqlite
+
+
+@pytest.mark.parametrize(
+    ("given", "level"), [("debug", "DEBUG"), ("Warn", "WARNING"), ("ERROR", "ERROR")]
+)
+def test_log_levels_are_names_logging_and_uvicorn_both_know(given: str, level: str) -> None:
+    import uvicorn.config
+
+    assert Settings(_env_file=None, log_level=given).log_level == level
+    for name in LOG_LEVELS:
+        assert isinstance(logging.getLevelName(name), int)
+        assert name.lower() in uvicorn.config.LOG_LEVELS  # planit serve passes it lower-cased
+    for bad in ("LOUD", "trace", "10", ""):
+        with pytest.raises(ValidationError, match="must be one of CRITICAL, ERROR, WARNING"):
+            Settings(_env_file=None, log_level=bad)
+
+
 @pytest.mark.parametrize("field", ["secret_key", "admin_password"])
-def test_placeholders_are_refused_outside_development(field: str) -> None:
+@pytest.mark.parametrize(
+    "placeholder",
+    ["changethis", "changeme", "change-me", "Change_Me", "CHANGE ME", "Secret!", "plan.it"],
+)
+def test_placeholders_are_refused_outside_development(field: str, placeholder: str) -> None:
     def make(environment: str, value: str) -> Settings:
         return Settings.model_validate({"environment": environment, field: value})
 
-    assert make("development", "changethis")
-    with pytest.raises(ValidationError, match=f"PLANIT_{field.upper()} is a known placeholder"):
-        make("production", "changethis")
+    assert make("development", placeholder)
+    for environment in ("test", "production"):
+        with pytest.raises(ValidationError, match=f"PLANIT_{field.upper()} is a known placeholder"):
+            make(environment, placeholder)
     assert make("production", "a-real-long-secret-value")
+    assert make("production", "change-me-to-x7Qp2")  # only the whole value is compared
+
+
+@pytest.mark.parametrize("empty", ["", "  ", "\t"])
+def test_an_empty_admin_password_is_no_admin(
+    empty: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """``PLANIT_ADMIN_PASSWORD=`` (an empty line of a .env template) means no user admin, as
+    unset does; it is not a valid empty password, in production neither."""
+    from app.main import create_app
+
+    monkeypatch.setenv("PLANIT_ENVIRONMENT", "production")
+    monkeypatch.setenv("PLANIT_ADMIN_PASSWORD", empty)
+    monkeypatch.setenv("PLANIT_SECRET_KEY", "a-real-long-secret-value")
+    monkeypatch.chdir(tmp_path)  # no .env file
+    get_settings.cache_clear()
+    try:
+        settings = get_settings()
+        assert settings.admin_password is None
+        app = create_app()
+        assert app.state.settings.admin_password is None
+    finally:
+        get_settings.cache_clear()
+
+
+@pytest.mark.parametrize("empty", ["", "  "])
+def test_an_empty_secret_key_is_generated_as_when_unset(
+    empty: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setenv("PLANIT_SECRET_KEY", empty)
+    monkeypatch.setenv("PLANIT_VAR_DIR", str(tmp_path / "var"))
+    settings = Settings(_env_file=None)
+    assert settings.secret_key is None
+    key = settings.resolved_secret_key()
+    assert len(key) >= 32
+    assert (tmp_path / "var" / "secret_key").read_text().strip() == key
+    assert Settings(_env_file=None, secret_key=empty).resolved_secret_key() == key
 
 
 def test_secret_key_is_generated_once(tmp_path: Path) -> None:
@@ -87,21 +153,59 @@ def test_every_setting_is_documented_in_the_readme_and_nothing_else_is() -> None
     assert documented - fields == set(), "README names settings that do not exist"
 
 
-def unread_settings(code: dict[str, str]) -> list[str]:
-    """Settings no code reads: neither ``settings.<name>`` in ``app/`` or ``worker/``, nor
-    ``self.<name>`` in the settings class itself (its validators and key helper)."""
-    import re
+def _is_settings(node: ast.expr) -> bool:
+    """Whether ``node`` is how the code names a Settings object: ``settings``,
+    ``self.settings``, ``get_settings()``, ``cli_settings()``, ``_settings(request)``…"""
+    if isinstance(node, ast.Call):
+        node = node.func
+    if isinstance(node, ast.Name):
+        return node.id.endswith("settings")
+    return isinstance(node, ast.Attribute) and node.attr.endswith("settings")
 
-    unread = []
-    for name in Settings.model_fields:
-        read = re.compile(rf"\bsettings\.{name}\b")
-        own = re.compile(rf"\bself\.{name}\b|\"{name}\"")
-        if not any(
-            read.search(text) or (path == "app/settings.py" and own.search(text))
-            for path, text in code.items()
-        ):
-            unread.append(name)
-    return unread
+
+def _own_reads(tree: ast.Module) -> set[str]:
+    """``self.<name>`` read in the Settings class's methods, its field validators left out
+    (they get the one value they check; the model validator's reads are real: the
+    placeholder check is ``environment``'s effect)."""
+    reads: set[str] = set()
+    for cls in tree.body:
+        if not (isinstance(cls, ast.ClassDef) and cls.name == "Settings"):
+            continue
+        for method in cls.body:
+            if not isinstance(method, ast.FunctionDef) or any(
+                "field_validator" in ast.unparse(d) for d in method.decorator_list
+            ):
+                continue
+            reads |= {
+                n.attr
+                for n in ast.walk(method)
+                if isinstance(n, ast.Attribute)
+                and isinstance(n.ctx, ast.Load)
+                and isinstance(n.value, ast.Name)
+                and n.value.id == "self"
+            }
+    return reads
+
+
+def unread_settings(code: dict[str, str]) -> list[str]:
+    """Settings no code reads: an attribute read of a settings object (``settings.<name>``,
+    ``self.settings.<name>``, ``get_settings().<name>``…) in ``app/`` or ``worker/``, or
+    ``self.<name>`` in the settings class's own methods. Only code counts (parsed, not
+    searched): a name in a string, such as a validator's decorator, a docstring or a
+    comment is no read."""
+    reads: set[str] = set()
+    for path, text in code.items():
+        tree = ast.parse(text, filename=path)
+        reads |= {
+            n.attr
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Attribute)
+            and isinstance(n.ctx, ast.Load)
+            and _is_settings(n.value)
+        }
+        if path == "app/settings.py":
+            reads |= _own_reads(tree)
+    return [name for name in Settings.model_fields if name not in reads]
 
 
 def test_every_setting_is_read() -> None:
@@ -117,3 +221,15 @@ def test_every_setting_is_read() -> None:
     # The guard can fail: a setting read nowhere is named.
     without_poll = {p: t.replace("settings.job_poll_s", "settings.x") for p, t in code.items()}
     assert unread_settings(without_poll) == ["job_poll_s"]
+    # Names in strings are no reads: the validator's decorator ("log_level") stays, and a
+    # docstring and a comment name both settings.
+    mentions = '"""settings.log_level, settings.datasets_dir"""\n# settings.datasets_dir\n'
+    without = {
+        p: t.replace(".log_level", ".x").replace(".datasets_dir", ".x") for p, t in code.items()
+    }
+    assert '"log_level"' in without["app/settings.py"]
+    without["app/mentions.py"] = mentions
+    assert unread_settings(without) == ["datasets_dir", "log_level"]
+    # The settings class's own reads count only in its methods, not in its field validators.
+    own = code["app/settings.py"].replace("self.environment", "environment")
+    assert unread_settings({**code, "app/settings.py": own}) == ["environment"]

@@ -31,6 +31,7 @@ from fastapi.responses import JSONResponse, Response
 from sqlalchemy.exc import DataError, DBAPIError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException
+from starlette.formparsers import MultiPartException
 
 from app.services.errors import (
     Conflict,
@@ -116,16 +117,33 @@ def _unparsable(exc: HTTPException) -> str | None:
     return None
 
 
+def _unreadable_form(exc: HTTPException) -> str | None:
+    """Why a form body could not be read (Starlette's 400 for a multipart body without a
+    boundary, a part too large …), or None."""
+    if exc.status_code != status.HTTP_400_BAD_REQUEST:
+        return None
+    seen: BaseException | None = exc
+    for _ in range(8):  # the chain FastAPI and Starlette build is two or three deep
+        seen = seen.__cause__ or seen.__context__ if seen is not None else None
+        if isinstance(seen, MultiPartException):
+            return seen.message
+    return None
+
+
 async def _http_error(request: Request, exc: Exception) -> Response:
     assert isinstance(exc, HTTPException)
     reason = _unparsable(exc)
-    if reason is None:
+    kind = "json_invalid"
+    if reason is not None:
+        message = f"not valid JSON: {reason}"
+    elif (form := _unreadable_form(exc)) is not None:
+        message, kind = f"not a readable form: {form}", "form_invalid"
+    else:
         return await http_exception_handler(request, exc)
-    message = f"not valid JSON: {reason}"
     return JSONResponse(
         {
             "detail": f"body: {message}",
-            "errors": [{"field": "body", "message": message, "type": "json_invalid"}],
+            "errors": [{"field": "body", "message": message, "type": kind}],
         },
         status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,
     )

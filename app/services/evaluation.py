@@ -52,7 +52,16 @@ from planit.world.spec import EnvironmentSpec
 def protocol_settings(
     settings: AppSettings, *, folds: int, seed: int, aggregate: Aggregate
 ) -> Settings:
-    """The protocols' settings, learning as the service does (its ``PLANIT_LEARN_*`` options)."""
+    """The protocols' settings, learning with the service's ``PLANIT_LEARN_WAYPOINTS_PER_SEGMENT``,
+    ``PLANIT_LEARN_PRIOR_STRENGTH``, ``PLANIT_LEARN_BACKGROUND``, ``PLANIT_LEARN_PRESENCE``,
+    ``PLANIT_LEARN_CORRIDOR``, ``PLANIT_LEARN_PLANAR_DISTANCE`` and ``PLANIT_LEARN_EXPOSURE``.
+
+    EM always makes 2 starts (the protocols' choice, :class:`planit.evaluation.protocol.Settings`)
+    of at most EMConfig's default 200 iterations, without reliability weights:
+    ``PLANIT_LEARN_RESTARTS``, ``PLANIT_LEARN_MAX_ITER`` and
+    ``PLANIT_LEARN_RELIABILITY_WEIGHTS`` are not read (the report compares reliability
+    weights as an option of its own, :mod:`planit.evaluation.options`).
+    """
     return Settings(
         folds=folds,
         seed=seed,
