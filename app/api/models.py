@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Query
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.api.auth import AUTH_RESPONSES, read_access
 from app.api.deps import SessionDep
-from app.api.params import RowIdPath
+from app.api.params import MAX_ROW_ID, RowIdPath
 from app.models import ModelVersion
 from app.schemas.models import EXAMPLE_SUMMARIES, HeatmapOut, ModelSummaryOut, ModelVersionOut
 from app.services import room_maps
@@ -55,10 +57,31 @@ def latest_model(session: SessionDep) -> ModelVersionOut:
     return version_out(session, version)
 
 
+#: Most versions one ``GET /api/v1/models`` lists (the default too).
+MAX_LISTED_VERSIONS = 100
+
+
 @router.get("", responses={200: {"content": {"application/json": {"example": EXAMPLE_SUMMARIES}}}})
-def list_models(session: SessionDep) -> list[ModelSummaryOut]:
-    """Every model version, newest first."""
-    versions = session.scalars(select(ModelVersion).order_by(ModelVersion.id.desc()))
+def list_models(
+    session: SessionDep,
+    limit: Annotated[
+        int, Query(ge=1, le=MAX_LISTED_VERSIONS, description="How many versions, at most.")
+    ] = MAX_LISTED_VERSIONS,
+    before: Annotated[
+        int | None,
+        Query(
+            ge=1,
+            le=MAX_ROW_ID,
+            description="Only versions older than this id: the last id of a page, for the next.",
+        ),
+    ] = None,
+) -> list[ModelSummaryOut]:
+    """The model versions, newest first: at most ``limit`` of them, those older than
+    ``before`` when given (pass the last id of a page to get the next)."""
+    query = select(ModelVersion).order_by(ModelVersion.id.desc()).limit(limit)
+    if before is not None:
+        query = query.where(ModelVersion.id < before)
+    versions = session.scalars(query)
     return [
         ModelSummaryOut(
             id=v.id,
