@@ -356,6 +356,12 @@ def test_control_characters_in_ids_are_refused(
     assert _count(session_factory, LabelingSession) == 0
 
 
+def test_a_platform_id_over_its_length_says_characters(client: TestClient) -> None:
+    api = client.post("/api/v1/crowd/sessions", json={"consent": True, "worker_id": "w" * 201})
+    assert api.status_code == 422, api.text
+    assert api.json()["detail"] == "worker_id: String should have at most 200 characters"
+
+
 def test_control_characters_in_label_ids_are_refused(
     client: TestClient, session_factory: SessionFactory
 ) -> None:

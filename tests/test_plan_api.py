@@ -155,6 +155,8 @@ def test_bad_plans_say_what_to_change(
         assert error["detail"].startswith(field)
     elif field is not None:
         assert error["detail"].startswith(field)
+    else:  # a version that does not exist: no hint about the planner that needs none
+        assert error["detail"] == "model version 99 does not exist"
 
 
 def test_shortest_plans_before_any_model(settings: Settings, key: str) -> None:

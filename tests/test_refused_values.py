@@ -22,8 +22,10 @@ from app.models import ApiKey
 from app.services import admins, api_keys
 from app.services.errors import Invalid, NotFound
 from app.settings import Settings
+from planit.affordance.params import REFERENCE_PARAMS
 from tests.admin_fixtures import ADMIN_PASSWORD, logged_in, page_csrf
-from tests.research_fixtures import seed_rooms
+from tests.research_fixtures import seed_rooms, store_model
+from tests.world_fixtures import base_spec
 
 NUL = "\x00"
 
@@ -97,3 +99,18 @@ def test_a_value_the_database_refuses_is_a_422_not_a_500() -> None:
         response = client.get("/api/v1/probe")
     assert response.status_code == 422
     assert "cannot be stored or compared" in response.json()["detail"]
+
+
+def test_an_inline_rooms_object_attributes_are_bounded(
+    settings: Settings, session_factory: SessionFactory
+) -> None:
+    store_model(session_factory, REFERENCE_PARAMS)
+    room = base_spec()
+    body = {"environment": room, "waypoints": [[1.0, 1.0]]}
+    with TestClient(create_app(settings)) as client:
+        assert client.post("/api/v1/cost", json=body).status_code == 200
+        for attributes in (["x" * 100_000], ["fragile"] * 17, [f"a{NUL}"]):
+            room["objects"][0]["attributes"] = attributes
+            response = client.post("/api/v1/cost", json=body)
+            assert response.status_code == 422, response.text
+            assert "attributes" in response.json()["detail"]

@@ -71,6 +71,8 @@ def _room_and_model(
             try:
                 version = resolve_version(session, body.model_version)
             except NotFound as exc:
+                if body.model_version is not None:
+                    raise  # the version asked for: the hint below would not help
                 raise NotFound(f"{exc}; the 'shortest' planner needs no model") from None
         return spec, version.id, version_params(cache, version)
 

@@ -5,17 +5,24 @@ from __future__ import annotations
 import datetime as dt
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, StringConstraints
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, StringConstraints
 
-from app.api.params import DATASET_ID_MAX, DATASET_ID_PATTERN, PlainText, RowId
+from app.api.params import DATASET_ID_MAX, DATASET_ID_PATTERN, RowId
 from app.models import EnvironmentCategory, SegmentLabel
+from app.services.text import refuse_control_characters
 
 #: Hard ceiling of the schema; the configured ``crowd_max_segments`` is usually lower.
 SEGMENTS_SCHEMA_MAX = 10_000
 
 Seconds = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False, description="Seconds.")]
 #: A crowd platform's id: at most 200 characters, none of them a control character.
-PlatformId = Annotated[PlainText, StringConstraints(strip_whitespace=True, max_length=200)]
+#: (The length is checked on the string, before the control characters, so a 422 says
+#: "characters"; after a validator pydantic only knows "items".)
+PlatformId = Annotated[
+    str,
+    StringConstraints(strip_whitespace=True, max_length=200),
+    AfterValidator(refuse_control_characters),
+]
 
 
 class Closed(BaseModel):

@@ -69,7 +69,9 @@ class SceneObject(Strict):
     width: PositiveMetres
     depth: PositiveMetres
     height: PositiveMetres
-    attributes: list[str] = Field(default_factory=list)
+    #: Words such as ``fragile`` (planit.world.vocabulary gives each kind's); bounded, as a
+    #: room may come from a client: at most 16, each an identifier.
+    attributes: list[Identifier] = Field(default_factory=list, max_length=16)
     on: Identifier | None = Field(None, description="The object this one rests on.")
 
     @property
