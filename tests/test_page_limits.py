@@ -6,13 +6,16 @@ page elsewhere that leads back to where the visitor was."""
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from fastapi.dependencies.models import Dependant
+from fastapi.routing import APIRoute
 from fastapi.testclient import TestClient
 from pydantic import SecretStr
 
-from app.api import limits
+from app.api import admin_auth, auth, crowd_calls, limits
 from app.db import SessionFactory
 from app.main import create_app
 from app.settings import Settings
@@ -127,3 +130,56 @@ def test_rate_limits_off_lifts_the_new_limits(
     with _client(settings, **update) as client:
         for path in ("/crowd", "/models", "/admin/login"):
             assert {client.get(path).status_code for _ in range(3)} == {200}, path
+
+
+#: Routes without a rate limit, each with why (app/api/limits.py's docstring says the same).
+UNLIMITED = {
+    "/healthz": "no database; an orchestrator polls it",
+    "/readyz": "one SELECT 1; an orchestrator polls it",
+    "/docs": "a static page",
+    "/redoc": "a static page",
+    "/": "a redirect to /crowd",
+    "/explore": "no database; the plans it grants are limited per address",
+    "/media/heatmaps/v{version_id}/cost_map-{environment_id}.png": "a file, or a drawing the "
+    "handler limits itself (room_maps.ensure_cost_map)",
+}
+
+
+def _routes(routes: list[Any]) -> Iterator[APIRoute]:
+    for route in routes:
+        if isinstance(route, APIRoute):
+            yield route
+        elif hasattr(route, "original_router"):  # an included router
+            yield from _routes(route.original_router.routes)
+
+
+def _calls(dependant: Dependant) -> set[Any]:
+    found: set[Any] = set()
+    for sub in dependant.dependencies:
+        found |= {sub.call} | _calls(sub)
+    return found
+
+
+def test_every_route_takes_a_rate_limit_or_says_why_not(settings: Settings) -> None:
+    """A route added without a limit fails here until it takes one or joins UNLIMITED."""
+    limiting = {
+        auth.read_access,
+        auth.key_required,
+        auth.plan_access,
+        admin_auth.require_admin,
+        crowd_calls.handout_call,
+        crowd_calls.submission_call,
+        crowd_calls.start_call,
+        limits.limit_starts,
+        limits.limit_handouts,
+        limits.limit_submissions,
+        limits.limit_crowd_pages,
+        limits.limit_public_pages,
+        limits.limit_admin_login,
+    }
+    unlimited = sorted(
+        route.path
+        for route in _routes(create_app(settings).routes)
+        if not _calls(route.dependant) & limiting
+    )
+    assert unlimited == sorted(UNLIMITED)

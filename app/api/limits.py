@@ -20,13 +20,16 @@ One place decides (docs/crowd.md "Rate limits and the reservation cap"):
 - **Public pages** (``GET /models``, ``GET /models/heatcloud``) share the anonymous
   research API's bucket per address (``PLANIT_API_ANONYMOUS_RATE_LIMIT``): they show
   what its reads serve.
-- **The admin's login** (``GET`` and ``POST /admin/login``):
+- **The admin's login** (``GET`` and ``POST /admin/login``, and ``POST /admin/logout``):
   :data:`ADMIN_LOGIN_REQUESTS_PER_MINUTE` per address, besides the delay after failed
   logins; **a logged-in admin**: :data:`ADMIN_REQUESTS_PER_MINUTE` per admin, on every
   ``/admin`` route (:func:`app.api.admin_auth.require_admin`).
 - Not limited: ``/healthz``, ``/readyz`` (an orchestrator polls them; ``/readyz`` is one
-  ``SELECT 1``), ``/docs``, ``/redoc``, ``/openapi.json``, ``/explore`` (no database;
-  its plans are limited) and the files under ``/static`` and ``/media``.
+  ``SELECT 1``), ``/docs``, ``/redoc``, ``/openapi.json``, ``/`` (a redirect),
+  ``/explore`` (no database; its plans are limited) and the files under ``/static`` and
+  ``/media`` (a room's cost map drawn on its first request is limited by
+  :func:`app.services.room_maps.ensure_cost_map`). ``tests/test_page_limits.py`` fails on
+  a route that is neither limited nor listed there.
 - ``PLANIT_RATE_LIMITS=off`` turns these, the research API's limits
   (:mod:`app.api.auth`) and the per-address reservation cap
   (:func:`app.services.assignment.check_address_cap`) off.

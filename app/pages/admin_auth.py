@@ -173,7 +173,7 @@ def login(
     return redirect
 
 
-@router.post("/admin/logout", dependencies=[Depends(check_csrf)])
+@router.post("/admin/logout", dependencies=[AdminLoginLimit, Depends(check_csrf)])
 def logout(settings: SettingsDep) -> RedirectResponse:
     response = RedirectResponse(LOGIN_PATH, status_code=status.HTTP_303_SEE_OTHER)
     response.delete_cookie(
