@@ -141,7 +141,7 @@ UNLIMITED = {
     "/": "a redirect to /crowd",
     "/explore": "no database; the plans it grants are limited per address",
     "/media/heatmaps/v{version_id}/cost_map-{environment_id}.png": "a file, or a drawing the "
-    "handler limits itself (room_maps.ensure_cost_map)",
+    "handler limits itself (app.api.heatmaps.room_cost_map)",
 }
 
 

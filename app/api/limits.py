@@ -27,8 +27,8 @@ One place decides (docs/crowd.md "Rate limits and the reservation cap"):
 - Not limited: ``/healthz``, ``/readyz`` (an orchestrator polls them; ``/readyz`` is one
   ``SELECT 1``), ``/docs``, ``/redoc``, ``/openapi.json``, ``/`` (a redirect),
   ``/explore`` (no database; its plans are limited) and the files under ``/static`` and
-  ``/media`` (a room's cost map drawn on its first request is limited by
-  :func:`app.services.room_maps.ensure_cost_map`). ``tests/test_page_limits.py`` fails on
+  ``/media`` (a room's cost map drawn on its first request is limited in
+  :func:`app.api.heatmaps.room_cost_map`). ``tests/test_page_limits.py`` fails on
   a route that is neither limited nor listed there.
 - ``PLANIT_RATE_LIMITS=off`` turns these, the research API's limits
   (:mod:`app.api.auth`) and the per-address reservation cap
