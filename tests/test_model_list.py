@@ -1,17 +1,27 @@
-"""``GET /api/v1/models``: newest first, a bounded page, and ``before`` for the next."""
+"""``GET /api/v1/models``: newest first, a bounded page, and ``before`` for the next; the
+``/models`` page's bounded gallery of rooms."""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 
 import pytest
 from fastapi.testclient import TestClient
 
 from app.api.models import MAX_LISTED_VERSIONS
-from app.db import SessionFactory
+from app.db import SessionFactory, transaction
+from app.models import ModelVersion, utcnow
+from app.pages import models as models_pages
 from app.settings import Settings
 from planit.affordance.params import REFERENCE_PARAMS
-from tests.research_fixtures import research_app, store_model
+from tests.research_fixtures import (
+    ROOM_IDS,
+    research_app,
+    seed_rooms,
+    store_heatmaps,
+    store_model,
+)
 
 
 @pytest.fixture
@@ -52,3 +62,25 @@ def test_the_list_refuses_bad_bounds(client: TestClient, query: dict[str, int | 
     response = client.get("/api/v1/models", params=query)
     assert response.status_code == 422, response.text
     assert response.json()["detail"].split(":")[0] in query
+
+
+def test_the_models_page_shows_a_bounded_gallery_of_rooms(
+    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The rooms the learn drew first, then others by id, up to the cap; the rest a count."""
+    seed_rooms(session_factory)
+    version = store_model(session_factory, REFERENCE_PARAMS)
+    with transaction(session_factory) as session:
+        session.get_one(ModelVersion, version).published_at = utcnow()
+    store_heatmaps(session_factory, version, ["room-d"], kind="cost_map")
+    monkeypatch.setattr(models_pages, "MAX_GALLERY_ROOMS", 2)
+    with TestClient(research_app(settings)) as client:
+        html = client.get("/models").text
+        listed = client.get(f"/api/v1/models/{version}").json()["heatmaps"]
+    gallery = re.search(r'<div class="gallery" id="rooms">(.*?)</div>', html, re.S)
+    assert gallery
+    shown = re.findall(r'alt="cost map of ([\w-]+)"', gallery.group(1))
+    assert shown == ["room-d", "room-a"]  # drawn first, then by id
+    assert "And 3 more rooms" in html
+    # The API still lists every room's cost map.
+    assert sorted(h["key"] for h in listed if h["kind"] == "cost_map") == sorted(ROOM_IDS)

@@ -7,12 +7,15 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse
+from sqlalchemy.orm import Session
 
 from app.api.deps import SessionDep
 from app.api.limits import PublicPageLimit
 from app.api.models import version_out
 from app.schemas.manipulation import HEAT_CLOUD_AXES, HEAT_CLOUD_CELL_M
+from app.schemas.models import HeatmapOut, ModelVersionOut
 from app.schemas.research import ModelVersionId
+from app.services import room_maps
 from app.services.learning import current_version
 from app.services.manipulation_learning import KEY
 from app.services.manipulation_pictures import CLOUD_KIND
@@ -21,16 +24,37 @@ from app.web import templates
 
 router = APIRouter(include_in_schema=False)
 
+#: Rooms whose cost maps the page shows at most (a database may hold 10,000): those the
+#: learn drew first (``PLANIT_LEARN_PUBLISH_ROOMS``, labelled rooms first), then others in
+#: id order; the rest are a count, each one a click away in ``/explore``.
+MAX_GALLERY_ROOMS = 24
+
+
+def gallery_rooms(session: Session, model: ModelVersionOut) -> tuple[list[HeatmapOut], int]:
+    """The rooms' cost maps the page shows, and how many more rooms the version has."""
+    drawn = room_maps.drawn_rooms(session, model.id)
+    rooms = [h for h in model.heatmaps if h.kind == room_maps.COST_MAP_KIND]
+    rooms.sort(key=lambda h: (h.key not in drawn, h.key))
+    return rooms[:MAX_GALLERY_ROOMS], max(0, len(rooms) - MAX_GALLERY_ROOMS)
+
 
 @router.get("/models", response_class=HTMLResponse, dependencies=[PublicPageLimit])
 def models_page(request: Request, session: SessionDep) -> HTMLResponse:
+    """The current model's heatmaps, edge curves, some rooms' cost maps and heat clouds."""
     version = current_version(session)
     model = None if version is None else version_out(session, version)
     manipulation = None if model is None else model.parameters.get(KEY)
+    rooms, more_rooms = ([], 0) if model is None else gallery_rooms(session, model)
     return templates.TemplateResponse(
         request,
         "models.html",
-        {"model": model, "manipulation": manipulation, "cloud_kind": CLOUD_KIND},
+        {
+            "model": model,
+            "manipulation": manipulation,
+            "cloud_kind": CLOUD_KIND,
+            "rooms": rooms,
+            "more_rooms": more_rooms,
+        },
     )
 
 

@@ -172,6 +172,18 @@ def ensure_cost_map(
         return artefact.path
 
 
+def drawn_rooms(session: Session, version_id: int) -> set[str]:
+    """The ids of the rooms whose cost map under the version is drawn (by the learn or on
+    a first request)."""
+    return set(
+        session.scalars(
+            select(Artefact.key).where(
+                Artefact.model_version_id == version_id, Artefact.kind == COST_MAP_KIND
+            )
+        )
+    )
+
+
 def version_pictures(session: Session, version: ModelVersion) -> list[tuple[str, str, str]]:
     """(kind, key, path under the media root) of each picture of the version, by kind and
     key: the stored heatmaps and edge curves, and a cost map of every room (for a
