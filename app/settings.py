@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import secrets
 import shlex
 from enum import StrEnum
@@ -297,7 +298,7 @@ class Settings(BaseSettings):
                 break
         try:
             backend = make_url(url).get_backend_name()
-        except ArgumentError:
+        except (ArgumentError, ValueError):  # ValueError: a port that is not a number
             raise ValueError(
                 "not a SQLAlchemy URL (sqlite:///FILE or postgresql+psycopg://USER@HOST/DB)"
             ) from None
@@ -406,12 +407,17 @@ def describe_invalid(exc: ValidationError) -> str:
     return "invalid setting: " + "; ".join(parts)
 
 
+#: ``user:password@`` in a string that may not parse as a URL.
+_URL_PASSWORD = re.compile(r"([^:/@]*:)[^:/@]*@")
+
+
 def _without_password(url: str) -> str:
-    """``url`` with its password, if it parses as a URL with one, shown as ``***``."""
+    """``url`` with its password, if it has one, shown as ``***`` (also when it does not
+    parse as a URL: then whatever stands between ``user:`` and ``@``)."""
     try:
         return make_url(url).render_as_string(hide_password=True)
-    except ArgumentError:
-        return url
+    except (ArgumentError, ValueError):
+        return _URL_PASSWORD.sub(r"\1***@", url)
 
 
 @lru_cache(maxsize=1)

@@ -336,7 +336,12 @@
     for (const room of rooms) {
       roomSelect.append(new Option(`${room.id} — ${room.name || room.category}`, room.id));
     }
-    const models = await api("/api/v1/models").catch(() => []);
+    let models = await api("/api/v1/models").catch(() => []);
+    if (models.length && !models.some((m) => m.is_current)) {
+      // The list is the newest 100: a current version older than those is asked for.
+      const current = await api("/api/v1/models/latest").catch(() => null);
+      if (current) models = [current, ...models];
+    }
     for (const model of models) {
       const label = `version ${model.id}${model.is_current ? " (current)" : ""}`;
       modelSelect.append(new Option(label, String(model.id), model.is_current, model.is_current));

@@ -137,6 +137,28 @@ def test_a_bad_log_level_or_database_url_is_one_line(
     assert not (fresh_settings / "empty.db").exists()
 
 
+@pytest.mark.parametrize(
+    ("url", "shown"),
+    [
+        # A port that is not a number: SQLAlchemy's ValueError, once a traceback.
+        ("postgresql+psycopg://planit:hunter2@db:54x2/planit", "planit:***@db:54x2"),
+        # Not a URL at all: shown with the password masked all the same.
+        ("postgresql+psycopg//planit:hunter2@db/planit", "planit:***@db"),
+        ("mysql://planit:hunter2@db/planit", "planit:***@db"),
+    ],
+)
+def test_a_bad_database_url_never_shows_its_password(
+    url: str, shown: str, fresh_settings: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("PLANIT_DATABASE_URL", url)
+    result = CliRunner().invoke(cli, ["keys", "list"])
+    assert result.exit_code == 1, result.output
+    assert result.output.startswith("Error: invalid setting: PLANIT_DATABASE_URL="), result.output
+    assert shown in result.output
+    assert "hunter2" not in result.output
+    assert "Traceback" not in result.output
+
+
 @pytest.mark.parametrize("command", sorted(DATABASE_COMMANDS))
 def test_every_database_command_on_an_unmigrated_database_names_the_upgrade(
     command: str, fresh_settings: Path

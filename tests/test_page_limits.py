@@ -113,9 +113,36 @@ def test_a_logged_in_admin_is_limited(
         assert token
         form = {"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)}
         assert client.post("/admin/login", data=form).status_code == 303
-        assert [client.get("/admin/jobs").status_code for _ in range(3)] == [200, 200, 200]
-        _assert_429_page(client.get("/admin/jobs"), "/admin/jobs")
-        _assert_429_page(client.get("/admin/environments"), "/admin/environments")
+        pages = [client.get("/admin/jobs") for _ in range(3)]
+        assert [p.status_code for p in pages] == [200, 200, 200]
+        csrf = re.search(r'name="csrf_token" value="([^"]+)"', pages[0].text)
+        assert csrf
+        # The page links back to what was asked, query and all; a refused form to /admin.
+        _assert_429_page(client.get("/admin/jobs?status=failed"), "/admin/jobs?status=failed")
+        refused = client.post("/admin/keys", data={"name": "k", "csrf_token": csrf.group(1)})
+        _assert_429_page(refused, "/admin")
+
+
+def test_others_at_the_address_cannot_keep_an_admin_from_logging_out(
+    settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(limits, "ADMIN_LOGIN_REQUESTS_PER_MINUTE", 3)
+    admin: dict[str, Any] = {"admin_password": SecretStr(ADMIN_PASSWORD)}
+    app = create_app(settings.model_copy(update=admin))
+    with TestClient(app, client=(ADDRESS, 50000), follow_redirects=False) as client:
+        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', client.get("/admin/login").text)
+        assert token
+        form = {"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)}
+        assert client.post("/admin/login", data=form).status_code == 303
+        csrf = re.search(r'name="csrf_token" value="([^"]+)"', client.get("/admin/jobs").text)
+        assert csrf
+        # Someone else at the same address (no admin cookie) uses up the login bucket.
+        other = TestClient(app, client=(ADDRESS, 50001), follow_redirects=False)
+        assert other.get("/admin/login").status_code == 200
+        assert other.get("/admin/login").status_code == 429
+        out = client.post("/admin/logout", data={"csrf_token": csrf.group(1)})
+        assert out.status_code == 303
+        assert out.headers["location"] == "/admin/login"
 
 
 def test_rate_limits_off_lifts_the_new_limits(
@@ -145,7 +172,7 @@ UNLIMITED = {
 }
 
 
-def _routes(routes: list[Any]) -> Iterator[APIRoute]:
+def _routes(routes: Any) -> Iterator[APIRoute]:
     for route in routes:
         if isinstance(route, APIRoute):
             yield route
@@ -160,8 +187,17 @@ def _calls(dependant: Dependant) -> set[Any]:
     return found
 
 
+#: What the app serves outside FastAPI's routes: neither has a dependency to limit it.
+UNLIMITED_MOUNTS = {
+    "/openapi.json": "the API's description, built once",
+    "/static": "files",
+    "/media": "files (a room's undrawn cost map is a limited route before this mount)",
+}
+
+
 def test_every_route_takes_a_rate_limit_or_says_why_not(settings: Settings) -> None:
-    """A route added without a limit fails here until it takes one or joins UNLIMITED."""
+    """A route added without a limit fails here until it takes one or joins UNLIMITED (a
+    mount or a plain Starlette route: UNLIMITED_MOUNTS)."""
     limiting = {
         auth.read_access,
         auth.key_required,
@@ -177,9 +213,14 @@ def test_every_route_takes_a_rate_limit_or_says_why_not(settings: Settings) -> N
         limits.limit_public_pages,
         limits.limit_admin_login,
     }
+    app = create_app(settings)
     unlimited = sorted(
-        route.path
-        for route in _routes(create_app(settings).routes)
-        if not _calls(route.dependant) & limiting
+        route.path for route in _routes(app.routes) if not _calls(route.dependant) & limiting
     )
     assert unlimited == sorted(UNLIMITED)
+    others = sorted(
+        getattr(route, "path", "")
+        for route in app.routes
+        if not isinstance(route, APIRoute) and not hasattr(route, "original_router")
+    )
+    assert others == sorted(UNLIMITED_MOUNTS)

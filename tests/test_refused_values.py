@@ -69,6 +69,10 @@ def test_names_with_control_characters_are_refused(session_factory: SessionFacto
                 api_keys.create(session, name)
             with pytest.raises(NotFound):
                 api_keys.find(session, name)
+        # A key named before names had to be printable is still found by its name.
+        session.add(ApiKey(name="legacy\tkey", prefix="planit_x", key_hash="0" * 64))
+        session.flush()
+        assert api_keys.find(session, "legacy\tkey").name == "legacy\tkey"
         with pytest.raises(Invalid, match="printable"):
             admins.create(session, f"ada{NUL}", "a long enough password")
         assert admins.find(session, f"ada{NUL}") is None
@@ -87,18 +91,38 @@ def test_the_keys_page_refuses_a_nul_name(
         assert session.scalar(select(func.count()).select_from(ApiKey)) == 0
 
 
-def test_a_value_the_database_refuses_is_a_422_not_a_500() -> None:
+class _ServerError(Exception):
+    """A DBAPI error as psycopg raises it from the server, with its SQLSTATE."""
+
+    def __init__(self, sqlstate: str) -> None:
+        super().__init__(sqlstate)
+        self.sqlstate = sqlstate
+
+
+@pytest.mark.parametrize(
+    ("orig", "status"),
+    [
+        (ValueError("PostgreSQL text fields cannot contain NUL (0x00) bytes"), 422),
+        (_ServerError("22021"), 422),  # character_not_in_repertoire
+        (_ServerError("22012"), 500),  # division_by_zero: a bug, not the client's value
+        (_ServerError("22003"), 500),  # numeric_value_out_of_range
+    ],
+)
+def test_text_the_database_refuses_is_a_422_and_other_data_errors_stay_500s(
+    orig: Exception, status: int
+) -> None:
     app = FastAPI()
     install_error_handlers(app)
 
     @app.get("/api/v1/probe")
     def probe() -> None:
-        raise DataError("SELECT 1", {}, ValueError("cannot contain NUL (0x00) bytes"))
+        raise DataError("SELECT 1", {}, orig)
 
     with TestClient(app, raise_server_exceptions=False) as client:
         response = client.get("/api/v1/probe")
-    assert response.status_code == 422
-    assert "cannot be stored or compared" in response.json()["detail"]
+    assert response.status_code == status
+    if status == 422:
+        assert "cannot be stored or compared" in response.json()["detail"]
 
 
 def test_an_inline_rooms_object_attributes_are_bounded(

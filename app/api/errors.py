@@ -12,10 +12,12 @@ parser's recursion limit, for which FastAPI would answer a bare 400.
 
 When the database cannot be reached (a refused or dropped connection, a connect
 or statement timeout, no pooled connection free in time), the answer is 503 with
-``Retry-After``, never a 500: JSON under ``/api/``, a short page elsewhere. A value the
-database refuses (a ``DataError``: PostgreSQL refuses NUL in text, SQLite does not) is
-a 422: the routes check what they bind, so one that reaches the database is logged as
-a missed check, but it is the client's value, not the server's fault.
+``Retry-After``, never a 500: JSON under ``/api/``, a short page elsewhere. Text the
+database cannot hold (psycopg refuses a NUL before sending it, a server refuses a
+character its encoding lacks: :func:`_text_refused`) is a 422: the routes check what they
+bind, so one that reaches the database is logged as a missed check, but it is the
+client's value. Every other ``DataError`` (a division by zero, an overflow) is a bug
+and stays a 500.
 """
 
 from __future__ import annotations
@@ -158,7 +160,14 @@ async def _rate_limited(request: Request, exc: Exception) -> Response:
         return JSONResponse({"detail": str(exc)}, status_code=code, headers=headers)
     path = request.url.path
     crowd = path == "/" or path.startswith("/crowd")
-    again = "/crowd/task" if path.startswith("/crowd/task") else "/crowd" if crowd else path
+    if crowd:
+        again = "/crowd/task" if path.startswith("/crowd/task") else "/crowd"
+    elif request.method == "GET":  # the page asked for, query and all
+        again = path + (f"?{request.url.query}" if request.url.query else "")
+    elif path == "/admin/login":
+        again = path
+    else:  # a form's post: back to where forms live, not to a route with no GET
+        again = "/admin" if path.startswith("/admin") else "/"
     return templates.TemplateResponse(
         request,
         "crowd/slow_down.html",
@@ -177,11 +186,24 @@ async def _rate_limited(request: Request, exc: Exception) -> Response:
 DATABASE_RETRY_AFTER_S = 5
 
 
+#: SQLSTATEs of text the server cannot store: character_not_in_repertoire and
+#: untranslatable_character.
+TEXT_SQLSTATES = frozenset({"22021", "22P05"})
+
+
+def _text_refused(exc: DataError) -> bool:
+    """Whether the driver refused a value before the server saw it (no SQLSTATE: psycopg's
+    "PostgreSQL text fields cannot contain NUL (0x00) bytes") or the server refused text
+    it cannot encode."""
+    sqlstate = getattr(exc.orig, "sqlstate", None)
+    return sqlstate is None or sqlstate in TEXT_SQLSTATES
+
+
 async def _database_unavailable(request: Request, exc: Exception) -> Response:
-    """503 with ``Retry-After`` while the database is unreachable; 422 for a value it
-    refuses (``DataError``); other database errors (a constraint, a bug) stay 500s."""
-    if isinstance(exc, DataError):
-        log.warning("a request's value reached the database unchecked: %s", exc.orig)
+    """503 with ``Retry-After`` while the database is unreachable; 422 for text it cannot
+    hold (:func:`_text_refused`); other database errors (a constraint, a bug) stay 500s."""
+    if isinstance(exc, DataError) and _text_refused(exc):
+        log.warning("a request's text reached the database unchecked: %s", exc.orig)
         return JSONResponse(
             {"detail": "a value in this request cannot be stored or compared (e.g. a NUL)"},
             status_code=status.HTTP_422_UNPROCESSABLE_CONTENT,

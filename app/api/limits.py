@@ -20,10 +20,11 @@ One place decides (docs/crowd.md "Rate limits and the reservation cap"):
 - **Public pages** (``GET /models``, ``GET /models/heatcloud``) share the anonymous
   research API's bucket per address (``PLANIT_API_ANONYMOUS_RATE_LIMIT``): they show
   what its reads serve.
-- **The admin's login** (``GET`` and ``POST /admin/login``, and ``POST /admin/logout``):
+- **The admin's login** (``GET`` and ``POST /admin/login``):
   :data:`ADMIN_LOGIN_REQUESTS_PER_MINUTE` per address, besides the delay after failed
   logins; **a logged-in admin**: :data:`ADMIN_REQUESTS_PER_MINUTE` per admin, on every
-  ``/admin`` route (:func:`app.api.admin_auth.require_admin`).
+  other ``/admin`` route, ``POST /admin/logout`` included
+  (:func:`app.api.admin_auth.require_admin`).
 - Not limited: ``/healthz``, ``/readyz`` (an orchestrator polls them; ``/readyz`` is one
   ``SELECT 1``), ``/docs``, ``/redoc``, ``/openapi.json``, ``/`` (a redirect),
   ``/explore`` (no database; its plans are limited) and the files under ``/static`` and

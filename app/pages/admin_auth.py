@@ -24,6 +24,7 @@ from app.api.admin_auth import (
     check_csrf,
     env_admin_hash,
     login_delay,
+    require_admin,
     safe_next,
 )
 from app.api.deps import SessionDep, SettingsDep
@@ -173,8 +174,10 @@ def login(
     return redirect
 
 
-@router.post("/admin/logout", dependencies=[AdminLoginLimit, Depends(check_csrf)])
+@router.post("/admin/logout", dependencies=[Depends(require_admin), Depends(check_csrf)])
 def logout(settings: SettingsDep) -> RedirectResponse:
+    """End the session: the admin's own bucket, not the login's, so others at the same
+    address cannot keep an admin from logging out."""
     response = RedirectResponse(LOGIN_PATH, status_code=status.HTTP_303_SEE_OTHER)
     response.delete_cookie(
         SESSION_COOKIE, path=HOME_PATH, httponly=True, samesite="lax", secure=_secure(settings)

@@ -15,13 +15,15 @@ from app.services.text import refuse_control_characters
 SEGMENTS_SCHEMA_MAX = 10_000
 
 Seconds = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False, description="Seconds.")]
-#: A crowd platform's id: at most 200 characters, none of them a control character.
-#: (The length is checked on the string, before the control characters, so a 422 says
-#: "characters"; after a validator pydantic only knows "items".)
+#: A crowd platform's id: at most 200 characters, none of them a control character (a tab
+#: or newline at either end too: the check runs before the spaces are trimmed). The
+#: length is checked on the string first, so a 422 says "characters" (after a validator
+#: pydantic only knows "items").
 PlatformId = Annotated[
     str,
-    StringConstraints(strip_whitespace=True, max_length=200),
+    StringConstraints(max_length=200),
     AfterValidator(refuse_control_characters),
+    AfterValidator(str.strip),
 ]
 
 

@@ -93,7 +93,9 @@ def list_keys(session: Session) -> list[ApiKey]:
 def find(session: Session, name_or_id: str) -> ApiKey:
     """The key with this id (digits) or name; :class:`NotFound` otherwise."""
     text = name_or_id.strip()
-    if len(text) > MAX_NAME_CHARS or not text.isprintable():
+    # No key can have a NUL (PostgreSQL refuses one as a value); a name stored before names
+    # had to be printable (a tab, say) is still found.
+    if len(text) > MAX_NAME_CHARS or "\x00" in text:
         raise NotFound(f"no API key with id or name {text!r} (see `planit keys list`)")
     query = select(ApiKey).where(
         ApiKey.id == int(text) if text.isdigit() and len(text) < 19 else ApiKey.name == text

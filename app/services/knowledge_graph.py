@@ -27,7 +27,8 @@ from planit.manipulation.params import params_to_json as pairs_to_json
 from planit.manipulation.spec import HUMAN_ATTRIBUTES
 from planit.world.vocabulary import ACTIVITY_TARGETS, OBJECT_KINDS, ActivityType, ObjectType
 
-#: Most model versions listed (the newest); a graph is a summary, /api/v1/models has them all.
+#: Most model versions listed (the newest); a graph is a summary, /api/v1/models pages
+#: through them all (``before=``).
 MAX_MODEL_VERSIONS = 100
 #: Terms whose values are links to other nodes.
 EDGE_TERMS = (
