@@ -462,3 +462,18 @@ def test_a_key_form_says_what_is_wrong(client: TestClient, csrf: str) -> None:
         assert "rate limit" in bad.text
     forged = client.post("/admin/keys", data={"csrf_token": "nope", "name": "lab-c"})
     assert forged.status_code == 403
+
+
+def test_overview_counts_rooms_and_manipulation_scenes_apart(
+    client: TestClient, session_factory: SessionFactory
+) -> None:
+    from app.services import manipulation
+    from tests.manipulation_fixtures import reachable_scene
+
+    seed_trajectories(session_factory, 1)
+    with transaction(session_factory) as session:
+        manipulation.add_scene(session, reachable_scene("knife", scene_id="knife-0"), seed=None)
+    data = client.get("/admin/overview.json").json()
+    assert (data["rooms"], data["scenes"]) == (1, 1)
+    html = client.get("/admin").text
+    assert (_count(html, "rooms"), _count(html, "scenes")) == (1, 1)

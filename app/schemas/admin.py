@@ -37,6 +37,7 @@ class OverviewOut(BaseModel):
             "example": {
                 "generated_at": "2026-12-15T09:00:00Z",
                 "rooms": 12,
+                "scenes": 0,
                 "trajectories": 240,
                 "labels": {"crowd": 410, "simulated": 2000, "imported": 0},
                 "annotators": {"generic": 30, "simulated": 20},
@@ -60,7 +61,8 @@ class OverviewOut(BaseModel):
     )
 
     generated_at: dt.datetime
-    rooms: int = Field(ge=0)
+    rooms: int = Field(ge=0, description="Navigation rooms.")
+    scenes: int = Field(ge=0, description="Manipulation scenes.")
     trajectories: int = Field(ge=0)
     labels: dict[str, int] = Field(description="Label submissions per source (crowd, simulated…).")
     annotators: dict[str, int] = Field(description="Annotators per source, none left out.")

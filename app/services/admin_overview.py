@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session
 from app.models import (
     Annotator,
     Environment,
+    EnvironmentCategory,
     Job,
     JobStatus,
     LabelSource,
@@ -27,6 +28,7 @@ from app.models import (
 )
 from app.schemas.admin import HourOfLabels, OverviewOut, RenderProgress
 from app.services import jobs
+from app.services.world import is_navigation
 
 #: Hours the labels-per-hour chart covers, the current one included.
 LABEL_HOURS = 48
@@ -34,7 +36,8 @@ RENDER_KIND = "render_video"
 
 
 def overview(session: Session, *, now: dt.datetime | None = None) -> OverviewOut:
-    """Counts of rooms, trajectories, videos, labels, annotators, jobs, workers, models."""
+    """Counts of rooms, manipulation scenes, trajectories (held-object paths included),
+    videos, labels, annotators, jobs, workers, models."""
     now = now or utcnow()
     job_counts = jobs.count_by_status(session)
     label_counts = dict.fromkeys((s.value for s in LabelSource), 0)
@@ -54,7 +57,13 @@ def overview(session: Session, *, now: dt.datetime | None = None) -> OverviewOut
     current = session.scalar(select(ModelVersion.id).where(ModelVersion.is_current))
     return OverviewOut(
         generated_at=now,
-        rooms=_count(session, select(func.count()).select_from(Environment)),
+        rooms=_count(session, select(func.count()).select_from(Environment).where(is_navigation())),
+        scenes=_count(
+            session,
+            select(func.count())
+            .select_from(Environment)
+            .where(Environment.category == EnvironmentCategory.manipulation),
+        ),
         trajectories=n_trajectories,
         labels=label_counts,
         annotators=annotator_counts,
