@@ -30,7 +30,7 @@ from app.db import build_engine
 from app.logs import configure_logging
 from app.models import Job, JobStatus
 from app.services import jobs
-from app.settings import get_settings
+from app.settings import get_settings, shown_database_url
 
 #: How long ``planit demo`` waits for its children after Ctrl-C before killing them.
 DEMO_STOP_GRACE_S = 15.0
@@ -128,7 +128,7 @@ def demo(host: str, port: int) -> None:
     """Migrate the embedded database, then run the server and one worker until Ctrl-C."""
     settings = get_settings()
     revision = migrate.upgrade_database(settings)
-    click.echo(f"database {settings.database_url} at revision {revision}")
+    click.echo(f"database {shown_database_url(settings.database_url)} at revision {revision}")
     seed_demo_rooms()
     me = [sys.executable, "-m", "worker.cli"]
     # Own process groups: Ctrl-C reaches only us, and each child gets exactly one SIGTERM.

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import secrets
 import shlex
 from enum import StrEnum
@@ -399,7 +398,7 @@ def describe_invalid(exc: ValidationError) -> str:
             value = error.get("input")
             text = value if isinstance(value, str) else json.dumps(value, default=str)
             if name == "database_url":
-                text = _without_password(text)
+                text = shown_database_url(text)
             if len(text) > MAX_SHOWN_VALUE:
                 text = text[:MAX_SHOWN_VALUE] + "…"
             shown = shlex.quote(text)
@@ -407,17 +406,24 @@ def describe_invalid(exc: ValidationError) -> str:
     return "invalid setting: " + "; ".join(parts)
 
 
-#: ``user:password@`` in a string that may not parse as a URL.
-_URL_PASSWORD = re.compile(r"([^:/@]*:)[^:/@]*@")
+#: What an error shows instead of a database URL that does not parse (it may hold a
+#: password in any of the forms libpq and SQLAlchemy read).
+UNSHOWN_URL = "(not shown: it does not parse, and may hold a password)"
 
 
-def _without_password(url: str) -> str:
-    """``url`` with its password, if it has one, shown as ``***`` (also when it does not
-    parse as a URL: then whatever stands between ``user:`` and ``@``)."""
+def shown_database_url(url: str) -> str:
+    """``url`` as a person may see it: its password (in the authority or as a query
+    parameter whose name holds "pass") as ``***``; :data:`UNSHOWN_URL` if it does not
+    parse."""
     try:
-        return make_url(url).render_as_string(hide_password=True)
+        parsed = make_url(url)
     except (ArgumentError, ValueError):
-        return _URL_PASSWORD.sub(r"\1***@", url)
+        return UNSHOWN_URL
+    if parsed.query:
+        parsed = parsed.set(
+            query={k: ("***" if "pass" in k.lower() else v) for k, v in parsed.query.items()}
+        )
+    return parsed.render_as_string(hide_password=True)
 
 
 @lru_cache(maxsize=1)

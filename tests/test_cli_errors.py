@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 from app.cli import cli
-from app.settings import Settings, get_settings
+from app.settings import UNSHOWN_URL, Settings, get_settings
 from tests.helpers import run_planit
 from worker.cli import worker_command
 
@@ -141,10 +141,14 @@ def test_a_bad_log_level_or_database_url_is_one_line(
     ("url", "shown"),
     [
         # A port that is not a number: SQLAlchemy's ValueError, once a traceback.
-        ("postgresql+psycopg://planit:hunter2@db:54x2/planit", "planit:***@db:54x2"),
-        # Not a URL at all: shown with the password masked all the same.
-        ("postgresql+psycopg//planit:hunter2@db/planit", "planit:***@db"),
-        ("mysql://planit:hunter2@db/planit", "planit:***@db"),
+        ("postgresql+psycopg://planit:hunter2@db:54x2/planit", UNSHOWN_URL),
+        # Not a URL at all, or libpq's key=value form: not shown.
+        ("postgresql+psycopg//planit:hunter2@db/planit", UNSHOWN_URL),
+        ("host=db user=planit password=hunter2 dbname=planit", UNSHOWN_URL),
+        # A URL of another backend: shown, the password masked, in the authority or query.
+        ("mysql://planit:hunter2@db/planit", "mysql://planit:***@db/planit"),
+        ("mysql://planit:hun%2Fter2@db/planit", "mysql://planit:***@db/planit"),
+        ("mysql://db/planit?user=planit&password=hunter2", "?password=%2A%2A%2A&user=planit"),
     ],
 )
 def test_a_bad_database_url_never_shows_its_password(

@@ -67,20 +67,22 @@ def test_the_list_refuses_bad_bounds(client: TestClient, query: dict[str, int | 
 def test_the_models_page_shows_a_bounded_gallery_of_rooms(
     settings: Settings, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The rooms the learn drew first, then others by id, up to the cap; the rest a count."""
+    """The rooms drawn first (in the order they were), then others by id, up to the cap;
+    the rest a count."""
     seed_rooms(session_factory)
     version = store_model(session_factory, REFERENCE_PARAMS)
     with transaction(session_factory) as session:
         session.get_one(ModelVersion, version).published_at = utcnow()
-    store_heatmaps(session_factory, version, ["room-d"], kind="cost_map")
-    monkeypatch.setattr(models_pages, "MAX_GALLERY_ROOMS", 2)
+    store_heatmaps(session_factory, version, ["room-e"], kind="cost_map")  # the learn's
+    store_heatmaps(session_factory, version, ["room-c"], kind="cost_map")  # on a request
+    monkeypatch.setattr(models_pages, "MAX_GALLERY_ROOMS", 3)
     with TestClient(research_app(settings)) as client:
         html = client.get("/models").text
         listed = client.get(f"/api/v1/models/{version}").json()["heatmaps"]
     gallery = re.search(r'<div class="gallery" id="rooms">(.*?)</div>', html, re.S)
     assert gallery
     shown = re.findall(r'alt="cost map of ([\w-]+)"', gallery.group(1))
-    assert shown == ["room-d", "room-a"]  # drawn first, then by id
-    assert "And 3 more rooms" in html
+    assert shown == ["room-e", "room-c", "room-a"]  # drawn first, in that order, then by id
+    assert "And 2 more rooms" in html
     # The API still lists every room's cost map.
     assert sorted(h["key"] for h in listed if h["kind"] == "cost_map") == sorted(ROOM_IDS)

@@ -65,8 +65,9 @@ def test_the_crowd_pages_take_the_address_bucket(
     with _client(settings, crowd_address_requests_per_minute=3) as client:
         codes = [client.get("/crowd").status_code for _ in range(3)]
         assert codes == [200, 200, 200]
-        _assert_429_page(client.get("/crowd"), "/crowd")
-        _assert_429_page(client.get("/crowd/done"), "/crowd")
+        # Back to the page asked for, a worker's platform id and all.
+        _assert_429_page(client.get("/crowd?PROLIFIC_PID=p-1"), "/crowd?PROLIFIC_PID=p-1")
+        _assert_429_page(client.get("/crowd/done"), "/crowd/done")
         assert "paused new tasks" in client.get("/crowd").text  # the crowd's wording
 
 
@@ -172,12 +173,13 @@ UNLIMITED = {
 }
 
 
-def _routes(routes: Any) -> Iterator[APIRoute]:
+def _routes(routes: Any) -> Iterator[Any]:
+    """Every route the app serves, those of included routers too, of whatever type."""
     for route in routes:
-        if isinstance(route, APIRoute):
-            yield route
-        elif hasattr(route, "original_router"):  # an included router
+        if hasattr(route, "original_router"):  # an included router
             yield from _routes(route.original_router.routes)
+        else:
+            yield route
 
 
 def _calls(dependant: Dependant) -> set[Any]:
@@ -213,14 +215,13 @@ def test_every_route_takes_a_rate_limit_or_says_why_not(settings: Settings) -> N
         limits.limit_public_pages,
         limits.limit_admin_login,
     }
-    app = create_app(settings)
+    routes = list(_routes(create_app(settings).routes))
     unlimited = sorted(
-        route.path for route in _routes(app.routes) if not _calls(route.dependant) & limiting
+        route.path
+        for route in routes
+        if isinstance(route, APIRoute) and not _calls(route.dependant) & limiting
     )
     assert unlimited == sorted(UNLIMITED)
-    others = sorted(
-        getattr(route, "path", "")
-        for route in app.routes
-        if not isinstance(route, APIRoute) and not hasattr(route, "original_router")
-    )
+    # Mounts, WebSocket and plain Starlette routes have no dependencies to limit them.
+    others = sorted(getattr(r, "path", repr(r)) for r in routes if not isinstance(r, APIRoute))
     assert others == sorted(UNLIMITED_MOUNTS)

@@ -69,6 +69,9 @@ def test_names_with_control_characters_are_refused(session_factory: SessionFacto
                 api_keys.create(session, name)
             with pytest.raises(NotFound):
                 api_keys.find(session, name)
+        for name in ("\udcff", "\u00b2"):  # a lone surrogate; a digit that is not an id
+            with pytest.raises(NotFound):
+                api_keys.find(session, name)
         # A key named before names had to be printable is still found by its name.
         session.add(ApiKey(name="legacy\tkey", prefix="planit_x", key_hash="0" * 64))
         session.flush()
@@ -104,6 +107,7 @@ class _ServerError(Exception):
     [
         (ValueError("PostgreSQL text fields cannot contain NUL (0x00) bytes"), 422),
         (_ServerError("22021"), 422),  # character_not_in_repertoire
+        (ValueError("timestamp too large (after year 10K)"), 500),  # the driver's, not text
         (_ServerError("22012"), 500),  # division_by_zero: a bug, not the client's value
         (_ServerError("22003"), 500),  # numeric_value_out_of_range
     ],

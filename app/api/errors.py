@@ -160,10 +160,11 @@ async def _rate_limited(request: Request, exc: Exception) -> Response:
         return JSONResponse({"detail": str(exc)}, status_code=code, headers=headers)
     path = request.url.path
     crowd = path == "/" or path.startswith("/crowd")
-    if crowd:
-        again = "/crowd/task" if path.startswith("/crowd/task") else "/crowd"
-    elif request.method == "GET":  # the page asked for, query and all
-        again = path + (f"?{request.url.query}" if request.url.query else "")
+    query = f"?{request.url.query}" if request.url.query else ""
+    if crowd and request.method != "GET":  # a form's post: back to the entry page
+        again = "/crowd"
+    elif request.method == "GET":  # the page asked for, query (a worker's platform ids) and all
+        again = path + query
     elif path == "/admin/login":
         again = path
     else:  # a form's post: back to where forms live, not to a route with no GET
@@ -191,12 +192,17 @@ DATABASE_RETRY_AFTER_S = 5
 TEXT_SQLSTATES = frozenset({"22021", "22P05"})
 
 
+#: How psycopg words its refusal of a NUL in text (raised before the server sees it, so
+#: without a SQLSTATE).
+NUL_REFUSAL = "cannot contain NUL (0x00) bytes"
+
+
 def _text_refused(exc: DataError) -> bool:
-    """Whether the driver refused a value before the server saw it (no SQLSTATE: psycopg's
-    "PostgreSQL text fields cannot contain NUL (0x00) bytes") or the server refused text
-    it cannot encode."""
+    """Whether the value refused is text the database cannot hold: a NUL, which psycopg
+    refuses itself, or a character the server's encoding lacks. Any other DataError (the
+    driver's or the server's: a division by zero, an overflow, a bad timestamp) is not."""
     sqlstate = getattr(exc.orig, "sqlstate", None)
-    return sqlstate is None or sqlstate in TEXT_SQLSTATES
+    return sqlstate in TEXT_SQLSTATES or (sqlstate is None and NUL_REFUSAL in str(exc.orig))
 
 
 async def _database_unavailable(request: Request, exc: Exception) -> Response:

@@ -24,17 +24,18 @@ from app.web import templates
 
 router = APIRouter(include_in_schema=False)
 
-#: Rooms whose cost maps the page shows at most (a database may hold 10,000): those the
-#: learn drew first (``PLANIT_LEARN_PUBLISH_ROOMS``, labelled rooms first), then others in
-#: id order; the rest are a count, each one a click away in ``/explore``.
+#: Rooms whose cost maps the page shows at most (a database may hold 10,000): those drawn
+#: first (the learn's ``PLANIT_LEARN_PUBLISH_ROOMS``, labelled rooms first, then any drawn
+#: on a request), then others in id order; the rest are a count.
 MAX_GALLERY_ROOMS = 24
 
 
 def gallery_rooms(session: Session, model: ModelVersionOut) -> tuple[list[HeatmapOut], int]:
     """The rooms' cost maps the page shows, and how many more rooms the version has."""
-    drawn = room_maps.drawn_rooms(session, model.id)
+    first = room_maps.drawn_rooms(session, model.id, MAX_GALLERY_ROOMS)
+    order = {key: i for i, key in enumerate(first)}
     rooms = [h for h in model.heatmaps if h.kind == room_maps.COST_MAP_KIND]
-    rooms.sort(key=lambda h: (h.key not in drawn, h.key))
+    rooms.sort(key=lambda h: (order.get(h.key, len(order)), h.key))
     return rooms[:MAX_GALLERY_ROOMS], max(0, len(rooms) - MAX_GALLERY_ROOMS)
 
 

@@ -90,16 +90,20 @@ def list_keys(session: Session) -> list[ApiKey]:
     return list(session.scalars(select(ApiKey).order_by(ApiKey.id)))
 
 
+#: The lone surrogates' range (a file name or argument that is not UTF-8 arrives as them).
+_SURROGATE, _LAST = "\ud800", "\udfff"
+
+
 def find(session: Session, name_or_id: str) -> ApiKey:
     """The key with this id (digits) or name; :class:`NotFound` otherwise."""
     text = name_or_id.strip()
-    # No key can have a NUL (PostgreSQL refuses one as a value); a name stored before names
-    # had to be printable (a tab, say) is still found.
-    if len(text) > MAX_NAME_CHARS or "\x00" in text:
+    # No key can have a NUL (PostgreSQL refuses one as a value) or a lone surrogate (no
+    # database encodes one); a name stored before names had to be printable (a tab, say)
+    # is still found.
+    if len(text) > MAX_NAME_CHARS or "\x00" in text or any(_SURROGATE <= c <= _LAST for c in text):
         raise NotFound(f"no API key with id or name {text!r} (see `planit keys list`)")
-    query = select(ApiKey).where(
-        ApiKey.id == int(text) if text.isdigit() and len(text) < 19 else ApiKey.name == text
-    )
+    by_id = text.isascii() and text.isdigit() and len(text) < 19  # "²" is a digit, not an id
+    query = select(ApiKey).where(ApiKey.id == int(text) if by_id else ApiKey.name == text)
     key = session.scalar(query)
     if key is None:
         raise NotFound(f"no API key with id or name {text!r} (see `planit keys list`)")

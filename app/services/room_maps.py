@@ -172,14 +172,16 @@ def ensure_cost_map(
         return artefact.path
 
 
-def drawn_rooms(session: Session, version_id: int) -> set[str]:
-    """The ids of the rooms whose cost map under the version is drawn (by the learn or on
-    a first request)."""
-    return set(
+def drawn_rooms(session: Session, version_id: int, limit: int) -> list[str]:
+    """The ids of the first ``limit`` rooms whose cost map under the version was drawn, in
+    the order they were: the learn's (:func:`rooms_to_publish`, labelled rooms first), then
+    those drawn on a first request."""
+    return list(
         session.scalars(
-            select(Artefact.key).where(
-                Artefact.model_version_id == version_id, Artefact.kind == COST_MAP_KIND
-            )
+            select(Artefact.key)
+            .where(Artefact.model_version_id == version_id, Artefact.kind == COST_MAP_KIND)
+            .order_by(Artefact.id)
+            .limit(limit)
         )
     )
 
