@@ -401,14 +401,14 @@ def describe_invalid(exc: ValidationError) -> str:
                 text = shown_database_url(text)
             if len(text) > MAX_SHOWN_VALUE:
                 text = text[:MAX_SHOWN_VALUE] + "…"
-            shown = shlex.quote(text)
+            shown = text if text == UNSHOWN_URL else shlex.quote(text)
         parts.append(f"PLANIT_{name.upper()}={shown}: {rule}")
     return "invalid setting: " + "; ".join(parts)
 
 
 #: What an error shows instead of a database URL that does not parse (it may hold a
 #: password in any of the forms libpq and SQLAlchemy read).
-UNSHOWN_URL = "(not shown: it does not parse, and may hold a password)"
+UNSHOWN_URL = "(hidden: it does not parse as a URL, so a password may be anywhere in it)"
 
 
 def shown_database_url(url: str) -> str:

@@ -133,7 +133,8 @@ def test_a_bad_log_level_or_database_url_is_one_line(
     result = CliRunner().invoke(cli, _words(command, fresh_settings))
     assert result.exit_code == 1, result.output
     rule = LATE_FAILURES[name, value]
-    assert result.output.strip() == f"Error: invalid setting: {name}={value}: {rule}"
+    shown = UNSHOWN_URL if name == "PLANIT_DATABASE_URL" else value  # it may hold a password
+    assert result.output.strip() == f"Error: invalid setting: {name}={shown}: {rule}"
     assert not (fresh_settings / "empty.db").exists()
 
 
