@@ -38,6 +38,13 @@ def _assert_429_page(response: Any, again: str) -> None:
     assert f'href="{again}"' in response.text
 
 
+def _login_form(client: TestClient, name: str, password: str) -> dict[str, str]:
+    """The login form's fields, with the token the login page hands out (one request)."""
+    token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', client.get("/admin/login").text)
+    assert token
+    return {"name": name, "password": password, "csrf_token": token.group(1)}
+
+
 def test_finishing_takes_the_handout_limits(
     settings: Settings, session_factory: SessionFactory
 ) -> None:
@@ -92,10 +99,7 @@ def test_the_login_is_limited_per_address(
     monkeypatch.setattr(limits, "ADMIN_LOGIN_REQUESTS_PER_MINUTE", 3)
     admin: dict[str, Any] = {"admin_password": SecretStr(ADMIN_PASSWORD)}
     with _client(settings, **admin) as client:
-        page = client.get("/admin/login")
-        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', page.text)
-        assert token
-        form = {"name": "nobody", "password": "wrong password", "csrf_token": token.group(1)}
+        form = _login_form(client, "nobody", "wrong password")
         assert client.post("/admin/login", data=form).status_code == 401
         assert client.post("/admin/login", data={**form, "csrf_token": "stale"}).status_code == 403
         # A stale form counted as much as a wrong password: the fourth request is refused.
@@ -109,10 +113,7 @@ def test_a_logged_in_admin_is_limited(
     monkeypatch.setattr(limits, "ADMIN_REQUESTS_PER_MINUTE", 3)
     admin: dict[str, Any] = {"admin_password": SecretStr(ADMIN_PASSWORD)}
     with _client(settings, **admin) as client:
-        page = client.get("/admin/login")
-        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', page.text)
-        assert token
-        form = {"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)}
+        form = _login_form(client, "admin", ADMIN_PASSWORD)
         assert client.post("/admin/login", data=form).status_code == 303
         pages = [client.get("/admin/jobs") for _ in range(3)]
         assert [p.status_code for p in pages] == [200, 200, 200]
@@ -131,9 +132,7 @@ def test_others_at_the_address_cannot_keep_an_admin_from_logging_out(
     admin: dict[str, Any] = {"admin_password": SecretStr(ADMIN_PASSWORD)}
     app = create_app(settings.model_copy(update=admin))
     with TestClient(app, client=(ADDRESS, 50000), follow_redirects=False) as client:
-        token = re.search(r'name="csrf_token" value="([0-9a-f]+)"', client.get("/admin/login").text)
-        assert token
-        form = {"name": "admin", "password": ADMIN_PASSWORD, "csrf_token": token.group(1)}
+        form = _login_form(client, "admin", ADMIN_PASSWORD)
         assert client.post("/admin/login", data=form).status_code == 303
         csrf = re.search(r'name="csrf_token" value="([^"]+)"', client.get("/admin/jobs").text)
         assert csrf
