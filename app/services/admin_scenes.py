@@ -20,7 +20,7 @@ from app.services.errors import NotFound
 from app.services.learning import current_version
 from app.services.manipulation_learning import KEY
 from app.services.manipulation_views import grid_shape, manipulation_params, stored_scene
-from planit.manipulation.spec import HUMAN_ATTRIBUTES, ManipulationScene
+from planit.manipulation.spec import HUMAN_ATTRIBUTES, Attribute, ManipulationScene
 
 #: The heat cloud's cell side, m, and the share of reachable cells it leaves out: the
 #: reference clouds' (``planit.manipulation.reference``), so the two pictures compare.
@@ -147,14 +147,14 @@ class SceneDetail:
     model_version: int | None
 
 
-def _attributes(attributes: frozenset[object]) -> str:
-    return ", ".join(sorted(str(getattr(a, "value", a)) for a in attributes))
+def _attributes(attributes: frozenset[Attribute]) -> str:
+    return ", ".join(sorted(a.value for a in attributes))
 
 
 def scene_detail(session: Session, scene_id: str) -> SceneDetail:
     """The scene, what is on and around its surface, its paths; NotFound for no scene."""
     scene = stored_scene(session, scene_id)
-    env = session.get_one(Environment, scene_id)
+    env = session.get_one(Environment, scene_id)  # loaded by stored_scene: no second query
     things = [
         ThingRow(
             id=o.id,
@@ -173,8 +173,11 @@ def scene_detail(session: Session, scene_id: str) -> SceneDetail:
         )
         for p in scene.people
     ]
-    trajectories = session.scalars(
-        select(Trajectory).where(Trajectory.environment_id == scene_id).order_by(Trajectory.id)
+    # The columns the page shows, not the waypoints.
+    trajectories = session.execute(
+        select(Trajectory.id, Trajectory.duration_s, Trajectory.length_m)
+        .where(Trajectory.environment_id == scene_id)
+        .order_by(Trajectory.id)
     ).all()
     rendered = set(
         session.scalars(
@@ -202,16 +205,14 @@ def scene_detail(session: Session, scene_id: str) -> SceneDetail:
         for t in trajectories
     ]
     version = current_version(session)
-    with_model = (
-        version is not None and isinstance(version.parameters, dict) and KEY in version.parameters
-    )
+    with_model = version is not None and KEY in version.parameters
     return SceneDetail(
         environment=env,
         scene=scene,
         held_attributes=_attributes(scene.held.attributes),
         things=things,
         paths=paths,
-        model_version=version.id if with_model and version is not None else None,
+        model_version=version.id if version is not None and with_model else None,
     )
 
 
