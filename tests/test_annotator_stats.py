@@ -48,9 +48,9 @@ def crowd(session_factory: SessionFactory) -> dict[str, int]:
 def test_stats_worked_by_hand(session_factory: SessionFactory, crowd: dict[str, int]) -> None:
     with session_factory() as session:
         listing = annotator_stats.list_annotators(session)
-    stats = {s.external_id: s for s in listing.annotators}
+    stats = {s.external_id: s for s in listing.rows}
     assert listing.total == 5
-    assert [s.external_id for s in listing.annotators][:2] == ["ann", "bob"]  # 2 labels each
+    assert [s.external_id for s in listing.rows][:2] == ["ann", "bob"]  # 2 labels each
     ann, bob, cat, dan, eve = (stats[n] for n in ("ann", "bob", "cat", "dan", "eve"))
     assert ann.agreement_with_others == pytest.approx((1.0 + 0.5) / 2)
     assert bob.agreement_with_others == pytest.approx((1.0 + 0.5) / 2)
@@ -96,13 +96,13 @@ def test_filter_sort_and_pages(session_factory: SessionFactory, crowd: dict[str,
         gold = annotator_stats.list_annotators(session, sort=SortKey.gold)
         page2 = annotator_stats.list_annotators(session, page=2, per_page=2)
         past = annotator_stats.list_annotators(session, page=9, per_page=2)
-    assert [(s.external_id, s.banned_by) for s in banned.annotators] == [("dan", "root")]
-    assert banned.annotators[0].banned_at is not None
-    assert {s.external_id for s in active.annotators} == {"ann", "bob", "cat", "eve"}
+    assert [(s.external_id, s.banned_by) for s in banned.rows] == [("dan", "root")]
+    assert banned.rows[0].banned_at is not None
+    assert {s.external_id for s in active.rows} == {"ann", "bob", "cat", "eve"}
     # Best gold first, those without gold after (by labels, then id).
-    assert [s.external_id for s in gold.annotators] == ["cat", "ann", "bob", "dan", "eve"]
-    assert (page2.total, page2.n_pages, len(page2.annotators)) == (5, 3, 2)
-    assert past.annotators == []
+    assert [s.external_id for s in gold.rows] == ["cat", "ann", "bob", "dan", "eve"]
+    assert (page2.total, page2.n_pages, len(page2.rows)) == (5, 3, 2)
+    assert past.rows == []
     assert past.total == 5
 
 

@@ -14,6 +14,7 @@ from app.models.enums import NAVIGATION_CATEGORIES
 from app.services import room_maps
 from app.services.errors import NotFound
 from app.services.learning import current_version
+from app.services.paging import Page
 from app.services.world import environment_spec, is_navigation
 from planit.world.spec import EnvironmentSpec
 
@@ -30,22 +31,11 @@ class EnvironmentRow:
     videos: int
 
 
-@dataclass(frozen=True)
-class EnvironmentPage:
-    """One page of the environments list, in id order, and how many rooms there are."""
-
-    rows: Sequence[EnvironmentRow]
-    total: int
-    page: int
-    per_page: int
-
-    @property
-    def n_pages(self) -> int:
-        return max(1, -(-self.total // self.per_page))
-
-
-def list_environments(session: Session, *, page: int = 1, per_page: int = 50) -> EnvironmentPage:
-    """Page ``page`` (1-based) of the rooms, each with its activities, trajectories, videos."""
+def list_environments(
+    session: Session, *, page: int = 1, per_page: int = 50
+) -> Page[EnvironmentRow]:
+    """Page ``page`` (1-based) of the rooms in id order, each with its activities,
+    trajectories and videos, and how many rooms there are."""
     total = int(
         session.scalar(select(func.count()).select_from(Environment).where(is_navigation())) or 0
     )
@@ -86,7 +76,7 @@ def list_environments(session: Session, *, page: int = 1, per_page: int = 50) ->
         )
         for e in envs
     ]
-    return EnvironmentPage(rows=rows, total=total, page=page, per_page=per_page)
+    return Page(rows=rows, total=total, page=page, per_page=per_page)
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,6 @@ overview is exactly the database at the moment it was asked.
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Sequence
-from dataclasses import dataclass
 
 from sqlalchemy import Select, distinct, func, select
 from sqlalchemy.orm import Session
@@ -28,6 +26,7 @@ from app.models import (
 )
 from app.schemas.admin import HourOfLabels, OverviewOut, RenderProgress
 from app.services import jobs
+from app.services.paging import Page
 from app.services.world import is_navigation
 
 #: Hours the labels-per-hour chart covers, the current one included.
@@ -154,20 +153,6 @@ def labels_per_hour(session: Session, *, now: dt.datetime | None = None) -> list
     return buckets
 
 
-@dataclass(frozen=True)
-class JobPage:
-    """One page of the jobs list, newest first, and how many jobs match the filters."""
-
-    jobs: Sequence[Job]
-    total: int
-    page: int
-    per_page: int
-
-    @property
-    def n_pages(self) -> int:
-        return max(1, -(-self.total // self.per_page))
-
-
 def list_jobs(
     session: Session,
     *,
@@ -175,8 +160,9 @@ def list_jobs(
     kind: str | None = None,
     page: int = 1,
     per_page: int = 50,
-) -> JobPage:
-    """Jobs matching ``status`` and ``kind`` (``None``: any), page ``page`` (1-based)."""
+) -> Page[Job]:
+    """Jobs matching ``status`` and ``kind`` (``None``: any), page ``page`` (1-based),
+    newest first."""
     where = []
     if status is not None:
         where.append(Job.status == status)
@@ -190,7 +176,7 @@ def list_jobs(
         .offset((page - 1) * per_page)
         .limit(per_page)
     ).all()
-    return JobPage(jobs=rows, total=total, page=page, per_page=per_page)
+    return Page(rows=rows, total=total, page=page, per_page=per_page)
 
 
 def job_kinds(session: Session) -> list[str]:

@@ -20,6 +20,7 @@ from app.services.errors import NotFound
 from app.services.learning import current_version
 from app.services.manipulation_learning import KEY
 from app.services.manipulation_views import grid_shape, manipulation_params, stored_scene
+from app.services.paging import Page
 from planit.manipulation.spec import HUMAN_ATTRIBUTES, Attribute, ManipulationScene
 
 #: The heat cloud's cell side, m, and the share of reachable cells it leaves out: the
@@ -40,20 +41,6 @@ class SceneRow:
     trajectories: int
     videos: int
     labels: int
-
-
-@dataclass(frozen=True)
-class ScenePage:
-    """One page of the scenes list, in id order, and how many scenes there are."""
-
-    rows: Sequence[SceneRow]
-    total: int
-    page: int
-    per_page: int
-
-    @property
-    def n_pages(self) -> int:
-        return max(1, -(-self.total // self.per_page))
 
 
 def _counts(session: Session, ids: Sequence[str]) -> tuple[dict[str, int], ...]:
@@ -81,8 +68,8 @@ def _counts(session: Session, ids: Sequence[str]) -> tuple[dict[str, int], ...]:
     return dict(paths), dict(videos), dict(labels)
 
 
-def list_scenes(session: Session, *, page: int = 1, per_page: int = 50) -> ScenePage:
-    """Page ``page`` (1-based) of the manipulation scenes, each with its counts."""
+def list_scenes(session: Session, *, page: int = 1, per_page: int = 50) -> Page[SceneRow]:
+    """Page ``page`` (1-based) of the manipulation scenes in id order, each with its counts."""
     manipulation = Environment.category == EnvironmentCategory.manipulation
     total = int(
         session.scalar(select(func.count()).select_from(Environment).where(manipulation)) or 0
@@ -110,7 +97,7 @@ def list_scenes(session: Session, *, page: int = 1, per_page: int = 50) -> Scene
                 labels=labels.get(env.id, 0),
             )
         )
-    return ScenePage(rows=rows, total=total, page=page, per_page=per_page)
+    return Page(rows=rows, total=total, page=page, per_page=per_page)
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from app.models import (
 from app.services.errors import NotFound
 from app.services.gold import gold_of
 from app.services.labels import frame_grid
+from app.services.paging import Page
 from planit.evaluation.scores import Aggregate, aggregate_scores, annotator_score
 from planit.segments import Segment
 
@@ -61,21 +62,6 @@ class TrajectoryRow:
     score: float | None
 
 
-@dataclass(frozen=True)
-class TrajectoryPage:
-    """One page of the list, in id order, and how many trajectories match the filters."""
-
-    rows: Sequence[TrajectoryRow]
-    total: int
-    page: int
-    per_page: int
-
-    @property
-    def n_pages(self) -> int:
-        """How many pages the matches fill (at least one)."""
-        return max(1, -(-self.total // self.per_page))
-
-
 def _yes_no(condition: ColumnElement[bool], value: YesNo | None) -> list[ColumnElement[bool]]:
     if value is None:
         return []
@@ -91,7 +77,7 @@ def list_trajectories(
     rendered: YesNo | None = None,
     page: int = 1,
     per_page: int = 50,
-) -> TrajectoryPage:
+) -> Page[TrajectoryRow]:
     """Trajectories matching the filters (``None``: any), page ``page`` (1-based), by id.
 
     *Rendered* is "has a ``videos`` row", as on the overview (files are not re-hashed).
@@ -129,7 +115,7 @@ def list_trajectories(
         .limit(per_page)
     ).all()
     scores = _scores(session, [r[0] for r in rows])
-    return TrajectoryPage(
+    return Page(
         rows=[
             TrajectoryRow(tid, env, duration, bool(video), int(n), bool(g), scores.get(tid))
             for tid, env, duration, video, n, g in rows

@@ -46,6 +46,7 @@ from app.models import (
 )
 from app.services import assignment
 from app.services.errors import Conflict, NotFound
+from app.services.paging import Page
 from planit import reliability
 from planit.segments import LABEL_SCORE
 
@@ -108,20 +109,6 @@ class AnnotatorStats:
     @property
     def banned(self) -> bool:
         return self.banned_at is not None
-
-
-@dataclass(frozen=True)
-class AnnotatorPage:
-    """One page of the annotators list and how many match the filter."""
-
-    annotators: list[AnnotatorStats]
-    total: int
-    page: int
-    per_page: int
-
-    @property
-    def n_pages(self) -> int:
-        return max(1, -(-self.total // self.per_page))
 
 
 @dataclass(frozen=True)
@@ -260,13 +247,13 @@ def list_annotators(
     sort: SortKey = SortKey.labels,
     page: int = 1,
     per_page: int = 50,
-) -> AnnotatorPage:
+) -> Page[AnnotatorStats]:
     """One page (1-based) of annotators with their stats, filtered and sorted."""
     total = session.scalar(select(func.count()).select_from(Annotator).where(*_filter(ban))) or 0
     rows = session.execute(
         _page_query(ban, sort).offset((page - 1) * per_page).limit(per_page)
     ).all()
-    return AnnotatorPage(_stats(session, [(a, int(n)) for a, n in rows]), total, page, per_page)
+    return Page(_stats(session, [(a, int(n)) for a, n in rows]), total, page, per_page)
 
 
 def annotator_stats(session: Session, annotator_id: int) -> AnnotatorStats:
