@@ -275,7 +275,12 @@ BAD_COSTS: list[tuple[str, Body | str, int, str]] = [
     ("a string", {"environment_id": "room-a", "waypoints": [["a", 1]]}, 422, "waypoints[0][0]"),
     ("NaN", '{"environment_id": "room-a", "waypoints": [[NaN, 1]]}', 422, "finite"),
     ("Infinity", '{"environment_id": "room-a", "waypoints": [[1, Infinity]]}', 422, "finite"),
-    ("far away", {"environment_id": "room-a", "waypoints": [[1e5, 1]]}, 422, "within"),
+    (
+        "far away",
+        {"environment_id": "room-a", "waypoints": [[0, 0], [1e5, 1]]},
+        422,
+        "waypoints[1]: Value error, x and y must be within",  # the waypoint, named
+    ),
     ("too many", {"environment_id": "room-a", "waypoints": [[0, 0]] * 10_001}, 422, "waypoints"),
     (
         "aggregation",

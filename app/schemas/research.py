@@ -10,7 +10,7 @@ import math
 from enum import StrEnum
 from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from app.api.params import RowId
 from app.schemas.errors import ErrorOut
@@ -165,11 +165,19 @@ class EnvironmentRef(Closed):
         return self
 
 
+def _planar_in_range(waypoint: list[float]) -> list[float]:
+    # Per waypoint, so a 422 names it: errors[0].field is "waypoints[3]".
+    if abs(waypoint[0]) > MAX_COORDINATE_M or abs(waypoint[1]) > MAX_COORDINATE_M:
+        raise ValueError(f"x and y must be within ±{MAX_COORDINATE_M:g} m")
+    return waypoint
+
+
 class CostIn(EnvironmentRef):
     waypoints: list[
         Annotated[
             list[Annotated[float, Field(ge=-MAX_EXTRA, le=MAX_EXTRA, allow_inf_nan=False)]],
             Field(min_length=2, max_length=4),
+            AfterValidator(_planar_in_range),
         ]
     ] = Field(
         min_length=1,
@@ -188,7 +196,7 @@ class CostIn(EnvironmentRef):
         json_schema_extra={
             "examples": [
                 {
-                    "environment_id": "living_room-0001",
+                    "environment_id": "living-room-s0-001",
                     "waypoints": [[0.5, 1.0], [1.0, 1.5, 0.8], [1.5, 2.0, 0.8, 2.0]],
                     "aggregation": "product",
                 },
@@ -196,13 +204,6 @@ class CostIn(EnvironmentRef):
             ]
         },
     )
-
-    @model_validator(mode="after")
-    def _coordinates_in_range(self) -> Self:
-        for i, w in enumerate(self.waypoints):
-            if abs(w[0]) > MAX_COORDINATE_M or abs(w[1]) > MAX_COORDINATE_M:
-                raise ValueError(f"waypoints[{i}]: x and y must be within ±{MAX_COORDINATE_M:g} m")
-        return self
 
 
 class InstanceOut(BaseModel):
@@ -243,7 +244,7 @@ class CostOut(BaseModel):
         json_schema_extra={
             "examples": [
                 {
-                    "environment_id": "living_room-0001",
+                    "environment_id": "living-room-s0-001",
                     "model_version": 3,
                     "instances": [
                         {
@@ -307,7 +308,7 @@ class CostMapOut(BaseModel):
         json_schema_extra={
             "examples": [
                 {
-                    "environment_id": "living_room-0001",
+                    "environment_id": "living-room-s0-001",
                     "model_version": 3,
                     "origin": [0.0, 0.0],
                     "resolution": 2.0,
@@ -350,13 +351,13 @@ class EnvironmentPageOut(BaseModel):
                 {
                     "items": [
                         {
-                            "id": "living_room-0001",
+                            "id": "living-room-s0-001",
                             "category": "living_room",
-                            "name": "Living room 1",
+                            "name": "Living room 2",
                             "description": "A living room with a sofa facing a TV.",
                         }
                     ],
-                    "next": "eyJhZnRlciI6ICJsaXZpbmdfcm9vbS0wMDAxIn0",
+                    "next": "eyJhZnRlciI6ICJsaXZpbmctcm9vbS1zMC0wMDEifQ",
                 }
             ]
         }

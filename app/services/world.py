@@ -62,8 +62,8 @@ def add_environments(session: Session, records: Sequence[EnvironmentRecord]) -> 
     if clash:
         sample = ", ".join(sorted(clash)[:5])
         raise AlreadyExists(
-            f"{len(clash)} environment(s) already exist ({sample}…): use another --seed, "
-            "or import into an empty database"
+            f"{len(clash)} environment(s) already exist ({sample}…): every id must be new "
+            "(rooms generated with another --seed have other ids)"
         )
     session.add_all(
         Environment(
