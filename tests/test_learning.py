@@ -258,11 +258,8 @@ def test_labels_through_the_api_produce_a_current_model_within_a_minute(
         assert model["is_current"]
         assert model["parameters"]["schema_version"] == 1
         assert len(model["log_likelihood_trace"]) == model["n_iter"] + 1
-        assert {h["kind"] for h in model["heatmaps"]} == {
-            "activity_heatmap",
-            "edge_curve",
-            "cost_map",
-        }
+        assert {h["kind"] for h in model["heatmaps"]} == {"activity_heatmap", "edge_curve"}
+        assert model["room_cost_maps"]["count"] > 0
         picture = httpx.get(base + model["heatmaps"][0]["url"])
         assert picture.status_code == 200
         assert picture.headers["content-type"] == "image/png"

@@ -78,11 +78,14 @@ def test_the_models_page_shows_a_bounded_gallery_of_rooms(
     monkeypatch.setattr(models_pages, "MAX_GALLERY_ROOMS", 3)
     with TestClient(research_app(settings)) as client:
         html = client.get("/models").text
-        listed = client.get(f"/api/v1/models/{version}").json()["heatmaps"]
+        listed = client.get(f"/api/v1/models/{version}").json()
+        maps = client.get(listed["room_cost_maps"]["listing"]).json()["items"]
     gallery = re.search(r'<div class="gallery" id="rooms">(.*?)</div>', html, re.S)
     assert gallery
     shown = re.findall(r'alt="cost map of ([\w-]+)"', gallery.group(1))
     assert shown == ["room-e", "room-c", "room-a"]  # drawn first, in that order, then by id
     assert "And 2 more rooms" in html
-    # The API still lists every room's cost map.
-    assert sorted(h["key"] for h in listed if h["kind"] == "cost_map") == sorted(ROOM_IDS)
+    # The API still has every room's cost map, a page at a time.
+    assert not [h for h in listed["heatmaps"] if h["kind"] == "cost_map"]
+    assert listed["room_cost_maps"]["count"] == len(ROOM_IDS)
+    assert sorted(h["key"] for h in maps) == sorted(ROOM_IDS)

@@ -588,7 +588,7 @@ def test_heatmaps_of_the_current_and_of_another_version(
         f"/media/heatmaps/v{versions['reference']}/activity_heatmap-watching.png"
     )
     other = client.get("/api/v1/heatmaps", params={"model_version": versions["presence"]})
-    assert other.json() == {"model_version": versions["presence"], "items": []}
+    assert other.json() == {"model_version": versions["presence"], "items": [], "next": None}
     assert client.get("/api/v1/heatmaps", params={"model_version": 999}).status_code == 404
 
 

@@ -20,7 +20,13 @@ from app.services import learning, room_maps, simulation
 from app.settings import Settings
 from planit.affordance.params import REFERENCE_PARAMS
 from tests.crowd_fixtures import seed_sampled_rooms
-from tests.research_fixtures import ROOM_IDS, research_app, seed_rooms, store_model
+from tests.research_fixtures import (
+    ROOM_IDS,
+    research_app,
+    seed_rooms,
+    store_heatmaps,
+    store_model,
+)
 
 
 def _cost_maps(factory: SessionFactory, version_id: int) -> dict[str, str]:
@@ -85,9 +91,16 @@ def test_a_learn_draws_the_bound_and_the_other_rooms_are_drawn_once_on_request(
         assert second.content == first.content
         assert path.stat().st_mtime_ns == made  # served, not drawn again
         assert len(_cost_maps(session_factory, version_id)) == 3
-        # The page of the room names the same picture.
-        pictures = client.get("/api/v1/models/latest").json()["heatmaps"]
-        assert {h["url"] for h in pictures if h["kind"] == "cost_map"} == {h["url"] for h in rooms}
+        # The model's page names the same pictures, by its template, and counts them.
+        latest = client.get("/api/v1/models/latest").json()
+        assert not [h for h in latest["heatmaps"] if h["kind"] == "cost_map"]
+        where = latest["room_cost_maps"]
+        assert where["count"] == 4
+        template = where["url_template"]
+        assert {template.format(environment_id=h["key"]) for h in rooms} == {
+            h["url"] for h in rooms
+        }
+        assert client.get(where["listing"]).json()["items"] == rooms
 
 
 def _all_artefacts(factory: SessionFactory, version_id: int) -> list[int]:
@@ -158,6 +171,75 @@ def test_unknown_rooms_and_unpublished_versions_are_404(
     assert _cost_maps(session_factory, version_id) == {}
     with session_factory() as session:
         assert session.scalar(select(func.count()).select_from(Artefact)) == 0
+
+
+def _pages(client: TestClient, **query: str | int) -> list[list[tuple[str, str]]]:
+    """Every page of ``GET /api/v1/heatmaps`` with ``query``, following ``next``."""
+    pages: list[list[tuple[str, str]]] = []
+    cursor: str | None = None
+    while True:
+        params = dict(query) if cursor is None else {**query, "cursor": cursor}
+        response = client.get("/api/v1/heatmaps", params=params)
+        assert response.status_code == 200, response.text
+        body = response.json()
+        pages.append([(h["kind"], h["key"]) for h in body["items"]])
+        cursor = body["next"]
+        if cursor is None:
+            return pages
+
+
+def test_the_pictures_are_listed_a_page_at_a_time_across_kinds(
+    session_factory: SessionFactory, settings: Settings
+) -> None:
+    version_id = _published_model(session_factory)  # five rooms, no cost map drawn
+    store_heatmaps(session_factory, version_id, ["walking", "watching"])
+    store_heatmaps(session_factory, version_id, ["watching"], kind="edge_curve")
+    store_heatmaps(session_factory, version_id, ["room-b"], kind="cost_map")  # one drawn
+    every = sorted(
+        [("activity_heatmap", "walking"), ("activity_heatmap", "watching")]
+        + [("cost_map", room) for room in ROOM_IDS]
+        + [("edge_curve", "watching")]
+    )
+    with TestClient(research_app(settings)) as client:
+        assert _pages(client) == [every]  # the default page holds a model's pictures
+        for limit in (1, 2, 3, 7, 8):
+            pages = _pages(client, limit=limit)
+            assert [p for page in pages for p in page] == every, limit
+            assert all(len(page) == limit for page in pages[:-1])
+            assert 1 <= len(pages[-1]) <= limit
+        assert _pages(client, kind="cost_map", limit=2) == [
+            [("cost_map", "room-a"), ("cost_map", "room-b")],
+            [("cost_map", "room-c"), ("cost_map", "room-d")],
+            [("cost_map", "room-e")],
+        ]
+        assert _pages(client, kind="edge_curve") == [[("edge_curve", "watching")]]
+        assert _pages(client, kind="manipulation_cloud") == [[]]
+        drawn = client.get("/api/v1/heatmaps", params={"kind": "cost_map", "limit": 2})
+        assert (
+            drawn.json()["items"][1]["url"] == f"/media/heatmaps/v{version_id}/cost_map-room-b.png"
+        )
+        for query in (
+            {"kind": "room"},
+            {"limit": 0},
+            {"limit": heatmaps.MAX_LISTED_PICTURES + 1},
+            {"cursor": "nope"},
+            {"cursor": "eyJhZnRlciI6ICJyb29tLWEifQ"},  # an environments cursor: one id
+            {"cursor": "x" * 513},
+        ):
+            refused = client.get("/api/v1/heatmaps", params=query)
+            assert refused.status_code == 422, (query, refused.text)
+        model = client.get(f"/api/v1/models/{version_id}").json()
+        assert [(h["kind"], h["key"]) for h in model["heatmaps"]] == [
+            p for p in every if p[0] != "cost_map"
+        ]
+        assert model["room_cost_maps"] == {
+            "count": len(ROOM_IDS),
+            "url_template": f"/media/heatmaps/v{version_id}/cost_map-{{environment_id}}.png",
+            "listing": f"/api/v1/heatmaps?model_version={version_id}&kind=cost_map",
+        }
+        unpublished = store_model(session_factory, REFERENCE_PARAMS, current=False)
+        assert client.get(f"/api/v1/models/{unpublished}").json()["room_cost_maps"]["count"] == 0
+        assert _pages(client, model_version=unpublished) == [[]]
 
 
 def test_rooms_to_publish_fills_up_with_unlabelled_rooms_in_id_order(

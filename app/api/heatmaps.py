@@ -13,19 +13,17 @@ from typing import Annotated
 import anyio
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import FileResponse
-from sqlalchemy.orm import Session
 
 from app.api.auth import AUTH_RESPONSES, ReadAccess, read_access
 from app.api.deps import SessionDep, cpu_slots
-from app.api.environments import EnvironmentId
+from app.api.environments import MAX_CURSOR, EnvironmentId
 from app.api.limits import client_address, limit
 from app.api.params import RowIdPath
 from app.db import SessionFactory
-from app.models import ModelVersion
 from app.schemas.models import HeatmapOut
-from app.schemas.research import ERROR_RESPONSES, HeatmapsOut, ModelVersionId
+from app.schemas.research import ERROR_RESPONSES, HeatmapsOut, ModelVersionId, PictureKind
 from app.services import room_maps
-from app.services.research import resolve_version
+from app.services.research import decode_picture_cursor, encode_picture_cursor, resolve_version
 from app.settings import Settings
 
 # The caller is checked (and rate-limited) before anything else, the database included.
@@ -39,13 +37,14 @@ router = APIRouter(
 media_router = APIRouter(include_in_schema=False)
 
 
-def heatmaps_of(session: Session, version: ModelVersion) -> list[HeatmapOut]:
-    """A model version's images, by kind and key, each with its URL under ``/media``
-    (every room's cost map, drawn on first request where the learn did not)."""
-    return [
-        HeatmapOut(kind=kind, key=key, url=f"/media/{path}")
-        for kind, key, path in room_maps.version_pictures(session, version)
-    ]
+def heatmap_out(picture: room_maps.Picture) -> HeatmapOut:
+    kind, key, path = picture
+    return HeatmapOut(kind=kind, key=key, url=f"/media/{path}")
+
+
+#: Most pictures one ``GET /api/v1/heatmaps`` lists (the default too): a model's own
+#: pictures are a few dozen, so only the rooms' cost maps ever need a second page.
+MAX_LISTED_PICTURES = 500
 
 
 @router.get("", responses=ERROR_RESPONSES, summary="The model's heatmap images")
@@ -53,13 +52,27 @@ def list_heatmaps(
     session: SessionDep,
     _caller: ReadAccess,
     model_version: Annotated[ModelVersionId | None, Query(description="Default: current.")] = None,
+    kind: Annotated[PictureKind | None, Query(description="Only pictures of this kind.")] = None,
+    limit: Annotated[
+        int, Query(ge=1, le=MAX_LISTED_PICTURES, description="Pictures per page.")
+    ] = MAX_LISTED_PICTURES,
+    cursor: Annotated[
+        str | None, Query(max_length=MAX_CURSOR, description="`next` of the previous page.")
+    ] = None,
 ) -> HeatmapsOut:
-    """The model version's images (kind, key, URL under `/media`): one heatmap per
-    activity type, its edge curve, and a cost map of every room. A learn draws the
-    cost maps of `PLANIT_LEARN_PUBLISH_ROOMS` rooms; any other room's is drawn on the
-    first request for its URL, then kept."""
+    """The model version's images (kind, key, URL under `/media`), by kind and key, `limit`
+    at a time: one heatmap per activity type, the edge curves, the manipulation clouds,
+    and a cost map of every room. A learn draws the cost maps of
+    `PLANIT_LEARN_PUBLISH_ROOMS` rooms; any other room's is drawn on the first request
+    for its URL, then kept. Pass the page's `next` as `cursor` for the next page."""
     version = resolve_version(session, model_version)
-    return HeatmapsOut(model_version=version.id, items=heatmaps_of(session, version))
+    after = None if cursor is None else decode_picture_cursor(cursor)
+    page, more = room_maps.picture_page(session, version, limit=limit, kind=kind, after=after)
+    return HeatmapsOut(
+        model_version=version.id,
+        items=[heatmap_out(p) for p in page],
+        next=encode_picture_cursor(page[-1][0], page[-1][1]) if more else None,
+    )
 
 
 #: Room maps one client address may have drawn per minute (per process; nothing counted

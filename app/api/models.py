@@ -12,7 +12,13 @@ from app.api.auth import AUTH_RESPONSES, read_access
 from app.api.deps import SessionDep
 from app.api.params import MAX_ROW_ID, RowIdPath
 from app.models import ModelVersion
-from app.schemas.models import EXAMPLE_SUMMARIES, HeatmapOut, ModelSummaryOut, ModelVersionOut
+from app.schemas.models import (
+    EXAMPLE_SUMMARIES,
+    HeatmapOut,
+    ModelSummaryOut,
+    ModelVersionOut,
+    RoomCostMapsOut,
+)
 from app.services import room_maps
 from app.services.errors import NotFound
 from app.services.learning import current_version
@@ -27,9 +33,10 @@ router = APIRouter(
 
 
 def version_out(session: Session, version: ModelVersion) -> ModelVersionOut:
-    """The version as the API shows it; a room's cost map URL is drawn on first request
-    when the learn did not (app.services.room_maps)."""
-    pictures = room_maps.version_pictures(session, version)
+    """The version as the API shows it: its own pictures, and where its rooms' cost maps
+    are (one per room, so not listed here; each is drawn on its first request when the
+    learn did not draw it, app.services.room_maps)."""
+    cost_map = room_maps.artefact_path(version.id, room_maps.COST_MAP_KIND, "{environment_id}")
     return ModelVersionOut(
         id=version.id,
         is_current=version.is_current,
@@ -44,7 +51,15 @@ def version_out(session: Session, version: ModelVersion) -> ModelVersionOut:
         n_waypoints=version.n_waypoints,
         n_annotators=version.n_annotators,
         fit_seconds=version.fit_seconds,
-        heatmaps=[HeatmapOut(kind=k, key=key, url=f"/media/{path}") for k, key, path in pictures],
+        heatmaps=[
+            HeatmapOut(kind=k, key=key, url=f"/media/{path}")
+            for k, key, path in room_maps.model_pictures(session, version)
+        ],
+        room_cost_maps=RoomCostMapsOut(
+            count=room_maps.count_cost_maps(session, version),
+            url_template=f"/media/{cost_map}",
+            listing=f"/api/v1/heatmaps?model_version={version.id}&kind={room_maps.COST_MAP_KIND}",
+        ),
     )
 
 

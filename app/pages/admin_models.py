@@ -20,13 +20,15 @@ from sqlalchemy.orm import Session
 from app.api import admin_auth
 from app.api.admin_auth import AdminDep, check_csrf
 from app.api.deps import SessionDep
+from app.api.heatmaps import heatmap_out
 from app.api.models import version_out
 from app.api.params import MAX_ROW_ID, RowIdPath
 from app.models import Job, JobStatus, ModelVersion
 from app.pages.admin import FLASH_COOKIE, MAX_PAGE
 from app.pages.charts import trace_svg
+from app.pages.models import MAX_GALLERY_ROOMS
 from app.schemas.models import HeatmapOut
-from app.services import model_versions
+from app.services import model_versions, room_maps
 from app.services.model_evaluation import SPLITS
 from app.services.model_versions import EVALUATE_KIND, PARAMETER_FIELDS
 from app.web import templates
@@ -80,8 +82,14 @@ def _redirect(version_id: int, message: str) -> RedirectResponse:
     return response
 
 
+def _pictures(session: Session, version: ModelVersion) -> list[HeatmapOut]:
+    """The version's own pictures and the cost maps of the rooms /models shows."""
+    rooms = room_maps.gallery(session, version, MAX_GALLERY_ROOMS)
+    return version_out(session, version).heatmaps + [heatmap_out(p) for p in rooms]
+
+
 def _heatmaps(session: Session, version: ModelVersion) -> dict[tuple[str, str], HeatmapOut]:
-    return {(h.kind, h.key): h for h in version_out(session, version).heatmaps}
+    return {(h.kind, h.key): h for h in _pictures(session, version)}
 
 
 def _pending_evaluation(session: Session, version_id: int) -> Job | None:
@@ -171,7 +179,7 @@ def model_page(
             [(f"version {version.id}", version.log_likelihood_trace)],
             title=f"Log-likelihood trace of version {version.id}",
         ),
-        heatmaps=version_out(session, version).heatmaps,
+        heatmaps=_pictures(session, version),
         annotators=model_versions.annotators_used(session, version.id),
         pending=_pending_evaluation(session, version.id),
     )

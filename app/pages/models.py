@@ -10,10 +10,12 @@ from fastapi.responses import HTMLResponse
 from sqlalchemy.orm import Session
 
 from app.api.deps import SessionDep
+from app.api.heatmaps import heatmap_out
 from app.api.limits import PublicPageLimit
 from app.api.models import version_out
+from app.models import ModelVersion
 from app.schemas.manipulation import HEAT_CLOUD_AXES, HEAT_CLOUD_CELL_M
-from app.schemas.models import HeatmapOut, ModelVersionOut
+from app.schemas.models import HeatmapOut
 from app.schemas.research import ModelVersionId
 from app.services import room_maps
 from app.services.learning import current_version
@@ -30,13 +32,12 @@ router = APIRouter(include_in_schema=False)
 MAX_GALLERY_ROOMS = 24
 
 
-def gallery_rooms(session: Session, model: ModelVersionOut) -> tuple[list[HeatmapOut], int]:
-    """The rooms' cost maps the page shows, and how many more rooms the version has."""
-    first = room_maps.drawn_rooms(session, model.id, MAX_GALLERY_ROOMS)
-    order = {key: i for i, key in enumerate(first)}
-    rooms = [h for h in model.heatmaps if h.kind == room_maps.COST_MAP_KIND]
-    rooms.sort(key=lambda h: (order.get(h.key, len(order)), h.key))
-    return rooms[:MAX_GALLERY_ROOMS], max(0, len(rooms) - MAX_GALLERY_ROOMS)
+def gallery_rooms(
+    session: Session, version: ModelVersion, total: int
+) -> tuple[list[HeatmapOut], int]:
+    """The rooms' cost maps the page shows, and how many more of the ``total`` there are."""
+    shown = [heatmap_out(p) for p in room_maps.gallery(session, version, MAX_GALLERY_ROOMS)]
+    return shown, max(0, total - len(shown))
 
 
 @router.get("/models", response_class=HTMLResponse, dependencies=[PublicPageLimit])
@@ -45,7 +46,11 @@ def models_page(request: Request, session: SessionDep) -> HTMLResponse:
     version = current_version(session)
     model = None if version is None else version_out(session, version)
     manipulation = None if model is None else model.parameters.get(KEY)
-    rooms, more_rooms = ([], 0) if model is None else gallery_rooms(session, model)
+    rooms, more_rooms = (
+        ([], 0)
+        if version is None or model is None
+        else gallery_rooms(session, version, model.room_cost_maps.count)
+    )
     return templates.TemplateResponse(
         request,
         "models.html",

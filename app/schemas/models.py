@@ -53,9 +53,24 @@ EXAMPLE_PARAMETERS: dict[str, Any] = {
 class HeatmapOut(BaseModel):
     """One published picture of a model version."""
 
-    kind: str = Field(description="activity_heatmap, edge_curve or cost_map.")
-    key: str = Field(description="The activity type, or the environment id of a cost map.")
+    kind: str = Field(
+        description="activity_heatmap, edge_curve, manipulation_cloud or cost_map."
+    )
+    key: str = Field(
+        description="The activity type, the held attribute of a manipulation cloud, or the "
+        "environment id of a cost map."
+    )
     url: str
+
+
+class RoomCostMapsOut(BaseModel):
+    """Where a model version's room cost maps are: one per room, so listed a page at a time."""
+
+    count: int = Field(description="How many rooms have a cost map (0 before publishing).")
+    url_template: str = Field(
+        description="A room's cost map: replace `{environment_id}`; drawn on first request."
+    )
+    listing: str = Field(description="`GET` this for the cost maps, a page at a time.")
 
 
 class ModelVersionOut(BaseModel):
@@ -74,7 +89,10 @@ class ModelVersionOut(BaseModel):
     n_waypoints: int
     n_annotators: int
     fit_seconds: float
-    heatmaps: list[HeatmapOut]
+    heatmaps: list[HeatmapOut] = Field(
+        description="The version's own pictures; the rooms' cost maps are in `room_cost_maps`."
+    )
+    room_cost_maps: RoomCostMapsOut
 
     model_config = ConfigDict(
         json_schema_extra={
@@ -100,16 +118,16 @@ class ModelVersionOut(BaseModel):
                             "url": "/media/heatmaps/v3/activity_heatmap-watching.png",
                         },
                         {
-                            "kind": "cost_map",
-                            "key": "living-room-s0-000",
-                            "url": "/media/heatmaps/v3/cost_map-living-room-s0-000.png",
-                        },
-                        {
                             "kind": "edge_curve",
                             "key": "watching",
                             "url": "/media/heatmaps/v3/edge_curve-watching.png",
                         },
                     ],
+                    "room_cost_maps": {
+                        "count": 122,
+                        "url_template": "/media/heatmaps/v3/cost_map-{environment_id}.png",
+                        "listing": "/api/v1/heatmaps?model_version=3&kind=cost_map",
+                    },
                 }
             ]
         }

@@ -384,9 +384,18 @@ class EnvironmentOut(EnvironmentSummaryOut):
     )
 
 
+#: The kinds of a model version's pictures (``GET /api/v1/heatmaps?kind=``).
+PictureKind = Literal["activity_heatmap", "cost_map", "edge_curve", "manipulation_cloud"]
+
+
 class HeatmapsOut(BaseModel):
+    """A page of a model version's pictures, by kind and key."""
+
     model_version: int
     items: list[HeatmapOut]
+    next: str | None = Field(
+        default=None, description="Pass as `cursor` for the next page; `null` on the last."
+    )
 
     model_config = ConfigDict(
         json_schema_extra={
@@ -397,9 +406,10 @@ class HeatmapsOut(BaseModel):
                         {
                             "kind": "activity_heatmap",
                             "key": "watching",
-                            "url": "/media/heatmaps/v3/watching.png",
+                            "url": "/media/heatmaps/v3/activity_heatmap-watching.png",
                         }
                     ],
+                    "next": None,
                 }
             ]
         }

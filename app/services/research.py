@@ -193,17 +193,47 @@ def encode_cursor(last_id: str) -> str:
 MAX_CURSOR_ID_CHARS = 64
 
 
-def decode_cursor(cursor: str) -> str:
-    """The id a cursor from :func:`encode_cursor` continues after; Invalid (422) otherwise."""
+def _after(cursor: str) -> object:
+    """What a cursor of ours says to continue after; None for anything else."""
     try:
         raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
-        after = json.loads(raw)["after"]
+        return json.loads(raw)["after"]
     except (binascii.Error, ValueError, KeyError, TypeError):
-        after = None
-    # An id this API gave out has no control character (PostgreSQL refuses NUL as a value).
-    if not isinstance(after, str) or len(after) > MAX_CURSOR_ID_CHARS or control_character(after):
-        raise Invalid("cursor: not a cursor this API gave out (use `next` as is)", field="cursor")
+        return None
+
+
+def _cursor_part(part: object) -> bool:
+    # What an id this API gave out looks like (PostgreSQL refuses NUL as a value).
+    return (
+        isinstance(part, str) and len(part) <= MAX_CURSOR_ID_CHARS and not control_character(part)
+    )
+
+
+def _not_ours() -> Invalid:
+    return Invalid("cursor: not a cursor this API gave out (use `next` as is)", field="cursor")
+
+
+def decode_cursor(cursor: str) -> str:
+    """The id a cursor from :func:`encode_cursor` continues after; Invalid (422) otherwise."""
+    after = _after(cursor)
+    if not isinstance(after, str) or not _cursor_part(after):
+        raise _not_ours()
     return after
+
+
+def encode_picture_cursor(kind: str, key: str) -> str:
+    """The cursor of a page of pictures that ended at (``kind``, ``key``)."""
+    raw = json.dumps({"after": [kind, key]}).encode()
+    return base64.urlsafe_b64encode(raw).decode().rstrip("=")
+
+
+def decode_picture_cursor(cursor: str) -> tuple[str, str]:
+    """The (kind, key) a cursor from :func:`encode_picture_cursor` continues after;
+    Invalid (422) otherwise."""
+    after = _after(cursor)
+    if not isinstance(after, list) or len(after) != 2 or not all(map(_cursor_part, after)):
+        raise _not_ours()
+    return after[0], after[1]
 
 
 def environment_page(

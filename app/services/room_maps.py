@@ -186,22 +186,76 @@ def drawn_rooms(session: Session, version_id: int, limit: int) -> list[str]:
     )
 
 
-def version_pictures(session: Session, version: ModelVersion) -> list[tuple[str, str, str]]:
-    """(kind, key, path under the media root) of each picture of the version, by kind and
-    key: the stored heatmaps and edge curves, and a cost map of every room (for a
-    published version), drawn or not yet: the path of one not yet drawn is where
-    :func:`ensure_cost_map` puts it on its first request."""
-    stored = [
+#: (kind, key, path under the media root) of one picture of a model version.
+Picture = tuple[str, str, str]
+
+
+def model_pictures(session: Session, version: ModelVersion) -> list[Picture]:
+    """The version's own pictures by kind and key: its activity heatmaps, edge curves and
+    manipulation clouds, never a room's cost map (a few dozen at most, whatever the rooms)."""
+    return sorted(
         (kind, key, path)
         for kind, key, path in session.execute(
             select(Artefact.kind, Artefact.key, Artefact.path).where(
                 Artefact.model_version_id == version.id, Artefact.kind != COST_MAP_KIND
             )
         )
+    )
+
+
+def count_cost_maps(session: Session, version: ModelVersion) -> int:
+    """How many room cost maps the version has: one per navigation room once published
+    (drawn or not yet), none before."""
+    if version.published_at is None:
+        return 0
+    return int(
+        session.scalar(select(func.count()).select_from(Environment).where(world.is_navigation()))
+        or 0
+    )
+
+
+def picture_page(
+    session: Session,
+    version: ModelVersion,
+    *,
+    limit: int,
+    kind: str | None = None,
+    after: tuple[str, str] | None = None,
+) -> tuple[list[Picture], bool]:
+    """Up to ``limit`` of the version's pictures in (kind, key) order, of ``kind`` when
+    given, after the (kind, key) ``after``; and whether more follow.
+
+    The version's own pictures (:func:`model_pictures`), and a cost map of every room for
+    a published version, drawn or not yet: the path of one not yet drawn is where
+    :func:`ensure_cost_map` puts it on its first request. The rooms are read a page at a
+    time, so a page costs the same with ten rooms or a hundred thousand.
+    """
+    own = [
+        p
+        for p in model_pictures(session, version)
+        if (kind is None or p[0] == kind) and (after is None or p[:2] > after)
     ]
-    if version.published_at is not None:
-        stored += [
+    rooms: list[Picture] = []
+    wants_rooms = kind in (None, COST_MAP_KIND) and version.published_at is not None
+    if wants_rooms and (after is None or after[0] <= COST_MAP_KIND):
+        query = select(Environment.id).where(world.is_navigation()).order_by(Environment.id)
+        if after is not None and after[0] == COST_MAP_KIND:
+            query = query.where(Environment.id > after[1])
+        rooms = [
             (COST_MAP_KIND, env_id, artefact_path(version.id, COST_MAP_KIND, env_id))
-            for env_id in session.scalars(select(Environment.id).where(world.is_navigation()))
+            for env_id in session.scalars(query.limit(limit + 1))
         ]
-    return sorted(stored)
+    merged = sorted(own + rooms)
+    return merged[:limit], len(merged) > limit
+
+
+def gallery(session: Session, version: ModelVersion, limit: int) -> list[Picture]:
+    """At most ``limit`` of the version's room cost maps to show people: those drawn first
+    (:func:`drawn_rooms`, in the order they were), then other rooms in id order."""
+    if version.published_at is None or limit <= 0:
+        return []
+    first = drawn_rooms(session, version.id, limit)
+    others, _ = picture_page(session, version, limit=limit + len(first), kind=COST_MAP_KIND)
+    drawn = set(first)
+    keys = (first + [key for _, key, _ in others if key not in drawn])[:limit]
+    return [(COST_MAP_KIND, key, artefact_path(version.id, COST_MAP_KIND, key)) for key in keys]
