@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import math
 import threading
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -678,3 +679,73 @@ def test_the_inline_example_room_scores(client: TestClient) -> None:
     )
     assert response.status_code == 200, response.text
     assert response.json()["cost"][0] > 0  # between the watcher and the TV
+
+
+def busy_spec(n_pairs: int = 25) -> Body:
+    """A 10 m x 10 m room of ``n_pairs`` pairs of people talking, each to the other: 2 x
+    n_pairs humans and as many interacting instances (the reference model has no presence)."""
+    humans: list[Body] = []
+    activities: list[Body] = []
+    for i in range(n_pairs):
+        x, y = 1.0 + 1.6 * (i % 5), 1.0 + 1.6 * (i // 5)
+        a, b = f"a{i}", f"b{i}"
+        humans += [
+            {"id": a, "pose": {"x": x, "y": y, "theta": 0.0}, "posture": "standing"},
+            {"id": b, "pose": {"x": x + 0.9, "y": y, "theta": math.pi}, "posture": "standing"},
+        ]
+        activities += [
+            {"id": f"{a}-talks", "type": "interacting", "human": a, "target": b},
+            {"id": f"{b}-talks", "type": "interacting", "human": b, "target": a},
+        ]
+    return {
+        "id": "busy-room",
+        "category": "living_room",
+        "name": "Busy room",
+        "room": {"outline": [[0, 0], [10, 0], [10, 10], [0, 10]]},
+        "humans": humans,
+        "activities": activities,
+    }
+
+
+def test_open_reads_are_bounded_by_cells_times_instances(
+    client: TestClient, session_factory: SessionFactory
+) -> None:
+    with transaction(session_factory) as session:
+        key = api_keys.create(session, "busy-researcher").plaintext
+    keyed = {"Authorization": f"Bearer {key}"}
+    busy = busy_spec()  # 50 instances
+    # A cost map: 0.02 m is 250 000 cells, within the cell cap, but 1.25e7 cell-instance pairs.
+    body = {"environment": busy, "resolution": 0.02, "format": "npy"}
+    refused = client.post("/api/v1/costmap", json=body)
+    assert refused.status_code == 422, refused.text
+    assert refused.json()["field"] == "resolution"
+    assert "12500000 cell-instance pairs, more than the 5000000" in refused.json()["detail"]
+    assert client.post("/api/v1/costmap", json={**body, "resolution": 0.05}).status_code == 200
+    assert client.post("/api/v1/costmap", json=body, headers=keyed).status_code == 200
+    # Waypoints: 10 000 in 50 instances are 500 000 responsibilities.
+    waypoints = [[1 + (i % 90) / 10, 1 + (i // 90) / 12] for i in range(10_000)]
+    scored = {"environment": busy, "waypoints": waypoints}
+    refused = client.post("/api/v1/cost", json=scored)
+    assert refused.status_code == 422, refused.text
+    assert refused.json()["field"] == "waypoints"
+    assert "send at most 5000 waypoints" in refused.json()["detail"]
+    fine = client.post("/api/v1/cost", json={**scored, "waypoints": waypoints[:5000]})
+    assert fine.status_code == 200, fine.text
+    assert len(fine.json()["responsibilities"][0]) == 50
+    assert client.post("/api/v1/cost", json=scored, headers=keyed).status_code == 200
+
+
+def test_an_outline_has_at_most_256_vertices(client: TestClient) -> None:
+    ring = [
+        [5 + 4 * math.cos(2 * math.pi * k / 257), 5 + 4 * math.sin(2 * math.pi * k / 257)]
+        for k in range(257)
+    ]
+    talk = busy_spec(1)
+    talk["humans"][0]["pose"].update(x=4.5, y=5.0)
+    talk["humans"][1]["pose"].update(x=5.4, y=5.0)
+    spec = {**talk, "room": {"outline": ring}}
+    response = client.post("/api/v1/costmap", json={"environment": spec, "resolution": 0.1})
+    assert response.status_code == 422, response.text
+    assert "at most 256 vertices, got 257" in response.json()["detail"]
+    spec["room"]["outline"] = ring[:256]
+    assert client.post("/api/v1/costmap", json={"environment": spec}).status_code == 200

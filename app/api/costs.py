@@ -26,7 +26,6 @@ from app.schemas.research import (
     Resolution,
 )
 from app.services.costs import (
-    MAX_COSTMAP_CELLS,
     MEDIA_TYPES,
     CostMapJob,
     cached_costmap_bytes,
@@ -37,7 +36,6 @@ from app.services.costs import (
 )
 from app.services.research import ResearchCache, resolve_version, stored_spec, version_params
 from planit.affordance.params import AffordanceParams
-from planit.planning.costmap import MAX_CELLS
 from planit.world.spec import EnvironmentSpec
 
 # The caller is checked (and rate-limited) before anything else, the database included.
@@ -75,14 +73,21 @@ def _room_and_model(
 
 
 @router.post("/cost", responses=ERROR_RESPONSES, summary="Score waypoints with the learned cost")
-def post_cost(body: CostIn, session: SessionDep, cache: CacheDep, _caller: ReadAccess) -> CostOut:
+def post_cost(body: CostIn, session: SessionDep, cache: CacheDep, caller: ReadAccess) -> CostOut:
     """Each waypoint's cost c(t | E) and planning cost, which activity instance makes it
     costly (its responsibilities), and the trajectory's cost under every aggregation.
     The numbers are the `planit` library's (`planit.planning.costmap.waypoint_costs`,
-    `planit.evaluation.learned.trajectory_cost`) for the same model and room."""
+    `planit.evaluation.learned.trajectory_cost`) for the same model and room. Without an
+    API key, at most 250,000 waypoint x activity-instance pairs (docs/api.md)."""
     _, environment_id, spec, version_id, params = _room_and_model(session, cache, body)
     return score_waypoints(
-        spec, environment_id, version_id, params, body.waypoints, body.aggregation
+        spec,
+        environment_id,
+        version_id,
+        params,
+        body.waypoints,
+        body.aggregation,
+        keyed=caller is not None,
     )
 
 
@@ -112,12 +117,12 @@ def _costmap_job(
     ref: EnvironmentRef,
     resolution: float,
     fmt: CostMapFormat,
-    max_cells: int,
+    keyed: bool,
 ) -> CostMapJob:
     with transaction(factory) as session:
         room_key, environment_id, spec, version_id, params = _room_and_model(session, cache, ref)
     return costmap_job(
-        room_key, spec, environment_id, version_id, params, resolution, fmt, max_cells=max_cells
+        room_key, spec, environment_id, version_id, params, resolution, fmt, keyed=keyed
     )
 
 
@@ -134,10 +139,9 @@ async def _costmap_response(
     then compute, if the cache does not have it, in a worker thread without a session."""
     factory: SessionFactory = request.app.state.session_factory
     db_slots: anyio.CapacityLimiter = request.app.state.db_slots
-    max_cells = MAX_COSTMAP_CELLS if caller is None else MAX_CELLS
     async with db_slots:
         job = await anyio.to_thread.run_sync(
-            partial(_costmap_job, factory, cache, ref, resolution, fmt, max_cells)
+            partial(_costmap_job, factory, cache, ref, resolution, fmt, caller is not None)
         )
     data = cached_costmap_bytes(cache, job)
     if data is None:

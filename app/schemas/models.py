@@ -53,9 +53,7 @@ EXAMPLE_PARAMETERS: dict[str, Any] = {
 class HeatmapOut(BaseModel):
     """One published picture of a model version."""
 
-    kind: str = Field(
-        description="activity_heatmap, edge_curve, manipulation_cloud or cost_map."
-    )
+    kind: str = Field(description="activity_heatmap, edge_curve, manipulation_cloud or cost_map.")
     key: str = Field(
         description="The activity type, the held attribute of a manipulation cloud, or the "
         "environment id of a cost map."

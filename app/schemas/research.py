@@ -17,7 +17,7 @@ from app.schemas.errors import ErrorOut
 from app.schemas.models import HeatmapOut
 from planit.evaluation.learned import Aggregation
 from planit.planning.costmap import MAX_RESOLUTION_M, MIN_RESOLUTION_M
-from planit.world.spec import EnvironmentSpec, Identifier
+from planit.world.spec import MAX_OUTLINE_VERTICES, EnvironmentSpec, Identifier
 
 #: Most waypoints one ``POST /api/v1/cost`` scores.
 MAX_WAYPOINTS = 10_000
@@ -94,10 +94,6 @@ EXAMPLE_SPEC: dict[str, Any] = {
     ],
     "activities": [{"id": "watching-1", "type": "watching", "human": "watcher", "target": "tv-1"}],
 }
-
-
-#: Most vertices of an inline room's outline.
-MAX_OUTLINE_VERTICES = 1000
 
 
 def _first_unbounded_number(value: Any, path: str) -> str | None:

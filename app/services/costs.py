@@ -50,6 +50,16 @@ JSON_DECIMALS = 6
 #: they are known and rate-limited per key, and the map is computed in chunks, so its
 #: memory is bounded whatever the size; only its CPU time (seconds) grows.
 MAX_COSTMAP_CELLS = 250_000
+#: Most cell x activity-instance pairs of a cost map asked without an API key. The work is
+#: one set of log terms per pair: a stored room (a few instances) reaches the cell cap
+#: first, but an inline room may hold 150 instances (100 activities, 50 people's presence),
+#: which at 250,000 cells took 2.9 s of CPU per request (measured 2026-12-24), and each
+#: edit of the room misses the cache. 5e6 pairs is about 0.4 s.
+MAX_COSTMAP_PAIRS = 5_000_000
+#: Most waypoint x activity-instance pairs ``POST /api/v1/cost`` scores without an API key:
+#: its ``responsibilities`` hold one number per pair, so 10,000 waypoints in a room of 150
+#: instances answered 21 MB to a 0.4 MB request. 250,000 is about 3.5 MB of JSON.
+MAX_SCORED_PAIRS = 250_000
 #: Resolutions are quantised to whole millimetres (3 decimals of a metre), for the cache
 #: key *and* the computation: a request for 0.0100001 m is the 0.01 m map (and says so
 #: in its `resolution`), so float noise neither misses the cache nor evicts others' maps.
@@ -92,11 +102,25 @@ def score_waypoints(
     params: AffordanceParams,
     waypoints: list[list[float]],
     aggregation: Aggregation,
+    *,
+    keyed: bool = False,
 ) -> CostOut:
-    """Each waypoint's cost and responsibilities, and the trajectory's cost every way."""
+    """Each waypoint's cost and responsibilities, and the trajectory's cost every way.
+
+    Without an API key (``keyed`` False) at most :data:`MAX_SCORED_PAIRS` waypoint-instance
+    pairs, else Invalid (422, ``field="waypoints"``)."""
+    instances = room_instances(spec, params)
+    pairs = len(waypoints) * len(instances)
+    if not keyed and pairs > MAX_SCORED_PAIRS:
+        raise Invalid(
+            f"{len(waypoints)} waypoints in a room of {len(instances)} activity instances are "
+            f"{pairs} waypoint-instance pairs, more than the {MAX_SCORED_PAIRS} a request "
+            f"without an API key may score: send at most {MAX_SCORED_PAIRS // len(instances)} "
+            "waypoints a request (or use an API key)",
+            field="waypoints",
+        )
     points = np.array([w[:2] for w in waypoints], dtype=float)
     at = waypoint_costs(points, spec, params)
-    instances = room_instances(spec, params)
     area = geometry.polygon_area(spec.room.polygon)
     # The same numbers as trajectory_cost(points, ...) for each aggregation, from one c.
     totals = {how: aggregate(at.cost, instances, params, how, area=area) for how in AGGREGATIONS}
@@ -261,21 +285,32 @@ def costmap_job(
     resolution: float,
     fmt: CostMapFormat,
     *,
-    max_cells: int = MAX_COSTMAP_CELLS,
+    keyed: bool = False,
 ) -> CostMapJob:
     """The request at whole millimetres, or Invalid (422, ``field="resolution"``) when the
-    resolution is out of range or makes more than ``max_cells`` cells."""
+    resolution is out of range or makes more cells than the library's MAX_CELLS, or,
+    without an API key (``keyed`` False), more than :data:`MAX_COSTMAP_CELLS` cells or
+    :data:`MAX_COSTMAP_PAIRS` cell-instance pairs."""
     resolution = quantised_resolution(resolution)
     try:
         check_resolution(spec, resolution)
     except ValueError as exc:
         raise Invalid(str(exc), field="resolution") from exc
     h, w = grid_shape(spec, resolution)
-    if h * w > max_cells:
+    if not keyed and h * w > MAX_COSTMAP_CELLS:
         raise Invalid(
             f"a {resolution} m grid over this room has {h * w} cells, more than the "
-            f"{max_cells} a request without an API key may ask: use a coarser resolution "
-            f"(or an API key, for up to {MAX_CELLS} cells)",
+            f"{MAX_COSTMAP_CELLS} a request without an API key may ask: use a coarser "
+            f"resolution (or an API key, for up to {MAX_CELLS} cells)",
+            field="resolution",
+        )
+    n_instances = len(room_instances(spec, params))
+    if not keyed and h * w * n_instances > MAX_COSTMAP_PAIRS:
+        raise Invalid(
+            f"a {resolution} m grid over this room has {h * w} cells and the room "
+            f"{n_instances} activity instances: {h * w * n_instances} cell-instance pairs, "
+            f"more than the {MAX_COSTMAP_PAIRS} a request without an API key may ask: use a "
+            "coarser resolution (or an API key)",
             field="resolution",
         )
     return CostMapJob(room_key, spec, environment_id, version_id, params, resolution, fmt)

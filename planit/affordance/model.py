@@ -103,13 +103,28 @@ def point_log_terms(points: FloatArray, instances: Instances, p: AffordanceParam
     return out
 
 
+#: Most (point, instance) pairs :func:`cost_map` evaluates at once: the log terms are a
+#: few (chunk, M) float64 arrays, so a few tens of MB whatever the room and the picture.
+COST_MAP_CHUNK_PAIRS = 1 << 20
+
+
 def cost_map(points: FloatArray, instances: Instances, p: AffordanceParams) -> FloatArray:
-    """c(t | E) at ``points`` (N, 2) of a room with ``instances``; shape (N,). 0 without any."""
+    """c(t | E) at ``points`` (N, 2) of a room with ``instances``; shape (N,). 0 without any.
+
+    Computed :data:`COST_MAP_CHUNK_PAIRS` point-instance pairs at a time; each point's
+    value is its own, so the result does not depend on the chunking.
+    """
+    points = np.asarray(points, dtype=float)
     n, m = len(points), len(instances)
     if m == 0:
         return np.zeros(n)
     check_components(instances, p)
-    return np.asarray(np.exp(point_log_terms(points, instances, p)).sum(axis=1), dtype=float)
+    out = np.empty(n)
+    step = max(1, COST_MAP_CHUNK_PAIRS // m)
+    for start in range(0, n, step):
+        terms = point_log_terms(points[start : start + step], instances, p)
+        out[start : start + step] = np.exp(terms).sum(axis=1)
+    return out
 
 
 def check_components(instances: Instances, p: AffordanceParams) -> None:

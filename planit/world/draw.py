@@ -64,14 +64,28 @@ MARGIN_PX = 50
 HEADER_PX = 40
 
 
+#: Most pixels of a room's floor box in a drawing: a 25 m x 25 m room at 80 px/m. A larger
+#: room is drawn at a smaller scale (:func:`drawing_scale`), so no drawing, and no per-pixel
+#: cost laid over one, grows past a few million pixels whatever the room.
+MAX_DRAWING_PIXELS = 4_000_000
+
+
+def drawing_scale(spec: EnvironmentSpec, px_per_m: float) -> float:
+    """The scale a drawing of ``spec`` asked at ``px_per_m`` is made at: that, or less where
+    the room's floor box would take more than :data:`MAX_DRAWING_PIXELS` pixels."""
+    x0, y0, x1, y1 = spec.room.bounds
+    area = max((x1 - x0) * (y1 - y0), 1e-9)
+    return min(px_per_m, math.sqrt(MAX_DRAWING_PIXELS / area))
+
+
 class _Canvas:
     def __init__(self, spec: EnvironmentSpec, px_per_m: float, margin_px: int) -> None:
         x0, y0, x1, y1 = spec.room.bounds
         self.x0, self.y1 = x0, y1
-        self.scale = px_per_m
+        self.scale = drawing_scale(spec, px_per_m)
         self.margin = margin_px
-        width = math.ceil((x1 - x0) * px_per_m) + 2 * margin_px
-        height = math.ceil((y1 - y0) * px_per_m) + 2 * margin_px + HEADER_PX
+        width = math.ceil((x1 - x0) * self.scale) + 2 * margin_px
+        height = math.ceil((y1 - y0) * self.scale) + 2 * margin_px + HEADER_PX
         self.image = np.full((height, width, 3), 255, dtype=np.uint8)
 
     def px(self, xy: np.ndarray) -> np.ndarray:
@@ -86,7 +100,9 @@ def metres_of_pixels(
     spec: EnvironmentSpec, shape: tuple[int, int], px_per_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """For a drawing of ``spec`` (:func:`draw_environment` at ``px_per_m``) of ``shape`` (H, W):
-    the floor position of every pixel centre (H, W, 2), and which pixels lie inside the room."""
+    the floor position of every pixel centre (H, W, 2), and which pixels lie inside the room
+    (at the drawing's own scale, :func:`drawing_scale`)."""
+    px_per_m = drawing_scale(spec, px_per_m)
     x0, _, _, y1 = spec.room.bounds
     rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
     x = x0 + (cols - MARGIN_PX) / px_per_m

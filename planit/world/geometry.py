@@ -111,21 +111,30 @@ def points_to_rect_distance(
     return result
 
 
+#: Most (point, edge) pairs :func:`points_in_polygon` holds at once: its temporaries are a
+#: few (chunk, V) arrays, so about 8 MB each, however many points and vertices it is given.
+POLYGON_CHUNK_PAIRS = 1 << 20
+
+
 def points_in_polygon(points: FloatArray, polygon: FloatArray) -> BoolArray:
     """Even-odd rule: which points lie strictly inside ``polygon``.
 
-    points : (N, 2); polygon : (V, 2), either orientation -> (N,)
+    points : (N, 2); polygon : (V, 2), either orientation -> (N,). Computed
+    :data:`POLYGON_CHUNK_PAIRS` point-edge pairs at a time, so memory stays bounded.
     """
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     poly = np.asarray(polygon, dtype=float)
-    x, y = pts[:, 0:1], pts[:, 1:2]
     x0, y0 = poly[:, 0][None, :], poly[:, 1][None, :]
     x1, y1 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
-    straddles = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    crossings = straddles & (x < x_cross)
-    result: BoolArray = (crossings.sum(axis=1) % 2) == 1
+    result: BoolArray = np.zeros(len(pts), dtype=bool)
+    step = max(1, POLYGON_CHUNK_PAIRS // max(1, len(poly)))
+    for start in range(0, len(pts), step):
+        x, y = pts[start : start + step, 0:1], pts[start : start + step, 1:2]
+        straddles = (y0 > y) != (y1 > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+        crossings = straddles & (x < x_cross)
+        result[start : start + step] = (crossings.sum(axis=1) % 2) == 1
     return result
 
 

@@ -106,9 +106,16 @@ class Activity(Strict):
     target: Identifier
 
 
+#: Most vertices of a room's outline: rooms are polygons of a few to a few dozen corners;
+#: every floor mask costs cells x vertices (planit.world.geometry.points_in_polygon).
+MAX_OUTLINE_VERTICES = 256
+
+
 class Room(Strict):
     outline: list[tuple[Metres, Metres]] = Field(
-        min_length=3, description="Floor polygon, counter-clockwise, metres."
+        min_length=3,
+        max_length=MAX_OUTLINE_VERTICES,
+        description="Floor polygon, counter-clockwise, metres.",
     )
 
     @property
