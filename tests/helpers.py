@@ -136,3 +136,22 @@ def recorded_statements(engine: Engine) -> Iterator[list[str]]:
         yield statements
     finally:
         event.remove(engine, "before_cursor_execute", record)
+
+
+def run_readme_shell(
+    shell: str, cwd: Path, env: Mapping[str, str], *, timeout: float
+) -> subprocess.CompletedProcess[str]:
+    """Run a README shell block as a reader would, after ``source .venv/bin/activate``:
+    under ``bash -euo pipefail`` with this interpreter's ``bin/`` first on ``PATH``; it must
+    succeed."""
+    path = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', os.environ.get('PATH', ''))}"
+    ran = subprocess.run(
+        ["bash", "-euo", "pipefail", "-c", shell],
+        cwd=cwd,
+        env={**env, "PATH": path},
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert ran.returncode == 0, ran.stderr + ran.stdout
+    return ran

@@ -9,7 +9,6 @@ stored model, so the ids the README names exist.
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -23,7 +22,7 @@ from app.services import world
 from app.settings import Settings
 from planit.affordance.params import REFERENCE_PARAMS
 from planit.dataset import generate_rooms
-from tests.helpers import REPO_ROOT, serving, settings_env
+from tests.helpers import REPO_ROOT, run_readme_shell, serving, settings_env
 from tests.research_fixtures import store_model
 
 pytestmark = pytest.mark.slow
@@ -63,22 +62,10 @@ def test_readme_api_examples_run_verbatim(settings: Settings, tmp_path: Path) ->
     _seed(settings)
     ((shell, python),) = [(readme_blocks()[0][1], readme_blocks()[1][1])]
     with serving(settings) as base:
-        env = settings_env(settings)
-        env.update(
-            PLANIT_URL=base,
-            PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-        )
+        env = {**settings_env(settings), "PLANIT_URL": base}
         # The shell block exports PLANIT_KEY; print it at the end for the Python block.
-        ran = subprocess.run(
-            ["bash", "-euo", "pipefail", "-c", shell + '\necho; echo "KEY=$PLANIT_KEY"'],
-            cwd=tmp_path,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert ran.returncode == 0, ran.stderr + ran.stdout
-        out = ran.stdout
+        shell += '\necho; echo "KEY=$PLANIT_KEY"'
+        out = run_readme_shell(shell, tmp_path, env, timeout=120).stdout
         for expected in ('"items"', '"next"', '"trajectory_costs"', '"path"', '"length_m"'):
             assert expected in out  # the rooms page, POST /cost, POST /plan
         assert (tmp_path / "costmap.zip").stat().st_size > 0

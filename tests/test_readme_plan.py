@@ -10,10 +10,7 @@ crowd's true preference does, where ``shortest`` crosses in the middle.
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -29,7 +26,7 @@ from planit.affordance.params import REFERENCE_PARAMS
 from planit.planning.preference import plan
 from planit.world import geometry
 from planit.world.spec import EnvironmentSpec
-from tests.helpers import REPO_ROOT, settings_env
+from tests.helpers import REPO_ROOT, run_readme_shell, settings_env
 from tests.planning_fixtures import GOAL, START, true_cost
 
 pytestmark = pytest.mark.slow
@@ -66,17 +63,7 @@ def test_readme_plan_example_prints_what_the_readme_says(
     (tmp_path / "docs").mkdir()
     (tmp_path / "docs" / "examples").symlink_to(REPO_ROOT / "docs" / "examples")
     (tmp_path / "docs" / "img").mkdir()
-    env = settings_env(settings)
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
-    ran = subprocess.run(
-        ["bash", "-euo", "pipefail", "-c", shell],
-        cwd=tmp_path,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert ran.returncode == 0, ran.stderr + ran.stdout
+    ran = run_readme_shell(shell, tmp_path, settings_env(settings), timeout=600)
     # The README wraps its quote over a line; compare with the spaces normalised.
     said = [" ".join(line.split()) for line in printed]
     # pybullet's C code prints its build time on stdout too, so pick the plan's lines.
