@@ -126,9 +126,9 @@ def world(session_factory: SessionFactory) -> dict[str, int]:
         "render_queued": _enqueue(session_factory, "render_video", {"trajectory_id": ids[0]}),
         "render_failed": _enqueue(session_factory, "render_video", {"trajectory_id": no_video}),
         "ping_queued": _enqueue(session_factory, "ping", {}),
-        "ping_done": _enqueue(session_factory, "ping", {"n": 1}),
-        "running": _enqueue(session_factory, "ping", {"n": 2}),
-        "stale": _enqueue(session_factory, "ping", {"n": 3}),
+        "ping_done": _enqueue(session_factory, "ping", {"note": "1"}),
+        "running": _enqueue(session_factory, "ping", {"note": "2"}),
+        "stale": _enqueue(session_factory, "ping", {"note": "3"}),
         # ids[2] has its video: this old failure was made good and is no failed render.
         "render_failed_then_done": _enqueue(
             session_factory, "render_video", {"trajectory_id": ids[2]}
@@ -276,7 +276,7 @@ def test_jobs_filters_are_bounded(client: TestClient, params: dict[str, str]) ->
 
 def test_jobs_pagination(client: TestClient, session_factory: SessionFactory) -> None:
     with transaction(session_factory) as session:
-        ids = [jobs.enqueue(session, "ping", {"i": i}) for i in range(55)]
+        ids = [jobs.enqueue(session, "ping", {"note": str(i)}) for i in range(55)]
     first = client.get("/admin/jobs").text
     second = client.get("/admin/jobs", params={"page": 2}).text
     beyond = client.get("/admin/jobs", params={"page": 3}).text

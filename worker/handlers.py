@@ -5,6 +5,11 @@ start, so outputs are written to a temporary file and renamed into place, and
 rows are inserted at most once per job. What other readers see (the current
 model, a video row) is returned as an :class:`Outcome`'s effects, which the
 runner commits with the job's completion while it still holds the lease.
+
+Each handler first checks its payload against its kind's model
+(:mod:`app.services.job_payloads`), as :func:`app.services.jobs.enqueue` did: a
+bad one raises :class:`~app.services.job_payloads.InvalidPayload`, and the
+runner fails the job for good before any work starts.
 """
 
 from __future__ import annotations
@@ -16,12 +21,27 @@ from typing import Any
 
 from app.services import data_jobs, learning, model_evaluation, videos
 from app.services.errors import Invalid, NotFound
+from app.services.job_payloads import (
+    DatasetFolderPayload,
+    EvaluateModelPayload,
+    GenerateRoomsPayload,
+    LearnPayload,
+    P,
+    PingPayload,
+    RenderVideoPayload,
+    SampleTrajectoriesPayload,
+    parse,
+)
 from app.services.jobs import Outcome
 from worker.runner import FollowUp, Handler, JobContext
 
 
 class PingFailure(RuntimeError):
     pass
+
+
+def _payload(ctx: JobContext, model: type[P]) -> P:
+    return parse(ctx.job.kind, model, ctx.payload)
 
 
 def ping(ctx: JobContext) -> Mapping[str, Any]:
@@ -32,13 +52,12 @@ def ping(ctx: JobContext) -> Mapping[str, Any]:
     which one line ``<job id> <worker id> <attempt>`` is appended when the job
     succeeds, so a test can count how often each job really ran.
     """
-    payload = ctx.payload
-    sleep_s = float(payload.get("sleep_s", 0.0))
-    if sleep_s > 0:
-        time.sleep(sleep_s)
-    if ctx.job.attempts <= int(payload.get("fail_attempts", 0)):
+    payload = _payload(ctx, PingPayload)
+    if payload.sleep_s > 0:
+        time.sleep(payload.sleep_s)
+    if ctx.job.attempts <= payload.fail_attempts:
         raise PingFailure(f"ping asked to fail attempt {ctx.job.attempts}")
-    append_to = payload.get("append_to")
+    append_to = payload.append_to
     if append_to:
         line = f"{ctx.job.id} {ctx.worker_id} {ctx.job.attempts}\n".encode()
         # One O_APPEND write per line: concurrent workers never interleave.
@@ -53,15 +72,15 @@ def ping(ctx: JobContext) -> Mapping[str, Any]:
 def render_video(ctx: JobContext) -> Outcome:
     """Render ``payload["trajectory_id"]``'s video and poster (nothing if already good);
     the video row is written with the job's completion."""
-    outcome, effects = videos.render(
-        ctx.session_factory, ctx.settings, ctx.payload["trajectory_id"]
-    )
+    payload = _payload(ctx, RenderVideoPayload)
+    outcome, effects = videos.render(ctx.session_factory, ctx.settings, payload.trajectory_id)
     return Outcome(outcome.as_result(), effects)
 
 
 def learn(ctx: JobContext) -> Mapping[str, Any] | Outcome:
     """Refit the model from every label and publish its heatmaps; the switch to it
     (current model, heatmap rows, learned marks) commits with the job's completion."""
+    _payload(ctx, LearnPayload)
     try:
         return learning.prepare(ctx.session_factory, ctx.settings, job_id=ctx.job.id)
     except learning.NothingToLearn as exc:
@@ -70,7 +89,7 @@ def learn(ctx: JobContext) -> Mapping[str, Any] | Outcome:
 
 def evaluate_model(ctx: JobContext) -> Mapping[str, Any]:
     """Score ``payload["model_version_id"]`` on the labels and store it on the version."""
-    version_id = int(ctx.payload["model_version_id"])
+    version_id = _payload(ctx, EvaluateModelPayload).model_version_id
     try:
         result = model_evaluation.evaluate_version(ctx.session_factory, version_id)
     except (NotFound, Invalid) as exc:  # a retry would fail the same way
@@ -87,12 +106,12 @@ def generate_rooms(ctx: JobContext) -> Mapping[str, Any]:
 
     Progress is rooms generated; a rerun stores only the rooms not yet stored.
     """
-    p = ctx.payload
+    p = _payload(ctx, GenerateRoomsPayload)
     outcome = data_jobs.generate_rooms(
         ctx.session_factory,
-        int(p.get("bedrooms", 0)),
-        int(p.get("living_rooms", 0)),
-        int(p.get("seed", 0)),
+        p.bedrooms,
+        p.living_rooms,
+        p.seed,
         progress=ctx.progress,
         skip_existing=True,
     )
@@ -101,25 +120,23 @@ def generate_rooms(ctx: JobContext) -> Mapping[str, Any]:
 
 def sample_trajectories(ctx: JobContext) -> Mapping[str, Any]:
     """Sample ``per_env`` trajectories (``seed``) in every room without any; progress is rooms."""
-    p = ctx.payload
+    p = _payload(ctx, SampleTrajectoriesPayload)
     outcome = data_jobs.sample_trajectories(
-        ctx.session_factory, int(p["per_env"]), int(p.get("seed", 0)), progress=ctx.progress
+        ctx.session_factory, p.per_env, p.seed, progress=ctx.progress
     )
     return {"rooms": outcome.rooms, "trajectories": outcome.trajectories, "short": outcome.short}
 
 
 def import_dataset(ctx: JobContext) -> Mapping[str, Any]:
     """Import the dataset folder ``path`` (under PLANIT_DATASETS_DIR): all of it or nothing."""
-    return data_jobs.import_from(
-        ctx.session_factory, ctx.settings, str(ctx.payload["path"]), progress=ctx.progress
-    )
+    path = _payload(ctx, DatasetFolderPayload).path
+    return data_jobs.import_from(ctx.session_factory, ctx.settings, path, progress=ctx.progress)
 
 
 def export_dataset(ctx: JobContext) -> Mapping[str, Any]:
     """Export the whole dataset into the folder ``path`` (under PLANIT_DATASETS_DIR)."""
-    return data_jobs.export_to(
-        ctx.session_factory, ctx.settings, str(ctx.payload["path"]), progress=ctx.progress
-    )
+    path = _payload(ctx, DatasetFolderPayload).path
+    return data_jobs.export_to(ctx.session_factory, ctx.settings, path, progress=ctx.progress)
 
 
 HANDLERS: dict[str, Handler] = {

@@ -12,8 +12,15 @@ When idle, the worker waits :attr:`Settings.job_poll_s` between claims; on
 PostgreSQL it listens on :data:`app.services.jobs.NOTIFY_CHANNEL` meanwhile
 and claims as soon as an enqueue commits.
 
-SIGTERM or SIGINT asks the loop to stop after the current job; a second one
-gives the current job back to the queue and exits at once.
+SIGTERM or SIGINT asks the loop to stop after the current job. A handler that
+reports progress is stopped sooner: its next :meth:`JobContext.progress` raises
+:class:`JobCancelled`, and the job goes back to the queue (the attempt does not
+count), so a long data job does not hold a stopping worker for minutes. A second
+signal gives the current job back at once, whatever it is doing.
+
+A payload that does not fit its kind (:class:`app.services.job_payloads.InvalidPayload`,
+raised by the handler before it starts) fails the job for good: another attempt
+would fail the same way.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from sqlalchemy.orm import Session
 from app.db import SessionFactory, transaction
 from app.models import Job, JobStatus
 from app.services import jobs
+from app.services.job_payloads import InvalidPayload
 from app.services.jobs import ClaimedJob, Outcome
 from app.settings import Settings
 
@@ -77,6 +85,8 @@ class JobContext:
     session_factory: SessionFactory
     worker_id: str
     lease_lost: threading.Event
+    #: Set when the worker was asked to stop: the next ``progress`` raises :class:`JobCancelled`.
+    stop_requested: threading.Event = field(default_factory=threading.Event, repr=False)
     #: What ``progress`` measures its interval with (tests pass a fake clock).
     progress_clock: Callable[[], float] = field(default=time.monotonic, repr=False)
     _throttle: _ProgressThrottle = field(default_factory=_ProgressThrottle, repr=False)
@@ -92,12 +102,16 @@ class JobContext:
         lease; at most once per :data:`PROGRESS_INTERVAL_S`, except the first report
         and the last step (``done >= total``), which are always written. Returns
         ``False`` once the lease is known lost (``lease_lost`` is set then too).
+        Raises :class:`JobCancelled` once the worker was asked to stop, except at the
+        last step: the work is done by then, so the job is left to complete.
         """
+        final = total is not None and done >= total
+        if self.stop_requested.is_set() and not final:
+            raise JobCancelled(f"job {self.job.id} cancelled: the worker is stopping")
         if self.lease_lost.is_set():
             return False
         now = self.progress_clock()
         last = self._throttle.last_write
-        final = total is not None and done >= total
         if not final and last is not None and now - last < PROGRESS_INTERVAL_S:
             return True
         self._throttle.last_write = now
@@ -121,6 +135,14 @@ FollowUp = Callable[[Session, Settings], object]
 
 class ShutdownNow(BaseException):
     """Raised in the main thread by a second stop signal: drop the job and leave."""
+
+
+class JobCancelled(ShutdownNow):
+    """Raised by a handler's progress report after a stop signal: give the job back and leave.
+
+    A ``BaseException``, like :class:`ShutdownNow`, so a handler's ``except Exception``
+    cannot record it as the job's failure.
+    """
 
 
 def default_worker_id() -> str:
@@ -153,7 +175,8 @@ class Worker:
         self._signals = 0
 
     def request_stop(self) -> None:
-        """Finish the current job (if any), then return from :meth:`run`."""
+        """Return from :meth:`run` after the current job (if any): a job that reports
+        progress is given back to the queue at its next report instead of finished."""
         self._stop.set()
 
     def install_signal_handlers(self) -> None:
@@ -163,7 +186,11 @@ class Worker:
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
         self._signals += 1
         if self._signals == 1:
-            log.info("%s received, stopping after the current job", signal.Signals(signum).name)
+            log.info(
+                "%s received, stopping after the current job (one that reports progress "
+                "is given back at its next report)",
+                signal.Signals(signum).name,
+            )
             self.request_stop()
         else:
             raise ShutdownNow
@@ -269,7 +296,12 @@ class Worker:
         started = time.monotonic()
         try:
             context = JobContext(
-                job, self.settings, self.session_factory, self.worker_id, lease_lost
+                job,
+                self.settings,
+                self.session_factory,
+                self.worker_id,
+                lease_lost,
+                stop_requested=self._stop,
             )
             returned = self.handlers[job.kind](context)
         except ShutdownNow:
@@ -356,7 +388,9 @@ class Worker:
                 time.sleep(delay)
 
     def _record_failure(self, job: ClaimedJob, exc: Exception) -> None:
-        error = "".join(traceback.format_exception(exc))[-MAX_ERROR_CHARS:]
+        # A bad payload is the job's fault, not the code's: its message says all, once.
+        final = isinstance(exc, InvalidPayload)
+        error = str(exc) if final else "".join(traceback.format_exception(exc))[-MAX_ERROR_CHARS:]
         delay = jobs.retry_delay_s(
             job.attempts,
             base_s=self.settings.job_backoff_base_s,
@@ -365,7 +399,7 @@ class Worker:
 
         def record() -> JobStatus | None:
             with transaction(self.session_factory) as session:
-                return jobs.fail(session, job, error, retry_delay_s=delay)
+                return jobs.fail(session, job, error, retry_delay_s=delay, final=final)
 
         try:
             status = self._retrying(f"record the failure of job {job.id}", record)

@@ -7,11 +7,9 @@ from typing import Annotated
 from fastapi import Path
 from pydantic import AfterValidator, Field
 
+# Defined with the tables (a service bounds a job's seed by it too); the API's bounds name it here.
+from app.models.base import MAX_ROW_ID as MAX_ROW_ID
 from app.services.text import refuse_control_characters
-
-#: Largest id a 32-bit integer primary key holds (PostgreSQL ``integer``); a larger id
-#: names nothing, and SQLite would overflow on it.
-MAX_ROW_ID = 2**31 - 1
 
 #: A row id in a request body (a JSON field): 1 … :data:`MAX_ROW_ID`, else a 422.
 RowId = Annotated[int, Field(ge=1, le=MAX_ROW_ID)]

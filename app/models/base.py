@@ -18,6 +18,10 @@ NAMING_CONVENTION = {
     "pk": "pk_%(table_name)s",
 }
 
+#: Largest id a 32-bit integer primary key holds (PostgreSQL ``integer``); a larger id
+#: names nothing, and SQLite would overflow on it.
+MAX_ROW_ID = 2**31 - 1
+
 #: JSON documents: JSONB on PostgreSQL (indexable, compact), JSON text on SQLite.
 JSONDoc = JSON().with_variant(JSONB(), "postgresql")
 

@@ -29,15 +29,13 @@ from app.schemas.admin_data import DataProgressOut
 from app.services import admin_data, exports
 from app.services.data_jobs import MAX_FOLDER_CHARS
 from app.services.errors import Conflict, ServiceError
+from app.services.job_payloads import MAX_PER_ENV, MAX_ROOMS
 from app.settings import Settings
 from app.web import templates
 
 router = APIRouter(prefix="/admin/data", include_in_schema=False)
 
-#: Most rooms of one category one form asks for.
-MAX_ROOMS = 100
-#: Most trajectories per room (as ``planit trajectories sample --per-env``).
-MAX_PER_ENV = 200
+# The jobs' own bounds (app.services.job_payloads): a form asks for no more than a job may.
 Rooms = Annotated[int, Form(ge=0, le=MAX_ROOMS)]
 Seed = Annotated[int, Form(ge=0, le=MAX_ROW_ID)]
 PerEnv = Annotated[int, Form(ge=1, le=MAX_PER_ENV)]

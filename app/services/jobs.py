@@ -33,7 +33,18 @@ from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from app.models import Job, JobStatus, utcnow
+from app.services import job_payloads
 from app.services.errors import Conflict, NotFound
+from app.services.job_payloads import (
+    DatasetFolderPayload,
+    EvaluateModelPayload,
+    GenerateRoomsPayload,
+    LearnPayload,
+    Payload,
+    PingPayload,
+    RenderVideoPayload,
+    SampleTrajectoriesPayload,
+)
 
 LockKey = Callable[[Mapping[str, Any]], str | None]
 #: Writes a job's effects in the session of the transaction that completes it.
@@ -61,12 +72,14 @@ class Outcome:
 class JobSpec:
     """How jobs of one kind are queued.
 
+    ``payload`` is the model its payloads must fit (:mod:`app.services.job_payloads`).
     ``lock_key`` maps a payload to a key; jobs that share a key are singletons:
     at most one of them is queued or running at any time (``learn`` uses one key
     for all; ``render_video`` one per trajectory). ``None`` means no limit.
     """
 
     kind: str
+    payload: type[Payload]
     max_attempts: int = 5
     priority: int = 0
     lock_key: LockKey | None = None
@@ -88,34 +101,47 @@ def _single(key: str) -> LockKey:
 #: Every kind the service may enqueue. Workers register a handler per kind.
 JOB_SPECS: dict[str, JobSpec] = {
     # Diagnostic: proves the loop end to end. ``{"exclusive": K}`` makes it a singleton per K.
-    "ping": JobSpec("ping", lock_key=_ping_lock_key),
+    "ping": JobSpec("ping", PingPayload, lock_key=_ping_lock_key),
     # Refit the model from every label; one at a time (a later one sees all labels anyway).
     # Before renders (priority 10): a model is quick, and what annotators and researchers wait for.
-    "learn": JobSpec("learn", max_attempts=3, priority=10, lock_key=lambda _payload: "learn"),
+    "learn": JobSpec(
+        "learn", LearnPayload, max_attempts=3, priority=10, lock_key=lambda _payload: "learn"
+    ),
     # Render one trajectory's video: {"trajectory_id": ID}; never two at once for one trajectory.
     "render_video": JobSpec(
-        "render_video", max_attempts=3, lock_key=_per_trajectory("render_video")
+        "render_video", RenderVideoPayload, max_attempts=3, lock_key=_per_trajectory("render_video")
     ),
     # Score one model version on the labelled trajectories: {"model_version_id": ID}; one at a
     # time per version (a second click while one is queued asks for nothing new).
     "evaluate_model": JobSpec(
         "evaluate_model",
+        EvaluateModelPayload,
         max_attempts=2,
         lock_key=lambda payload: f"evaluate_model:{payload['model_version_id']}",
     ),
     # The admin's data page (docs/admin-pages.md, "Data"). Generating or sampling twice at
     # once would race for the same ids, and two imports for the same rows: one at a time.
     # {"bedrooms": N, "living_rooms": M, "seed": S}
-    "generate_rooms": JobSpec("generate_rooms", max_attempts=2, lock_key=_single("generate_rooms")),
+    "generate_rooms": JobSpec(
+        "generate_rooms", GenerateRoomsPayload, max_attempts=2, lock_key=_single("generate_rooms")
+    ),
     # {"per_env": N, "seed": S}: every room that has no trajectory yet.
     "sample_trajectories": JobSpec(
-        "sample_trajectories", max_attempts=2, lock_key=_single("sample_trajectories")
+        "sample_trajectories",
+        SampleTrajectoriesPayload,
+        max_attempts=2,
+        lock_key=_single("sample_trajectories"),
     ),
     # {"path": P}: P relative to PLANIT_DATASETS_DIR; all of it or nothing.
-    "import_dataset": JobSpec("import_dataset", max_attempts=2, lock_key=_single("import_dataset")),
+    "import_dataset": JobSpec(
+        "import_dataset", DatasetFolderPayload, max_attempts=2, lock_key=_single("import_dataset")
+    ),
     # {"path": P}: one export into one folder at a time.
     "export_dataset": JobSpec(
-        "export_dataset", max_attempts=2, lock_key=lambda p: f"export_dataset:{p['path']}"
+        "export_dataset",
+        DatasetFolderPayload,
+        max_attempts=2,
+        lock_key=lambda p: f"export_dataset:{p['path']}",
     ),
 }
 
@@ -136,11 +162,15 @@ def enqueue(
     Returns the new job's id, or ``None`` when ``kind`` is a singleton and a job
     with the same lock key is already queued or running. The check is the
     database's partial unique index, so it holds across processes and machines.
+    A payload that does not fit the kind's model raises
+    :class:`app.services.job_payloads.InvalidPayload` (an ``Invalid``) naming the field;
+    the stored payload holds the keys given, with their checked values.
     """
     spec = JOB_SPECS.get(kind)
     if spec is None:
         raise UnknownJobKind(f"unknown job kind {kind!r}; known: {', '.join(sorted(JOB_SPECS))}")
-    body = dict(payload or {})
+    checked = job_payloads.parse(kind, spec.payload, payload or {})
+    body = checked.model_dump(mode="json", exclude_unset=True)
     now = utcnow()
     values: dict[str, Any] = {
         "kind": kind,
@@ -328,14 +358,20 @@ def complete(
 
 
 def fail(
-    session: Session, job: ClaimedJob, error: str, *, retry_delay_s: float
+    session: Session,
+    job: ClaimedJob,
+    error: str,
+    *,
+    retry_delay_s: float,
+    final: bool = False,
 ) -> JobStatus | None:
-    """Record a failed attempt: requeue after ``retry_delay_s``, or fail for good after the last.
+    """Record a failed attempt: requeue after ``retry_delay_s``, or fail for good after the
+    last one, or at once when ``final`` (another attempt would fail the same way).
 
     Returns the job's new status, or ``None`` if we had lost the lease.
     """
     now = utcnow()
-    if job.is_last_attempt:
+    if final or job.is_last_attempt:
         done = _finish(session, job, JobStatus.failed, last_error=error, now=now)
         return JobStatus.failed if done else None
     result = session.execute(
