@@ -38,6 +38,7 @@ from planit.world.spec import EnvironmentSpec, Identifier
 FORMAT = "planit-dataset"
 VERSION = 1
 FILES = ("environments.jsonl", "trajectories.jsonl", "labels.jsonl")
+MANIFEST = "dataset.json"
 
 Seconds = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
@@ -111,10 +112,14 @@ class LabelRecord(Record):
     segments: list[SegmentRecord] = Field(min_length=1)
 
 
+#: What a manifest may count: a file's name without ``.jsonl``.
+Counted = Literal["environments", "trajectories", "labels"]
+
+
 class Manifest(Record):
     format: Literal["planit-dataset"] = "planit-dataset"
     version: Literal[1] = 1
-    counts: dict[str, int]
+    counts: dict[Counted, Annotated[int, Field(ge=0)]]
 
 
 @dataclass(frozen=True)
@@ -220,7 +225,8 @@ def write_dataset(dataset: Dataset, directory: Path) -> dict[str, int]:
     counts = {name.removesuffix(".jsonl"): len(rows) for name, rows in groups.items()}
     for name, rows in groups.items():
         _write_atomic(directory / name, "".join(encode_line(r) + "\n" for r in rows))
-    _write_atomic(directory / "dataset.json", encode_line(Manifest(counts=counts)) + "\n")
+    manifest = Manifest.model_validate({"counts": counts})
+    _write_atomic(directory / MANIFEST, encode_line(manifest) + "\n")
     return counts
 
 
@@ -244,19 +250,54 @@ R = TypeVar("R", bound=Record)
 
 
 def read_dataset(directory: Path) -> Dataset:
-    """Read and validate a dataset directory; raises :class:`DatasetError` naming each problem."""
+    """Read and validate a dataset directory; raises :class:`DatasetError` naming each problem.
+
+    The manifest (``dataset.json``) is optional; when there is one, a bad one (an
+    unknown format or version) stops the reading at once (the files could mean
+    anything), and the counts it gives must be those of the files.
+    """
     problems: list[str] = []
     if not directory.is_dir():
         raise DatasetError([f"{directory}: not a directory"])
+    manifest = read_manifest(directory)
     if not (directory / "environments.jsonl").exists():
         raise DatasetError([f"{directory}: no environments.jsonl"])
     environments = list(_read_lines(directory / "environments.jsonl", EnvironmentRecord, problems))
     trajectories = list(_read_lines(directory / "trajectories.jsonl", TrajectoryRecord, problems))
     labels = list(_read_lines(directory / "labels.jsonl", LabelRecord, problems))
     problems.extend(_reference_problems(environments, trajectories, labels))
+    if manifest is not None and not problems:
+        # Only for readable files: a bad line would make every count look wrong too.
+        found = {"environments": len(environments), "trajectories": len(trajectories)}
+        problems.extend(_count_problems(manifest, {**found, "labels": len(labels)}))
     if problems:
         raise DatasetError(problems)
     return Dataset(environments, trajectories, labels)
+
+
+def read_manifest(directory: Path) -> Manifest | None:
+    """``directory``'s ``dataset.json``, checked; ``None`` when there is none.
+
+    Raises :class:`DatasetError` (``dataset.json:1: field: why``) for a manifest
+    that is not one of this format and version.
+    """
+    path = directory / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        # One JSON document, which a person may have written on several lines: line 1.
+        return Manifest.model_validate_json(path.read_bytes())
+    except ValidationError as exc:
+        raise DatasetError(list(_problems(MANIFEST, 1, exc))) from None
+
+
+def _count_problems(manifest: Manifest, found: dict[str, int]) -> Iterator[str]:
+    for name, said in manifest.counts.items():
+        if found[name] != said:
+            yield (
+                f"{MANIFEST}:1: counts.{name}: says {said}, but {name}.jsonl "
+                f"has {found[name]} record(s)"
+            )
 
 
 def _read_lines(path: Path, model: type[R], problems: list[str]) -> Iterator[R]:
@@ -269,12 +310,14 @@ def _read_lines(path: Path, model: type[R], problems: list[str]) -> Iterator[R]:
             try:
                 yield model.model_validate_json(line)
             except ValidationError as exc:
-                for error in exc.errors():
-                    where = ".".join(str(p) for p in error["loc"])
-                    message = error["msg"].removeprefix("Value error, ")
-                    problems.append(
-                        f"{path.name}:{number}: {where + ': ' if where else ''}{message}"
-                    )
+                problems.extend(_problems(path.name, number, exc))
+
+
+def _problems(name: str, number: int, exc: ValidationError) -> Iterator[str]:
+    for error in exc.errors():
+        where = ".".join(str(p) for p in error["loc"])
+        message = error["msg"].removeprefix("Value error, ")
+        yield f"{name}:{number}: {where + ': ' if where else ''}{message}"
 
 
 def _reference_problems(

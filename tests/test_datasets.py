@@ -111,6 +111,75 @@ def test_dangling_references_are_named(source_dir: Path, tmp_path: Path) -> None
         read_dataset(broken)
 
 
+def _copy_with_manifest(source_dir: Path, target: Path, manifest: str | None) -> Path:
+    """``source_dir``'s files in ``target``, with ``manifest`` as dataset.json (none: no file)."""
+    target.mkdir()
+    for name in FILES[1:]:
+        (target / name).write_bytes((source_dir / name).read_bytes())
+    if manifest is not None:
+        (target / "dataset.json").write_text(manifest)
+    return target
+
+
+@pytest.mark.parametrize(
+    ("manifest", "problem"),
+    [
+        (
+            '{"format": "planit-dataset", "version": 99, "counts": {}}',
+            "dataset.json:1: version: Input should be 1",
+        ),
+        (
+            '{"format": "something-else", "version": 1, "counts": {"environments": 999}}',
+            "dataset.json:1: format: Input should be 'planit-dataset'",
+        ),
+        (
+            '{"format": "planit-dataset", "version": 1, "counts": {"environments": 999}}',
+            "dataset.json:1: counts.environments: says 999, but environments.jsonl has 3 record(s)",
+        ),
+        (
+            '{"format": "planit-dataset", "version": 1, '
+            '"counts": {"environments": 3, "trajectories": 9, "labels": 5}}',
+            "dataset.json:1: counts.labels: says 5, but labels.jsonl has 4 record(s)",
+        ),
+        (
+            '{"format": "planit-dataset", "version": 1, "counts": {"videos": 1}}',
+            "dataset.json:1: counts.videos.[key]: Input should be 'environments', "
+            "'trajectories' or 'labels'",
+        ),
+        ('{"format": "planit-dataset", "version": 1}', "dataset.json:1: counts: Field required"),
+        ("[1]", "dataset.json:1: Input should be an object"),
+        ("{nope", "dataset.json:1: Invalid JSON"),
+    ],
+)
+def test_a_manifest_of_another_format_version_or_counts_is_refused(
+    session_factory: SessionFactory, source_dir: Path, tmp_path: Path, manifest: str, problem: str
+) -> None:
+    from planit.dataset import read_dataset
+
+    folder = _copy_with_manifest(source_dir, tmp_path / "manifest", manifest)
+    with pytest.raises(DatasetError) as caught:
+        read_dataset(folder)
+    assert caught.value.problems[0].startswith(problem), caught.value.problems
+    assert len(caught.value.problems) == 1
+    with pytest.raises(DatasetError), transaction(session_factory) as session:
+        datasets.import_dataset(session, folder)
+    assert _count(session_factory, Environment) == 0
+
+
+def test_a_dataset_without_a_manifest_or_with_a_hand_written_one_is_read(
+    source_dir: Path, tmp_path: Path
+) -> None:
+    from planit.dataset import read_dataset
+
+    bare = read_dataset(_copy_with_manifest(source_dir, tmp_path / "bare", None))
+    assert (len(bare.environments), len(bare.trajectories), len(bare.labels)) == (3, 9, 4)
+    pretty = json.dumps(
+        {"format": "planit-dataset", "version": 1, "counts": {"labels": 4}}, indent=2
+    )
+    partial = read_dataset(_copy_with_manifest(source_dir, tmp_path / "pretty", pretty))
+    assert len(partial.labels) == 4
+
+
 def test_importing_twice_is_refused_and_writes_nothing(
     session_factory: SessionFactory, source_dir: Path
 ) -> None:
