@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import FrameType
 from typing import Any
 
 import click
+from alembic.util import CommandError
 from sqlalchemy import select
 
 from app import migrate, supervision
@@ -25,7 +29,7 @@ from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
 from app.cli_keys import keys_group
 from app.cli_manipulation import manipulation_group
 from app.cli_plan import plan_command
-from app.cli_support import cli_settings, one_transaction, require_migrated
+from app.cli_support import PlanitGroup, cli_settings, one_transaction, require_migrated
 from app.db import build_engine
 from app.logs import configure_logging
 from app.models import Job, JobStatus
@@ -36,7 +40,11 @@ from app.settings import get_settings, shown_database_url
 DEMO_STOP_GRACE_S = 15.0
 
 
-@click.group()
+#: What ``--port`` accepts (0, "any free port", would leave the printed URLs wrong).
+PORT = click.IntRange(1, 65535)
+
+
+@click.group(cls=PlanitGroup)
 @click.version_option(package_name="planit")
 def cli() -> None:
     """PlanIt: learn how robots should move around people from crowd feedback."""
@@ -55,7 +63,8 @@ def db_upgrade(revision: str) -> None:
     """Migrate the database up to REVISION (default: the newest)."""
     engine = build_engine(get_settings(), name="planit-migrate")
     try:
-        migrate.upgrade(engine, revision)
+        with known_revision():
+            migrate.upgrade(engine, revision)
         click.echo(f"database at revision {migrate.current_revision(engine)}")
     finally:
         engine.dispose()
@@ -67,10 +76,24 @@ def db_downgrade(revision: str) -> None:
     """Migrate the database down to REVISION ("base" drops every table)."""
     engine = build_engine(get_settings(), name="planit-migrate")
     try:
-        migrate.downgrade(engine, revision)
+        with known_revision():
+            migrate.downgrade(engine, revision)
         click.echo(f"database at revision {migrate.current_revision(engine) or 'base'}")
     finally:
         engine.dispose()
+
+
+@contextmanager
+def known_revision() -> Iterator[None]:
+    """Turn alembic's refusal of a revision (unknown, or the wrong way) into one line."""
+    try:
+        yield
+    except CommandError as exc:
+        raise click.BadParameter(
+            f"{exc} (this code's newest is {migrate.head_revision()}; "
+            "`planit db current` shows the database's)",
+            param_hint="REVISION",
+        ) from None
 
 
 @db.command("current")
@@ -91,8 +114,10 @@ WORKER_STARTUP_S = 120
 
 @cli.command()
 @click.option("--host", default="127.0.0.1", show_default=True)
-@click.option("--port", default=8000, show_default=True, type=int)
-@click.option("--workers", default=1, show_default=True, help="Server processes.")
+@click.option("--port", default=8000, show_default=True, type=PORT)
+@click.option(
+    "--workers", default=1, show_default=True, type=click.IntRange(min=1), help="Server processes."
+)
 def serve(host: str, port: int, workers: int) -> None:
     """Run the web service with uvicorn."""
     import uvicorn
@@ -123,9 +148,10 @@ def serve(host: str, port: int, workers: int) -> None:
 
 @cli.command()
 @click.option("--host", default="127.0.0.1", show_default=True)
-@click.option("--port", default=8000, show_default=True, type=int)
+@click.option("--port", default=8000, show_default=True, type=PORT)
 def demo(host: str, port: int) -> None:
     """Migrate the embedded database, then run the server and one worker until Ctrl-C."""
+    check_can_listen(host, port)  # before the worker takes jobs and the banner says "open"
     settings = get_settings()
     revision = migrate.upgrade_database(settings)
     click.echo(f"database {shown_database_url(settings.database_url)} at revision {revision}")
@@ -144,6 +170,22 @@ def demo(host: str, port: int) -> None:
         f"http://{host}:{port}/models"
     )
     sys.exit(_supervise(children))
+
+
+def check_can_listen(host: str, port: int) -> None:
+    """Stop in one line unless ``host:port`` can be bound now (it is free, the host is ours)."""
+    try:
+        family, kind, proto, _name, address = socket.getaddrinfo(
+            host, port, type=socket.SOCK_STREAM
+        )[0]
+        with socket.socket(family, kind, proto) as probe:
+            # As uvicorn binds: a port left in TIME_WAIT by the last run is free.
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind(address)
+    except OSError as exc:
+        raise click.ClickException(
+            f"cannot listen on {host}:{port}: {exc.strerror or exc}"
+        ) from None
 
 
 def _supervise(children: list[subprocess.Popen[bytes]]) -> int:
@@ -201,8 +243,8 @@ def jobs_group() -> None:
 def jobs_enqueue(kind: str, payload: str) -> None:
     """Queue a job of KIND (for example: planit jobs enqueue ping)."""
     try:
-        body: Any = json.loads(payload)
-    except json.JSONDecodeError as exc:
+        body: Any = json.loads(payload, parse_constant=_refuse_constant)
+    except ValueError as exc:  # not JSON, NaN or Infinity, an integer of too many digits
         raise click.BadParameter(f"not JSON: {exc}", param_hint="--payload") from None
     if not isinstance(body, dict):
         raise click.BadParameter("must be a JSON object", param_hint="--payload")
@@ -212,6 +254,11 @@ def jobs_enqueue(kind: str, payload: str) -> None:
     except jobs.UnknownJobKind as exc:
         raise click.BadParameter(str(exc), param_hint="KIND") from None
     click.echo(f"queued job {job_id}" if job_id else "not queued: one is already pending")
+
+
+def _refuse_constant(name: str) -> Any:
+    # Python's json reads NaN and Infinity, which JSON (and PostgreSQL's json) has not.
+    raise ValueError(f"{name} is not a JSON number")
 
 
 @jobs_group.command("list")

@@ -3,22 +3,29 @@
 Every command that opens the database goes through :func:`session_factory` (or
 :func:`one_transaction`), which first checks that the database is at the code's
 revision: on an unmigrated one the command stops with one line naming
-``planit db upgrade``, never a traceback from a missing table.
+``planit db upgrade``, never a traceback from a missing table. The root group
+(:class:`PlanitGroup`) turns a database that cannot be reached into one line too,
+and :func:`writing` and :func:`read_text` do the same for files.
 """
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
 
 import click
 from pydantic import ValidationError
 from pydantic_settings import SettingsError
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ArgumentError, InterfaceError, OperationalError
 from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, build_engine, build_session_factory, transaction
 from app.main import DatabaseNotReady, check_database
-from app.settings import Settings, describe_invalid, get_settings
+from app.settings import Settings, describe_invalid, get_settings, shown_database_url
 
 
 def cli_settings() -> Settings:
@@ -57,3 +64,60 @@ def one_transaction(name: str = "planit-cli") -> Iterator[Session]:
     """One transaction on the configured database, committed if the block succeeds."""
     with session_factory(name) as factory, transaction(factory) as session:
         yield session
+
+
+class PlanitGroup(click.Group):
+    """The root group: a database that cannot be reached (down, refused, bad password,
+    unreadable file) stops any command with one line, never the driver's traceback."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        """Run the command, turning the driver's connection errors into one line."""
+        try:
+            return super().invoke(ctx)
+        except (OperationalError, InterfaceError) as exc:
+            raise click.ClickException(unreachable_database(exc)) from None
+
+
+def unreachable_database(exc: OperationalError | InterfaceError) -> str:
+    """One line: the database (its password hidden) and the driver's reason."""
+    url = get_settings().database_url
+    reason = " ".join(str(exc.orig if exc.orig is not None else exc).split())
+    try:
+        password = make_url(url).password
+    except (ArgumentError, ValueError):
+        password = None
+    if password:  # drivers do not echo it, but a reason is no place to find out otherwise
+        reason = reason.replace(str(password), "***")
+    return f"cannot use the database {shown_database_url(url)}: {reason}"
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+@contextmanager
+def writing(path: Path) -> Iterator[None]:
+    """Turn an :class:`OSError` of the block into one line ``cannot write PATH: reason``."""
+    try:
+        yield
+    except OSError as exc:
+        raise click.ClickException(f"cannot write {path}: {_reason(exc)}") from None
+
+
+def check_writable_directory(directory: Path) -> None:
+    """Create ``directory`` (and its parents) and write a scratch file in it, so that a
+    path that cannot be written fails before the work, not after it."""
+    with writing(directory):
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+
+
+def read_text(path: Path) -> str:
+    """The UTF-8 text of ``path``; one line (not UTF-8, or why it cannot be read) if not."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise click.ClickException(f"{path}: not UTF-8 text") from None
+    except OSError as exc:
+        raise click.ClickException(f"cannot read {path}: {_reason(exc)}") from None
