@@ -29,7 +29,7 @@ def admins_group() -> None:
 def admins_create(name: str, password_stdin: bool) -> None:
     """Add an admin called NAME; the password is asked for twice (hidden)."""
     if password_stdin:
-        password = sys.stdin.readline().rstrip("\r\n")
+        password = _stdin_password()
     else:
         password = click.prompt("Password", hide_input=True, confirmation_prompt=True)
     try:
@@ -39,6 +39,16 @@ def admins_create(name: str, password_stdin: bool) -> None:
     except ServiceError as exc:
         raise click.ClickException(str(exc)) from None
     click.echo(f"created admin {label}; they log in at /admin/login")
+
+
+def _stdin_password() -> str:
+    # Bytes, decoded here: a text stdin in the C locale would smuggle undecodable bytes
+    # in as surrogates, which no password hash can encode.
+    line = sys.stdin.buffer.readline()
+    try:
+        return line.decode("utf-8").rstrip("\r\n")
+    except UnicodeDecodeError:
+        raise click.ClickException("the password on standard input is not UTF-8 text") from None
 
 
 @admins_group.command("list")

@@ -11,7 +11,7 @@ import click
 from pydantic import TypeAdapter, ValidationError
 
 from app.api.errors import field_path
-from app.cli_support import one_transaction
+from app.cli_support import check_writable_directory, one_transaction, read_text, writing
 from app.schemas.crowd import SegmentIn
 from app.services import gold, learning, simulation
 from app.services.errors import ServiceError
@@ -26,7 +26,7 @@ SEGMENT_LIST = TypeAdapter(list[SegmentIn])
 def read_segments(path: Path) -> list[Segment]:
     """Segments from a JSON file: a list of {start_s, end_s, label}, or {"segments": [...]}."""
     try:
-        document: Any = json.loads(path.read_text())
+        document: Any = json.loads(read_text(path))
     except json.JSONDecodeError as exc:
         raise click.ClickException(f"{path}: not valid JSON ({exc})") from None
     if isinstance(document, dict) and "segments" in document:
@@ -71,8 +71,11 @@ def gold_add(trajectory_id: str, segments_file: Path) -> None:
 @click.argument("trajectory_id")
 def gold_remove(trajectory_id: str) -> None:
     """Make TRAJECTORY_ID a regular trajectory again."""
-    with one_transaction() as session:
-        removed = gold.remove_gold(session, trajectory_id)
+    try:
+        with one_transaction() as session:
+            removed = gold.remove_gold(session, trajectory_id)
+    except ServiceError as exc:
+        raise click.ClickException(str(exc)) from None
     click.echo(f"removed {removed} gold segment(s) of {trajectory_id}")
 
 
@@ -94,8 +97,12 @@ def crowd_group() -> None:
     """The simulated crowd."""
 
 
+#: The most simulated annotators (each is built before the first label), as for manipulation.
+MAX_ANNOTATORS = 10_000
+
+
 @crowd_group.command("simulate")
-@click.option("--annotators", default=20, show_default=True, type=click.IntRange(min=1))
+@click.option("--annotators", default=20, show_default=True, type=click.IntRange(1, MAX_ANNOTATORS))
 @click.option("--labels-per-trajectory", default=3, show_default=True, type=click.IntRange(min=1))
 @click.option(
     "--noise",
@@ -133,6 +140,13 @@ def crowd_simulate(
     (stored as simulated labels, through the labels service)."""
     from app.cli_support import session_factory
 
+    if labels_per_trajectory > annotators:
+        click.echo(
+            f"warning: --labels-per-trajectory {labels_per_trajectory} is more than "
+            f"--annotators {annotators}: each annotator labels a trajectory once, so it "
+            f"stores at most {annotators} per trajectory",
+            err=True,
+        )
     spec = simulation.CrowdSpec(
         annotators, labels_per_trajectory, noise, spammers, seed, preference=preference
     )
@@ -218,6 +232,8 @@ def crowd_campaign(
     from app.cli_support import session_factory
     from app.services import campaign
 
+    if out_file is not None:
+        check_writable_directory(out_file.parent, shown=out_file)  # before the campaign
     with session_factory() as factory:
         rooms = campaign.load_world(factory)
     spec = campaign.CampaignSpec(
@@ -241,7 +257,8 @@ def crowd_campaign(
         f"{result.learns} learns ({result.learn_seconds:.0f} s), {result.seconds:.0f} s in all"
     )
     if out_file is not None:
-        out_file.write_text(json.dumps(campaign.as_json(result), indent=2) + "\n")
+        with writing(out_file):
+            out_file.write_text(json.dumps(campaign.as_json(result), indent=2) + "\n")
         click.echo(f"wrote {out_file}")
 
 
@@ -340,11 +357,11 @@ def evaluate_command(
 ) -> None:
     """The paper's protocols on the labels (of the database, or of --dataset): baselines,
     ours within and across categories, nDCG, a learning curve; written as a report."""
-    from app.cli_support import one_transaction
     from app.services import evaluation
     from planit.dataset import DatasetError, read_dataset
     from planit.evaluation.protocol import TooFewRooms, rooms_from_dataset
 
+    check_writable_directory(report_dir)  # before minutes of evaluation, not after them
     if dataset_dir is not None:
         try:
             rooms = rooms_from_dataset(read_dataset(dataset_dir))
@@ -372,7 +389,9 @@ def evaluate_command(
 
         click.echo("evaluating the manipulation model (simulated scenes and crowds) ...")
         manipulation_study = StudySettings(exposure=get_settings().learn_exposure)
-        click.echo(f"wrote {write_manipulation_report(report_dir, manipulation_study)}")
+        with writing(report_dir):
+            written = write_manipulation_report(report_dir, manipulation_study)
+        click.echo(f"wrote {written}")
     if campaign:
         import time
 
@@ -389,11 +408,15 @@ def evaluate_command(
             )
         except ValueError as exc:  # a category with one room
             raise click.ClickException(str(exc)) from None
-        written = campaign_report.write_campaign_report(
-            study, report_dir, seconds=time.perf_counter() - began
-        )
+        with writing(report_dir):
+            written = campaign_report.write_campaign_report(
+                study, report_dir, seconds=time.perf_counter() - began
+            )
         click.echo(f"wrote {written}")
-    with click.progressbar(length=steps, label="evaluating", show_pos=True) as bar:
+    with (
+        writing(report_dir),
+        click.progressbar(length=steps, label="evaluating", show_pos=True) as bar,
+    ):
         path = evaluation.write_report(
             rooms,
             report_dir,

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 from sqlalchemy import func, select
 
-from app.cli_support import one_transaction, session_factory
+from app.cli_support import one_transaction, session_factory, writing
 from app.db import transaction
 from app.models import Environment, EnvironmentCategory, Trajectory
 from app.services import data_jobs, datasets, simulation, videos, world
@@ -22,9 +22,18 @@ def envs() -> None:
     """Generate, list and draw environments (rooms)."""
 
 
+#: The most rooms of each kind one ``envs generate`` makes: all are held in memory until
+#: one final transaction.
+MAX_GENERATED_ROOMS = 10_000
+
+
 @envs.command("generate")
-@click.option("--bedrooms", default=0, show_default=True, type=click.IntRange(min=0))
-@click.option("--living-rooms", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option(
+    "--bedrooms", default=0, show_default=True, type=click.IntRange(0, MAX_GENERATED_ROOMS)
+)
+@click.option(
+    "--living-rooms", default=0, show_default=True, type=click.IntRange(0, MAX_GENERATED_ROOMS)
+)
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
 @click.option(
     "--free-standing-seats",
@@ -79,7 +88,10 @@ def envs_list() -> None:
                 select(Trajectory.environment_id, func.count()).group_by(Trajectory.environment_id)
             ).all()
         )
-        for env in session.scalars(select(Environment).order_by(Environment.id)):
+        rooms = session.scalars(select(Environment).order_by(Environment.id)).all()
+        if not rooms:
+            click.echo("no environments yet: run `planit envs generate` or `planit data import`")
+        for env in rooms:
             kind = (
                 "manipulation"
                 if env.category is EnvironmentCategory.manipulation
@@ -105,7 +117,8 @@ def envs_draw(env_id: str, out: Path, trajectories: bool) -> None:
         except world.NotNavigation as exc:
             raise click.BadParameter(str(exc), param_hint="ENV_ID") from None
         paths = [np.asarray(t.waypoints) for t in env.trajectories] if trajectories else []
-    write_png(draw_environment(spec, paths), out)
+    with writing(out):
+        write_png(draw_environment(spec, paths), out)
     click.echo(f"wrote {out}")
 
 
@@ -189,7 +202,7 @@ def data() -> None:
 @click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
 def data_export(directory: Path) -> None:
     """Write the database's dataset to DIRECTORY."""
-    with one_transaction() as session:
+    with one_transaction() as session, writing(directory):
         counts = datasets.export_dataset(session, directory)
     click.echo(f"exported {_counts(counts)} to {directory}")
 

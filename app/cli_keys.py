@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from app.cli_support import one_transaction
+from app.pages.admin_keys import MAX_FORM_RATE_LIMIT
 from app.services import api_keys
 from app.services.errors import ServiceError
 from app.settings import get_settings
@@ -19,7 +20,7 @@ def keys_group() -> None:
 @click.argument("name")
 @click.option(
     "--rate-limit",
-    type=click.IntRange(min=1),
+    type=click.IntRange(1, MAX_FORM_RATE_LIMIT),  # the admin form's bound; the column is int32
     default=None,
     help="Requests per minute (default: PLANIT_API_KEY_RATE_LIMIT, followed if it changes).",
 )

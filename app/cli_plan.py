@@ -14,7 +14,7 @@ from typing import cast
 
 import click
 
-from app.cli_support import one_transaction
+from app.cli_support import check_writable_directory, one_transaction, writing
 from app.models import Environment
 from app.services import learning, world
 from planit.planning.preference import (
@@ -113,6 +113,8 @@ def plan_command(
     from planit.render.side_by_side import render_side_by_side, timed
     from planit.render.video import VideoSettings
 
+    poster_path = poster or video.with_suffix(".jpg")
+    check_outputs(video, poster_path)  # before the planning, which may take half a minute
     with one_transaction() as session:
         env = session.get(Environment, env_id)
         if env is None:
@@ -155,17 +157,25 @@ def plan_command(
         f"learned ({planner}, weight {weight:g}): {learned.length_m:.2f} m, "
         f"cost {learned.cost:.2f} (preference {learned.preference_cost:.2f})"
     )
-    poster_path = poster or video.with_suffix(".jpg")
-    info = render_side_by_side(
-        spec,
-        timed(shortest.path, speed),
-        timed(learned.path, speed),
-        captions,
-        video,
-        poster_path,
-        VideoSettings(width=width, height=height, fps=fps, codec=codec),
-    )
+    with writing(video):
+        info = render_side_by_side(
+            spec,
+            timed(shortest.path, speed),
+            timed(learned.path, speed),
+            captions,
+            video,
+            poster_path,
+            VideoSettings(width=width, height=height, fps=fps, codec=codec),
+        )
     click.echo(
         f"wrote {info.video_path} ({info.width}x{info.height}, {info.n_frames} frames, "
         f"{info.size_bytes / 1e6:.2f} MB) and {info.poster_path}"
     )
+
+
+def check_outputs(video: Path, poster: Path) -> None:
+    """Refuse, in one line, a video that is not ``.webm`` or a file that cannot be written."""
+    if video.suffix != ".webm":
+        raise click.BadParameter(f"{str(video)!r} does not end in .webm", param_hint="--video")
+    for path in (video, poster):
+        check_writable_directory(path.parent, shown=path)

@@ -104,10 +104,11 @@ def writing(path: Path) -> Iterator[None]:
         raise click.ClickException(f"cannot write {path}: {_reason(exc)}") from None
 
 
-def check_writable_directory(directory: Path) -> None:
+def check_writable_directory(directory: Path, *, shown: Path | None = None) -> None:
     """Create ``directory`` (and its parents) and write a scratch file in it, so that a
-    path that cannot be written fails before the work, not after it."""
-    with writing(directory):
+    path that cannot be written fails before the work, not after it; the line names
+    ``shown`` (the file to be written there) if given."""
+    with writing(shown or directory):
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=directory):
             pass

@@ -262,6 +262,15 @@ def read_dataset(directory: Path) -> Dataset:
 def _read_lines(path: Path, model: type[R], problems: list[str]) -> Iterator[R]:
     if not path.exists():
         return
+    try:
+        yield from _parse_lines(path, model, problems)
+    except UnicodeDecodeError:
+        problems.append(f"{path.name}: not UTF-8 text")
+    except OSError as exc:  # a directory in its place, unreadable
+        problems.append(f"{path.name}: {exc.strerror or exc}")
+
+
+def _parse_lines(path: Path, model: type[R], problems: list[str]) -> Iterator[R]:
     with path.open(encoding="utf-8") as handle:
         for number, line in enumerate(handle, start=1):
             if not line.strip():

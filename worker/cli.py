@@ -21,7 +21,9 @@ from worker.runner import Worker, default_worker_id
 @click.option(
     "--kinds", default=None, help=f"Comma-separated job kinds [all: {','.join(sorted(HANDLERS))}]."
 )
-@click.option("--max-jobs", type=int, default=None, help="Exit after this many jobs.")
+@click.option(
+    "--max-jobs", type=click.IntRange(min=1), default=None, help="Exit after this many jobs."
+)
 @click.option("--exit-when-idle", is_flag=True, help="Exit when no job is ready.")
 def worker_command(
     worker_id: str | None, kinds: str | None, max_jobs: int | None, exit_when_idle: bool
@@ -88,7 +90,13 @@ def render(render_all: bool, trajectory_ids: tuple[str, ...], enqueue: bool) -> 
             click.echo(f"queued {queued} render_video jobs ({len(ids) - queued} already pending)")
             return
         if not ids:
-            click.echo("every trajectory already has a video")
+            with factory() as session:
+                any_trajectory = session.scalar(select(Trajectory.id).limit(1)) is not None
+            click.echo(
+                "every trajectory already has a video"
+                if any_trajectory
+                else "no trajectories yet: run `planit trajectories sample`"
+            )
             return
         worker = Worker(
             settings=settings,

@@ -74,6 +74,10 @@ def create(session: Session, name: str, password: str) -> Admin:
             f"a password is {MIN_PASSWORD_CHARS} to {MAX_PASSWORD_CHARS} characters",
             field="password",
         )
+    try:
+        password.encode("utf-8")
+    except UnicodeEncodeError:  # surrogates: bytes a C-locale terminal could not decode
+        raise Invalid("a password is UTF-8 text", field="password") from None
     if session.scalar(select(Admin.id).where(Admin.name == name)) is not None:
         raise Conflict(f"an admin named {name!r} already exists")
     admin = Admin(name=name, password_hash=hash_password(password))

@@ -57,7 +57,10 @@ def set_gold(
 
 
 def remove_gold(session: Session, trajectory_id: str) -> int:
-    """Make a trajectory regular again and rescore it; returns how many segments were removed."""
+    """Make a trajectory regular again and rescore it; returns how many segments were removed
+    (:class:`NotFound` for an unknown trajectory, as :func:`set_gold`)."""
+    if session.get(Trajectory, trajectory_id) is None:
+        raise NotFound(f"trajectory {trajectory_id!r} does not exist")
     result = session.execute(delete(GoldSegment).where(GoldSegment.trajectory_id == trajectory_id))
     removed: int = result.rowcount or 0  # type: ignore[attr-defined]
     rescore_trajectory(session, trajectory_id)
