@@ -1,12 +1,15 @@
-"""The CLI's two first-run mistakes, each answered in one line, never a traceback:
-a bad setting (naming the variable, its value and the rule) and an unmigrated
-database (naming ``planit db upgrade``). Every command is checked in-process over
-the click tree (so a new command is covered the day it is added), and ``serve``,
-``worker`` and a few others as real processes."""
+"""The CLI's mistakes, each answered in one line, never a traceback: a bad setting
+(naming the variable, its value and the rule), an unmigrated database (naming
+``planit db upgrade``), a database that cannot be reached (named, its password
+hidden), and the user's own mistakes (a path that cannot be written, a file that is
+not UTF-8, a number out of range, an unknown revision). Every command is checked
+in-process over the click tree (so a new command is covered the day it is added),
+and ``serve``, ``worker`` and a few others as real processes."""
 
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -16,7 +19,7 @@ from click.testing import CliRunner
 
 from app.cli import cli
 from app.settings import UNSHOWN_URL, Settings, get_settings
-from tests.helpers import run_planit
+from tests.helpers import free_port, run_planit
 from worker.cli import worker_command
 
 BAD = {"PLANIT_CROWD_LABELS_PER_TRAJECTORY": "1000000"}
@@ -185,6 +188,187 @@ def test_an_empty_database_still_reports_its_revision(fresh_settings: Path) -> N
     assert UPGRADE in result.output
 
 
+# --- a database that cannot be reached ------------------------------------------------------
+
+#: Nothing listens on port 1: the driver's connection is refused at once.
+UNREACHABLE = "postgresql+psycopg://nobody:secretpw@127.0.0.1:1/x"
+UNREACHABLE_LINE = (
+    "Error: cannot use the database postgresql+psycopg://nobody:***@127.0.0.1:1/x: "
+    "connection failed: "
+)
+
+
+def _single_error_line(output: str) -> str:
+    """The one ``Error:`` line of ``output``, after checking there is no other (a dataset's
+    problems follow it, one a line) and no traceback."""
+    assert "Traceback" not in output, output
+    errors = [line for line in output.splitlines() if line.startswith("Error:")]
+    assert len(errors) == 1, output
+    return errors[0]
+
+
+@pytest.mark.parametrize("command", sorted(set(leaf_commands())))
+def test_an_unreachable_database_is_one_line_for_every_command(
+    command: str, fresh_settings: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("PLANIT_DATABASE_URL", UNREACHABLE)
+    words = _words(command, fresh_settings)
+    if command == "db downgrade":
+        words.append("base")
+    if command == "demo":
+        words += ["--port", str(free_port())]  # it checks the port before the database
+    result = CliRunner().invoke(cli, words, input="pw\n")
+    assert result.exit_code == 1, result.output
+    assert _single_error_line(result.output).startswith(UNREACHABLE_LINE), result.output
+    assert "secretpw" not in result.output
+
+
+# --- the user's own mistakes ---------------------------------------------------------------
+
+
+@pytest.fixture
+def migrated(fresh_settings: Path) -> Path:
+    """``fresh_settings`` at the code's revision, with files for the mistakes below."""
+    result = CliRunner().invoke(cli, ["db", "upgrade"])
+    assert result.exit_code == 0, result.output
+    (fresh_settings / "binary.json").write_bytes(b"\xff\xfe\x80 not UTF-8 \xc3")
+    (fresh_settings / "binary").mkdir()
+    (fresh_settings / "binary" / "environments.jsonl").write_bytes(b'{"id": "\xff\x80"}\n')
+    (fresh_settings / "dirfile" / "environments.jsonl").mkdir(parents=True)
+    return fresh_settings
+
+
+#: A path whose parent is a file: it cannot be written, by root either.
+UNDER_A_FILE = "{tmp}/segments.json/out"
+LONG_INTEGER = "9" * 5000
+
+#: A mistake, and what its one ``Error:`` line holds.
+USER_MISTAKES: dict[str, tuple[list[str], str]] = {
+    # F8: output paths that cannot be written
+    "draw to an unwritable file": (
+        ["envs", "draw", "bedroom-s0-000", "--out", UNDER_A_FILE + ".png"],
+        "cannot write {tmp}/segments.json/out.png: ",
+    ),
+    "export to an unwritable directory": (
+        ["data", "export", UNDER_A_FILE],
+        "cannot write {tmp}/segments.json/out: ",
+    ),
+    "report to an unwritable directory": (
+        ["evaluate", "--report", UNDER_A_FILE],
+        "cannot write {tmp}/segments.json/out: ",
+    ),
+    "video to an unwritable file": (
+        ["plan", "r", "--start", "1,1", "--goal", "2,2", "--video", UNDER_A_FILE + ".webm"],
+        "cannot write {tmp}/segments.json/out.webm: ",
+    ),
+    "video not .webm": (
+        ["plan", "r", "--start", "1,1", "--goal", "2,2", "--video", "{tmp}/plan.txt"],
+        "does not end in .webm",
+    ),
+    "campaign curve to an unwritable file": (
+        ["crowd", "campaign", "--out", UNDER_A_FILE + ".json"],
+        "cannot write {tmp}/segments.json/out.json: ",
+    ),
+    # F9: files that are not UTF-8 or not regular files
+    "segments not UTF-8": (
+        ["gold", "add", "t-1", "--segments", "{tmp}/binary.json"],
+        "{tmp}/binary.json: not UTF-8 text",
+    ),
+    "dataset not UTF-8": (["data", "import", "{tmp}/binary"], "environments.jsonl: not UTF-8"),
+    "dataset file a directory": (["data", "import", "{tmp}/dirfile"], "environments.jsonl: Is a"),
+    "password not UTF-8": (["admins", "create", "carl", "--password-stdin"], "not UTF-8 text"),
+    # F10: numbers that cannot be stored
+    "rate limit past int32": (["keys", "create", "k", "--rate-limit", "3000000000"], "1000000"),
+    "rate limit past int64": (["keys", "create", "k", "--rate-limit", "9" * 20], "1000000"),
+    "payload NaN": (["jobs", "enqueue", "ping", "--payload", '{"a": NaN}'], "NaN is not"),
+    "payload Infinity": (["jobs", "enqueue", "ping", "--payload", "[-Infinity]"], "Infinity"),
+    "payload long integer": (
+        ["jobs", "enqueue", "ping", "--payload", f'{{"a": {LONG_INTEGER}}}'],
+        "Exceeds the limit",
+    ),
+    # F11: an unknown revision
+    "upgrade to an unknown revision": (["db", "upgrade", "zzz"], "'zzz'"),
+    "downgrade to an unknown revision": (["db", "downgrade", "zzz"], "'zzz'"),
+    # F12, F19: ports and processes
+    "serve on port -1": (["serve", "--port", "-1"], "1<=x<=65535"),
+    "serve on port 70000": (["serve", "--port", "70000"], "1<=x<=65535"),
+    "serve with no process": (["serve", "--workers", "0"], "x>=1"),
+    "demo on port 0": (["demo", "--port", "0"], "1<=x<=65535"),
+    # F6, F15, F16 and the room generator's bounds
+    "a hundred million annotators": (
+        ["crowd", "simulate", "--annotators", "100000000"],
+        "1<=x<=10000",
+    ),
+    "a billion bedrooms": (["envs", "generate", "--bedrooms", "1000000000"], "0<=x<=10000"),
+    "a billion living rooms": (["envs", "generate", "--living-rooms", "10001"], "0<=x<=10000"),
+    "no jobs at all": (["worker", "--max-jobs", "-1"], "x>=1"),
+    "remove an unknown gold": (["gold", "remove", "nope"], "trajectory 'nope' does not exist"),
+}
+
+
+@pytest.mark.parametrize("mistake", sorted(USER_MISTAKES))
+def test_a_user_mistake_is_one_line(mistake: str, migrated: Path) -> None:
+    words, expected = USER_MISTAKES[mistake]
+    if "bedroom-s0-000" in words:
+        made = CliRunner().invoke(cli, ["envs", "generate", "--bedrooms", "1"])
+        assert made.exit_code == 0, made.output
+    args = [w.replace("{tmp}", str(migrated)) for w in words]
+    stdin = b"\xff\xfepassword-long-enough\n"
+    result = CliRunner().invoke(cli, args, input=stdin)
+    assert result.exit_code in (1, 2), result.output
+    _single_error_line(result.output)
+    assert expected.replace("{tmp}", str(migrated)) in result.output, result.output
+    assert not isinstance(result.exception, Exception) or isinstance(
+        result.exception, SystemExit
+    ), repr(result.exception)
+
+
+def test_the_video_is_checked_before_the_room_is_read(migrated: Path) -> None:
+    """A mistyped --video costs nothing: it is refused before planning (and before the
+    room is even looked up)."""
+    result = CliRunner().invoke(
+        cli, ["plan", "nope", "--start", "1,1", "--goal", "2,2", "--video", "p.txt"]
+    )
+    assert result.exit_code == 2, result.output
+    assert "no environment" not in result.output
+
+
+def test_more_labels_than_annotators_is_a_warning(migrated: Path) -> None:
+    result = CliRunner().invoke(
+        cli, ["crowd", "simulate", "--annotators", "2", "--labels-per-trajectory", "5"]
+    )
+    warning = result.stderr.strip().splitlines()[0]
+    assert warning.startswith("warning: --labels-per-trajectory 5 is more than --annotators 2")
+    assert "at most 2 per trajectory" in warning
+
+
+@pytest.mark.parametrize(
+    ("words", "said"),
+    [
+        (["envs", "list"], "no environments yet: run `planit envs generate`"),
+        (["render", "--all"], "no trajectories yet: run `planit trajectories sample`"),
+    ],
+)
+def test_an_empty_database_says_there_is_nothing(
+    words: list[str], said: str, migrated: Path
+) -> None:
+    result = CliRunner().invoke(cli, words)
+    assert result.exit_code == 0, result.output
+    assert said in result.output
+
+
+def test_demo_on_a_port_in_use_stops_before_anything_starts(migrated: Path) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = CliRunner().invoke(cli, ["demo", "--port", str(port)])
+    assert result.exit_code == 1, result.output
+    assert _single_error_line(result.output).startswith(f"Error: cannot listen on 127.0.0.1:{port}")
+    assert "PlanIt demo" not in result.output
+    assert "first start" not in result.output  # no rooms generated either
+
+
 # --- real processes ------------------------------------------------------------------------
 
 
@@ -228,3 +412,17 @@ def test_a_real_process_on_an_unmigrated_database_names_the_upgrade(
     assert done.stderr.strip().splitlines()[-1].startswith("Error: ")
     assert UPGRADE in done.stderr
     assert "Traceback" not in done.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", [["envs", "list"], ["db", "current"], ["serve"]])
+def test_a_real_process_on_an_unreachable_database_is_one_line(
+    command: list[str], tmp_path: Path
+) -> None:
+    extra = {"PLANIT_DATABASE_URL": UNREACHABLE}
+    done = run_planit(_process_settings(tmp_path), *command, timeout_s=120, extra_env=extra)
+    assert done.returncode == 1, done.stderr
+    assert done.stdout == ""
+    assert done.stderr.strip().startswith(UNREACHABLE_LINE), done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "secretpw" not in done.stderr
