@@ -34,6 +34,7 @@ from app.db import build_engine
 from app.logs import configure_logging
 from app.models import Job, JobStatus
 from app.services import jobs
+from app.services.job_payloads import InvalidPayload
 from app.settings import get_settings, shown_database_url
 
 #: How long ``planit demo`` waits for its children after Ctrl-C before killing them.
@@ -253,6 +254,8 @@ def jobs_enqueue(kind: str, payload: str) -> None:
             job_id = jobs.enqueue(session, kind, body)
     except jobs.UnknownJobKind as exc:
         raise click.BadParameter(str(exc), param_hint="KIND") from None
+    except InvalidPayload as exc:
+        raise click.BadParameter(str(exc), param_hint="--payload") from None
     click.echo(f"queued job {job_id}" if job_id else "not queued: one is already pending")
 
 
@@ -263,7 +266,7 @@ def _refuse_constant(name: str) -> Any:
 
 @jobs_group.command("list")
 @click.option("--status", type=click.Choice([s.value for s in JobStatus]), default=None)
-@click.option("--limit", default=20, show_default=True)
+@click.option("--limit", default=20, show_default=True, type=click.IntRange(1, 1000))
 def jobs_list(status: str | None, limit: int) -> None:
     """Show the newest jobs."""
     with one_transaction() as session:

@@ -286,6 +286,15 @@ USER_MISTAKES: dict[str, tuple[list[str], str]] = {
         ["jobs", "enqueue", "ping", "--payload", f'{{"a": {LONG_INTEGER}}}'],
         "Exceeds the limit",
     ),
+    "payload out of bounds": (
+        ["jobs", "enqueue", "generate_rooms", "--payload", '{"bedrooms": 1000000000}'],
+        "generate_rooms payload: bedrooms: Input should be less than or equal to 100",
+    ),
+    "payload with an unknown key": (
+        ["jobs", "enqueue", "learn", "--payload", '{"rooms": 1}'],
+        "learn payload: rooms: unknown key",
+    ),
+    "jobs list of no jobs": (["jobs", "list", "--limit", "-1"], "1<=x<=1000"),
     # F11: an unknown revision
     "upgrade to an unknown revision": (["db", "upgrade", "zzz"], "'zzz'"),
     "downgrade to an unknown revision": (["db", "downgrade", "zzz"], "'zzz'"),
