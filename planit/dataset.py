@@ -289,6 +289,8 @@ def read_manifest(directory: Path) -> Manifest | None:
         return Manifest.model_validate_json(path.read_bytes())
     except ValidationError as exc:
         raise DatasetError(list(_problems(MANIFEST, 1, exc))) from None
+    except OSError as exc:  # a folder of that name, no permission
+        raise DatasetError([f"{MANIFEST}: {exc.strerror or exc}"]) from None
 
 
 def _count_problems(manifest: Manifest, found: dict[str, int]) -> Iterator[str]:

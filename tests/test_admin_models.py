@@ -185,6 +185,14 @@ def test_list_detail_and_compare(
     )
     assert side
     assert side.group(0).count("<img") == 2
+    # Every room row has both versions' cost maps (each version drew its own rooms).
+    rooms = re.findall(
+        r'<tr data-kind="cost_map" data-key="([^"]+)">(.*?)</tr>', compare.text, re.S
+    )
+    assert rooms
+    for key, row in rooms:
+        for version in (versions.first, versions.second):
+            assert f'src="/media/heatmaps/v{version}/cost_map-{key}.png"' in row, (key, version)
 
     # Bad input is a 4xx, never a 500.
     assert client.get("/admin/models/999999").status_code == 404

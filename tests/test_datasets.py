@@ -192,3 +192,15 @@ def test_importing_twice_is_refused_and_writes_nothing(
         datasets.import_dataset(session, source_dir)
     assert _count(session_factory, Environment) == 3
     assert _count(session_factory, LabelSubmission) == 4
+
+
+def test_a_manifest_that_cannot_be_read_is_a_dataset_problem(
+    source_dir: Path, tmp_path: Path
+) -> None:
+    from planit.dataset import read_dataset
+
+    folder = _copy_with_manifest(source_dir, tmp_path / "manifest", None)
+    (folder / "dataset.json").mkdir()
+    with pytest.raises(DatasetError) as caught:
+        read_dataset(folder)
+    assert caught.value.problems == ["dataset.json: Is a directory"]

@@ -88,8 +88,29 @@ def _pictures(session: Session, version: ModelVersion) -> list[HeatmapOut]:
     return version_out(session, version).heatmaps + [heatmap_out(p) for p in rooms]
 
 
-def _heatmaps(session: Session, version: ModelVersion) -> dict[tuple[str, str], HeatmapOut]:
-    return {(h.kind, h.key): h for h in _pictures(session, version)}
+def _side_by_side(
+    session: Session, versions: dict[str, ModelVersion]
+) -> dict[str, dict[tuple[str, str], HeatmapOut]]:
+    """Per side, its pictures by (kind, key): its own, and the cost maps of the same rooms
+    for both (a's gallery first, then b's, at most the gallery's size), so each room's row
+    has both sides' maps wherever a version is published."""
+    rooms: list[str] = []
+    for version in versions.values():
+        for _, key, _ in room_maps.gallery(session, version, MAX_GALLERY_ROOMS):
+            if key not in rooms:
+                rooms.append(key)
+    rooms = rooms[:MAX_GALLERY_ROOMS]
+    sides = {}
+    for side, version in versions.items():
+        pictures = {(h.kind, h.key): h for h in version_out(session, version).heatmaps}
+        if version.published_at is not None:
+            for key in rooms:
+                path = room_maps.artefact_path(version.id, room_maps.COST_MAP_KIND, key)
+                pictures[(room_maps.COST_MAP_KIND, key)] = heatmap_out(
+                    (room_maps.COST_MAP_KIND, key, path)
+                )
+        sides[side] = pictures
+    return sides
 
 
 def _pending_evaluation(session: Session, version_id: int) -> Job | None:
@@ -138,7 +159,7 @@ def compare_page(
     )
     used = {k: model_versions.annotators_used(session, v.id) for k, v in versions.items()}
     ids = {k: {u.annotator_id: u for u in rows} for k, rows in used.items()}
-    heatmaps = {k: _heatmaps(session, v) for k, v in versions.items()}
+    heatmaps = _side_by_side(session, versions)
     keys = {
         kind: sorted({key for h in heatmaps.values() for (k, key) in h if k == kind})
         for kind, _ in HEATMAP_KINDS

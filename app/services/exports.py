@@ -19,12 +19,13 @@ from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from sqlalchemy import ColumnElement, Select, select
+from sqlalchemy import Select, select
 from sqlalchemy.orm import InstrumentedAttribute, Session, selectinload
 
 from app.db import SessionFactory, transaction
 from app.models import Annotator, Environment, GoldSegment, LabelSubmission, Trajectory
 from app.services import datasets, world
+from app.services.collation import code_point_order
 from planit.dataset import encode_line
 
 #: Rows read per chunk (per transaction).
@@ -32,15 +33,6 @@ CHUNK_ROWS = 200
 
 #: The files the export API streams, by name.
 EXPORT_FILES = ("environments.jsonl", "trajectories.jsonl", "labels.jsonl")
-
-
-def _code_point_order(session: Session, column: InstrumentedAttribute[str]) -> ColumnElement[str]:
-    # Python's sorted() orders by code point. SQLite's default BINARY collation
-    # compares UTF-8 bytes, which is the same order; PostgreSQL's default
-    # collation may be a locale's (en_US ignores '-' at first), so ask for "C".
-    if session.get_bind().dialect.name == "postgresql":
-        return column.collate("C")
-    return column.expression
 
 
 def _chunks(
@@ -53,7 +45,7 @@ def _chunks(
     after: str | None = None
     while True:
         with transaction(factory) as session:
-            key = _code_point_order(session, column)
+            key = code_point_order(session, column)
             statement = base.order_by(key).limit(chunk_rows)
             if after is not None:
                 statement = statement.where(key > after)

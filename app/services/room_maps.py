@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session
 from app.db import SessionFactory, transaction
 from app.models import Annotator, Artefact, Environment, LabelSubmission, ModelVersion, Trajectory
 from app.services import world
+from app.services.collation import code_point_order
 from app.services.errors import NotFound
 from app.settings import Settings
 from planit.affordance.params import AffordanceParams, params_from_json
@@ -238,9 +239,10 @@ def picture_page(
     rooms: list[Picture] = []
     wants_rooms = kind in (None, COST_MAP_KIND) and version.published_at is not None
     if wants_rooms and (after is None or after[0] <= COST_MAP_KIND):
-        query = select(Environment.id).where(world.is_navigation()).order_by(Environment.id)
+        env_id = code_point_order(session, Environment.id)  # Python's order, as the merge
+        query = select(Environment.id).where(world.is_navigation()).order_by(env_id)
         if after is not None and after[0] == COST_MAP_KIND:
-            query = query.where(Environment.id > after[1])
+            query = query.where(env_id > after[1])
         rooms = [
             (COST_MAP_KIND, env_id, artefact_path(version.id, COST_MAP_KIND, env_id))
             for env_id in session.scalars(query.limit(limit + 1))
