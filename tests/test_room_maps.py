@@ -3,26 +3,33 @@ room's map is drawn on its first request, stored with its model version, then se
 
 from __future__ import annotations
 
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import func, select, update
+from sqlalchemy import create_engine, func, make_url, select, text, update
 
+from app import migrate
 from app.api import heatmaps
-from app.db import SessionFactory, transaction
+from app.db import SessionFactory, build_engine, build_session_factory, transaction
 from app.models import Annotator, Artefact, LabelSubmission, ModelVersion, Trajectory, utcnow
-from app.services import learning, room_maps, simulation
+from app.services import learning, room_maps, simulation, world
 from app.settings import Settings
 from planit.affordance.params import REFERENCE_PARAMS
+from planit.dataset import EnvironmentRecord
+from planit.world.spec import EnvironmentSpec
+from tests.conftest import PG_ENV
 from tests.crowd_fixtures import seed_sampled_rooms
 from tests.research_fixtures import (
     ROOM_IDS,
     research_app,
+    room_spec,
     seed_rooms,
     store_heatmaps,
     store_model,
@@ -266,3 +273,57 @@ def test_one_address_may_have_only_so_many_maps_drawn_a_minute(
         # A map already drawn is a file: serving it costs nothing.
         assert client.get(url.format("room-a")).status_code == 200
     assert list(_cost_maps(session_factory, version_id)) == ["room-a"]
+
+
+def test_pages_keep_every_room_under_a_locale_collation(tmp_path: Path) -> None:
+    """PostgreSQL with a locale's collation (compose's postgres:16 defaults to en_US) orders
+    '-' and '_' unlike Python; the pages must still join to every room."""
+    base = os.environ.get(PG_ENV)
+    if not base:
+        pytest.skip(f"{PG_ENV} is not set; PostgreSQL runs skip")
+    name = f"planit_icu_{os.getpid()}"
+    admin = create_engine(make_url(base), isolation_level="AUTOCOMMIT")
+    try:
+        with admin.connect() as connection:
+            connection.execute(text(f"DROP DATABASE IF EXISTS {name}"))
+            connection.execute(
+                text(
+                    f"CREATE DATABASE {name} TEMPLATE template0 LOCALE_PROVIDER icu "
+                    "ICU_LOCALE 'en-US' LOCALE 'C.UTF-8'"
+                )
+            )
+        url = make_url(base).set(database=name).render_as_string(hide_password=False)
+        settings = Settings(
+            database_url=url,
+            var_dir=tmp_path / "var",
+            media_root=tmp_path / "var" / "media",
+            environment="test",
+        )
+        engine = build_engine(settings, name="planit-icu")
+        try:
+            migrate.upgrade(engine)
+            factory = build_session_factory(engine)
+            ids = ["living-room-s1-001", "living_room-a", "living-room-s10-001", "bedroom-s2-001"]
+            with transaction(factory) as session:
+                world.add_environments(
+                    session,
+                    [
+                        EnvironmentRecord(
+                            id=i, description="", spec=EnvironmentSpec.model_validate(room_spec(i))
+                        )
+                        for i in ids
+                    ],
+                )
+            version_id = store_model(factory, REFERENCE_PARAMS)
+            with transaction(factory) as session:
+                session.get_one(ModelVersion, version_id).published_at = utcnow()
+            with TestClient(research_app(settings)) as client:
+                for limit in (1, 2, 3):
+                    pages = _pages(client, kind="cost_map", limit=limit)
+                    assert [key for page in pages for _, key in page] == sorted(ids), limit
+        finally:
+            engine.dispose()
+    finally:
+        with admin.connect() as connection:
+            connection.execute(text(f"DROP DATABASE IF EXISTS {name} WITH (FORCE)"))
+        admin.dispose()
