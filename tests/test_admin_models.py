@@ -17,20 +17,22 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import select
+from sqlalchemy import delete, select
 
 from app.db import SessionFactory, transaction
 from app.models import (
     Annotator,
     Artefact,
+    Environment,
     Job,
     JobStatus,
     ModelVersion,
     ModelVersionAnnotator,
     utcnow,
 )
+from app.pages import admin_models
 from app.pages.charts import trace_svg
-from app.services import learning, simulation
+from app.services import learning, room_maps, simulation
 from app.services.model_evaluation import HELD_OUT, IN_SAMPLE
 from app.services.model_versions import ParameterValues, compare_parameters, parameter_table
 from app.settings import Settings
@@ -38,6 +40,7 @@ from planit.affordance.params import REFERENCE_PARAMS
 from planit.evaluation.learned import AGGREGATIONS
 from tests.admin_fixtures import logged_in, page_csrf
 from tests.crowd_fixtures import seed_sampled_rooms
+from tests.research_fixtures import store_heatmaps
 from worker.handlers import HANDLERS
 from worker.runner import Worker
 
@@ -353,3 +356,29 @@ def test_trace_plot_labels_its_axes_and_copes_with_short_traces() -> None:
     empty = str(trace_svg([("v", [])], title="<b>"))
     assert "no finite values" in empty
     assert "&lt;b&gt;" in empty  # titles are escaped
+
+
+def test_compare_shows_both_versions_cost_maps_of_the_same_rooms(
+    client: TestClient,
+    session_factory: SessionFactory,
+    versions: Versions,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Each version drew a different room first, and the gallery holds one room: the row
+    # must still show that room under both versions, not a's map beside a blank.
+    monkeypatch.setattr(admin_models, "MAX_GALLERY_ROOMS", 1)
+    with transaction(session_factory) as session:
+        (first_room,) = room_maps.drawn_rooms(session, versions.first, 1)
+        other = next(e for e in session.scalars(select(Environment.id)).all() if e != first_room)
+        session.execute(
+            delete(Artefact).where(
+                Artefact.model_version_id == versions.second, Artefact.kind == "cost_map"
+            )
+        )
+    store_heatmaps(session_factory, versions.second, [other], kind="cost_map")
+    compare = client.get(f"/admin/models/compare?a={versions.first}&b={versions.second}")
+    assert compare.status_code == 200, compare.text
+    rows = re.findall(r'<tr data-kind="cost_map" data-key="([^"]+)">(.*?)</tr>', compare.text, re.S)
+    assert [key for key, _ in rows] == [first_room]
+    for version in (versions.first, versions.second):
+        assert f'src="/media/heatmaps/v{version}/cost_map-{first_room}.png"' in rows[0][1]

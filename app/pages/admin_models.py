@@ -105,10 +105,8 @@ def _side_by_side(
         pictures = {(h.kind, h.key): h for h in version_out(session, version).heatmaps}
         if version.published_at is not None:
             for key in rooms:
-                path = room_maps.artefact_path(version.id, room_maps.COST_MAP_KIND, key)
-                pictures[(room_maps.COST_MAP_KIND, key)] = heatmap_out(
-                    (room_maps.COST_MAP_KIND, key, path)
-                )
+                picture = room_maps.cost_map_picture(version.id, key)
+                pictures[picture[:2]] = heatmap_out(picture)
         sides[side] = pictures
     return sides
 

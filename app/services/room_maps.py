@@ -191,6 +191,16 @@ def drawn_rooms(session: Session, version_id: int, limit: int) -> list[str]:
 Picture = tuple[str, str, str]
 
 
+def cost_map_picture(version_id: int, environment_id: str) -> Picture:
+    """The room's cost map under the version, drawn or not yet: the path of one not yet
+    drawn is where :func:`ensure_cost_map` puts it on its first request."""
+    return (
+        COST_MAP_KIND,
+        environment_id,
+        artefact_path(version_id, COST_MAP_KIND, environment_id),
+    )
+
+
 def model_pictures(session: Session, version: ModelVersion) -> list[Picture]:
     """The version's own pictures by kind and key: its activity heatmaps, edge curves and
     manipulation clouds, never a room's cost map (a few dozen at most, whatever the rooms)."""
@@ -227,9 +237,8 @@ def picture_page(
     given, after the (kind, key) ``after``; and whether more follow.
 
     The version's own pictures (:func:`model_pictures`), and a cost map of every room for
-    a published version, drawn or not yet: the path of one not yet drawn is where
-    :func:`ensure_cost_map` puts it on its first request. The rooms are read a page at a
-    time, so a page costs the same with ten rooms or a hundred thousand.
+    a published version (:func:`cost_map_picture`). The rooms are read a page at a time,
+    so a page costs the same with ten rooms or a hundred thousand.
     """
     own = [
         p
@@ -239,12 +248,12 @@ def picture_page(
     rooms: list[Picture] = []
     wants_rooms = kind in (None, COST_MAP_KIND) and version.published_at is not None
     if wants_rooms and (after is None or after[0] <= COST_MAP_KIND):
-        env_id = code_point_order(session, Environment.id)  # Python's order, as the merge
-        query = select(Environment.id).where(world.is_navigation()).order_by(env_id)
+        room_order = code_point_order(session, Environment.id)  # Python's, as the merge
+        query = select(Environment.id).where(world.is_navigation()).order_by(room_order)
         if after is not None and after[0] == COST_MAP_KIND:
-            query = query.where(env_id > after[1])
+            query = query.where(room_order > after[1])
         rooms = [
-            (COST_MAP_KIND, env_id, artefact_path(version.id, COST_MAP_KIND, env_id))
+            cost_map_picture(version.id, env_id)
             for env_id in session.scalars(query.limit(limit + 1))
         ]
     merged = sorted(own + rooms)
@@ -260,4 +269,4 @@ def gallery(session: Session, version: ModelVersion, limit: int) -> list[Picture
     others, _ = picture_page(session, version, limit=limit + len(first), kind=COST_MAP_KIND)
     drawn = set(first)
     keys = (first + [key for _, key, _ in others if key not in drawn])[:limit]
-    return [(COST_MAP_KIND, key, artefact_path(version.id, COST_MAP_KIND, key)) for key in keys]
+    return [cost_map_picture(version.id, key) for key in keys]
