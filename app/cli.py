@@ -29,8 +29,14 @@ from app.cli_data import data, envs, seed_demo_rooms, trajectories_group
 from app.cli_keys import keys_group
 from app.cli_manipulation import manipulation_group
 from app.cli_plan import plan_command
-from app.cli_support import PlanitGroup, cli_settings, one_transaction, require_migrated
-from app.db import build_engine
+from app.cli_support import (
+    PlanitGroup,
+    cli_settings,
+    one_transaction,
+    require_existing,
+    require_migrated,
+)
+from app.db import build_engine, missing_sqlite_file
 from app.logs import configure_logging
 from app.models import Job, JobStatus
 from app.services import jobs
@@ -75,7 +81,9 @@ def db_upgrade(revision: str) -> None:
 @click.argument("revision")
 def db_downgrade(revision: str) -> None:
     """Migrate the database down to REVISION ("base" drops every table)."""
-    engine = build_engine(get_settings(), name="planit-migrate")
+    settings = get_settings()
+    require_existing(settings)
+    engine = build_engine(settings, name="planit-migrate")
     try:
         with known_revision():
             migrate.downgrade(engine, revision)
@@ -100,7 +108,13 @@ def known_revision() -> Iterator[None]:
 @db.command("current")
 def db_current() -> None:
     """Print the database's revision and whether the code agrees."""
-    engine = build_engine(get_settings(), name="planit-migrate")
+    settings = get_settings()
+    missing = missing_sqlite_file(settings.database_url)
+    if missing is not None:  # reported, not created
+        click.echo(f"none (there is no database at {missing})")
+        click.echo(f"this code needs revision {migrate.head_revision()}: run `planit db upgrade`")
+        return
+    engine = build_engine(settings, name="planit-migrate")
     try:
         status = migrate.schema_status(engine)
     finally:

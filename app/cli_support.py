@@ -24,7 +24,7 @@ from sqlalchemy.exc import ArgumentError, InterfaceError, OperationalError
 from sqlalchemy.orm import Session
 
 from app.db import SessionFactory, build_engine, build_session_factory, transaction
-from app.main import DatabaseNotReady, check_database
+from app.main import DatabaseNotReady, check_database, refuse_missing_database
 from app.settings import Settings, describe_invalid, get_settings, shown_database_url
 
 
@@ -43,6 +43,15 @@ def require_migrated(settings: Settings) -> None:
     revision; the line says what to run (``planit db upgrade``)."""
     try:
         check_database(settings)
+    except DatabaseNotReady as exc:
+        raise click.ClickException(str(exc)) from None
+
+
+def require_existing(settings: Settings) -> None:
+    """Stop the command (one line) if the database is a SQLite file that is not there,
+    instead of creating it."""
+    try:
+        refuse_missing_database(settings)
     except DatabaseNotReady as exc:
         raise click.ClickException(str(exc)) from None
 

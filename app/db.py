@@ -38,6 +38,23 @@ RANK_FUNCTION = "planit_rank"
 NO_WAIT = "planit_sqlite_no_wait"
 
 
+def missing_sqlite_file(database_url: str) -> Path | None:
+    """The file of a SQLite ``database_url`` if it does not exist yet, else None (another
+    database, an in-memory one, a URI-style one, or a file that is there).
+
+    Opening a SQLite file creates it, and :func:`build_engine` creates its folder too:
+    what only reads or checks the database looks here first, so that a mistyped
+    ``PLANIT_DATABASE_URL`` is refused instead of leaving an empty file behind.
+    """
+    url = make_url(database_url)
+    if url.get_backend_name() != "sqlite" or url.query.get("uri"):
+        return None
+    if not url.database or url.database == ":memory:" or url.database.startswith("file:"):
+        return None
+    path = Path(url.database)
+    return None if path.exists() else path
+
+
 class WriterBusy(Exception):
     """A no-wait SQLite transaction found the write lock held (:data:`NO_WAIT`)."""
 

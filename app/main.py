@@ -27,7 +27,7 @@ from app.api import (
 )
 from app.api.errors import install_error_handlers
 from app.api.openapi import install_error_responses
-from app.db import build_engine, build_session_factory
+from app.db import build_engine, build_session_factory, missing_sqlite_file
 from app.logs import install_access_log_redaction
 from app.middleware import BodySizeLimit, SecurityHeaders
 from app.migrate import SchemaState, head_revision, schema_status
@@ -55,8 +55,22 @@ class DatabaseNotReady(RuntimeError):
     """The database is not at the revision this code expects; the message says what to run."""
 
 
+def refuse_missing_database(settings: Settings) -> None:
+    """Raise :class:`DatabaseNotReady` if the database is a SQLite file that does not
+    exist, before anything opens (and so creates) it: a mistyped path is named, not
+    made."""
+    missing = missing_sqlite_file(settings.database_url)
+    if missing is not None:
+        raise DatabaseNotReady(
+            f"there is no database at {missing}: run `planit db upgrade` to create it, "
+            "or point PLANIT_DATABASE_URL at the one you meant"
+        )
+
+
 def check_database(settings: Settings) -> str:
-    """Refuse an un-migrated or newer-than-code database; return the current revision."""
+    """Refuse a missing, un-migrated or newer-than-code database; return the current
+    revision."""
+    refuse_missing_database(settings)
     engine = build_engine(settings, name="planit-check")
     try:
         status = schema_status(engine)
@@ -112,6 +126,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        try:
+            refuse_missing_database(settings)
+        except DatabaseNotReady as exc:
+            log.error("refusing to start: %s", exc)
+            raise
         engine = build_engine(
             settings, name="planit-api", statement_timeout_s=API_STATEMENT_TIMEOUT_S
         )

@@ -23,16 +23,22 @@ def test_help_lists_the_commands(settings: Settings) -> None:
 
 def test_db_commands(settings: Settings) -> None:
     head = migrate.head_revision()
-    empty = _planit(settings, "db", "current")
-    assert empty.returncode == 0
-    assert "base (empty database)" in empty.stdout
-    assert "run `planit db upgrade`" in empty.stdout
+    missing = _planit(settings, "db", "current")
+    assert missing.returncode == 0
+    # A SQLite file is not created by asking; a PostgreSQL database is there, empty.
+    first = "none (there is no database at" if settings.is_sqlite else "base (empty database)"
+    assert first in missing.stdout
+    assert "run `planit db upgrade`" in missing.stdout
 
     assert f"database at revision {head}" in _planit(settings, "db", "upgrade").stdout
     current = _planit(settings, "db", "current").stdout
     assert current.splitlines()[0] == head
 
     assert "database at revision base" in _planit(settings, "db", "downgrade", "base").stdout
+    empty = _planit(settings, "db", "current")
+    assert empty.returncode == 0
+    assert "base (empty database)" in empty.stdout
+    assert "run `planit db upgrade`" in empty.stdout
 
 
 def test_worker_refuses_an_unmigrated_database(settings: Settings) -> None:

@@ -171,6 +171,7 @@ def test_a_bad_database_url_never_shows_its_password(
 def test_every_database_command_on_an_unmigrated_database_names_the_upgrade(
     command: str, fresh_settings: Path
 ) -> None:
+    (fresh_settings / "empty.db").touch()
     result = CliRunner().invoke(cli, _words(command, fresh_settings), input="pw\n")
     assert result.exit_code == 1, result.output
     lines = result.output.strip().splitlines()
@@ -183,9 +184,28 @@ def test_every_database_command_on_an_unmigrated_database_names_the_upgrade(
 
 
 def test_an_empty_database_still_reports_its_revision(fresh_settings: Path) -> None:
+    (fresh_settings / "empty.db").touch()
     result = CliRunner().invoke(cli, ["db", "current"])
     assert result.exit_code == 0, result.output
     assert UPGRADE in result.output
+
+
+@pytest.mark.parametrize("command", sorted({*DATABASE_COMMANDS, "db current", "db downgrade"}))
+def test_a_mistyped_sqlite_path_is_named_and_not_created(
+    command: str, fresh_settings: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Opening a SQLite file creates it (and ``build_engine`` its folder): every command
+    but ``db upgrade`` and ``demo`` refuses a file that is not there and leaves nothing."""
+    typo = fresh_settings / "typo" / "planit.db"
+    monkeypatch.setenv("PLANIT_DATABASE_URL", f"sqlite:///{typo}")
+    get_settings.cache_clear()
+    words = _words(command, fresh_settings) + (["base"] if command == "db downgrade" else [])
+    result = CliRunner().invoke(cli, words, input="pw\n")
+    assert "Traceback" not in result.output
+    assert f"there is no database at {typo}" in result.output, result.output
+    assert UPGRADE in result.output.strip().splitlines()[-1], result.output
+    assert result.exit_code == (0 if command == "db current" else 1), result.output
+    assert not typo.parent.exists()
 
 
 # --- a database that cannot be reached ------------------------------------------------------
