@@ -176,7 +176,9 @@ def crowd_simulate(
     show_default=True,
     help="How tasks are handed out (PLANIT_CROWD_ASSIGNMENT).",
 )
-@click.option("--annotators", default=200, show_default=True, type=click.IntRange(min=1))
+@click.option(
+    "--annotators", default=200, show_default=True, type=click.IntRange(1, MAX_ANNOTATORS)
+)
 @click.option(
     "--labels",
     default=None,

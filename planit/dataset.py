@@ -16,7 +16,7 @@ from __future__ import annotations
 import datetime as dt
 import json
 import zlib
-from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
+from collections.abc import Callable, Container, Generator, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from operator import attrgetter
 from pathlib import Path
@@ -138,7 +138,17 @@ def stable_rng(seed: int, key: str, stream: int = 0) -> np.random.Generator:
 
 
 def environment_id(category: str, seed: int, index: int) -> str:
+    """The id of room ``index`` of ``category`` generated with ``seed``."""
     return f"{category.replace('_', '-')}-s{seed}-{index:03d}"
+
+
+def environment_ids(n_bedrooms: int, n_living_rooms: int, seed: int) -> list[str]:
+    """The ids :func:`generate_rooms` gives, in its order, without generating anything."""
+    return [
+        environment_id(category, seed, index)
+        for category, count in (("bedroom", n_bedrooms), ("living_room", n_living_rooms))
+        for index in range(count)
+    ]
 
 
 def generate_rooms(
@@ -148,8 +158,12 @@ def generate_rooms(
     progress: Callable[[EnvironmentRecord], None] | None = None,
     *,
     free_standing_seat: float = 0.0,
+    skip_ids: Container[str] = frozenset(),
 ) -> list[EnvironmentRecord]:
     """Navigable rooms with descriptions; the same arguments give the same rooms.
+
+    Rooms whose id is in ``skip_ids`` are not generated (nor reported to ``progress``);
+    each room has its own random stream, so skipping some leaves the others as they were.
 
     ``free_standing_seat``: the probability that a living room also gets a seat
     standing free in the floor with a TV watcher on it (see
@@ -160,6 +174,8 @@ def generate_rooms(
     for category, count in (("bedroom", n_bedrooms), ("living_room", n_living_rooms)):
         for index in range(count):
             env_id = environment_id(category, seed, index)
+            if env_id in skip_ids:
+                continue
             title = f"{category.replace('_', ' ').capitalize()} {index + 1}"
             spec = generate_environment(
                 category,

@@ -328,6 +328,10 @@ USER_MISTAKES: dict[str, tuple[list[str], str]] = {
         ["crowd", "simulate", "--annotators", "100000000"],
         "1<=x<=10000",
     ),
+    "a campaign of a hundred million annotators": (
+        ["crowd", "campaign", "--annotators", "100000000"],
+        "1<=x<=10000",
+    ),
     "a billion bedrooms": (["envs", "generate", "--bedrooms", "1000000000"], "0<=x<=10000"),
     "a billion living rooms": (["envs", "generate", "--living-rooms", "10001"], "0<=x<=10000"),
     "no jobs at all": (["worker", "--max-jobs", "-1"], "x>=1"),

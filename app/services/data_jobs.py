@@ -24,7 +24,13 @@ from app.models import Environment, LabelSubmission, Trajectory
 from app.services import datasets, world
 from app.services.errors import Invalid
 from app.settings import Settings
-from planit.dataset import EnvironmentRecord, environment_id, read_dataset, sample_room
+from planit.dataset import (
+    EnvironmentRecord,
+    environment_id,
+    environment_ids,
+    read_dataset,
+    sample_room,
+)
 from planit.dataset import generate_rooms as generate_room_records
 from planit.planning.sampler import SamplerConfig
 
@@ -67,11 +73,17 @@ def generate_rooms(
     """Generate rooms with people busy in them and store them in one transaction.
 
     Generation runs outside any transaction. Rooms whose id is already stored
-    make it raise :class:`app.services.world.AlreadyExists` (nothing is
-    written), unless ``skip_existing``: then only the new ones are stored, so
-    a job run again after it had stored its rooms stores nothing.
+    make it raise :class:`app.services.world.AlreadyExists` before anything is
+    generated or written, unless ``skip_existing``: then only the new ones are
+    generated and stored, so a job run again after it had stored its rooms stores
+    nothing.
     """
-    total = bedrooms + living_rooms
+    planned = environment_ids(bedrooms, living_rooms, seed)
+    with transaction(factory) as session:
+        existing = world.existing_environment_ids(session, planned)
+    if existing and not skip_existing:
+        raise world.already_exist(existing)
+    total = len(planned) - len(existing)
     done = 0
 
     def step(_room: EnvironmentRecord) -> None:
@@ -81,17 +93,16 @@ def generate_rooms(
 
     progress(0, total)
     rooms = generate_room_records(
-        bedrooms, living_rooms, seed, progress=step, free_standing_seat=free_standing_seat
+        bedrooms,
+        living_rooms,
+        seed,
+        progress=step,
+        free_standing_seat=free_standing_seat,
+        skip_ids=existing,
     )
     with transaction(factory) as session:
-        existing = (
-            world.existing_environment_ids(session, (r.id for r in rooms))
-            if skip_existing
-            else set()
-        )
-        new = [r for r in rooms if r.id not in existing]
-        world.add_environments(session, new)
-    return Generated(stored=new, already_there=sorted(existing))
+        world.add_environments(session, rooms)  # refuses rooms stored meanwhile, too
+    return Generated(stored=rooms, already_there=sorted(existing))
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 
 from sqlalchemy import ColumnElement, select
 from sqlalchemy.orm import Session
@@ -56,15 +56,20 @@ def existing_environment_ids(session: Session, ids: Iterable[str]) -> set[str]:
     return set(found)
 
 
+def already_exist(clash: Collection[str]) -> AlreadyExists:
+    """The refusal of room ids that are stored already, naming a few of them."""
+    sample = ", ".join(sorted(clash)[:5])
+    return AlreadyExists(
+        f"{len(clash)} environment(s) already exist ({sample}…): every id must be new "
+        "(rooms generated with another --seed have other ids)"
+    )
+
+
 def add_environments(session: Session, records: Sequence[EnvironmentRecord]) -> None:
     """Insert rooms; refuses (before writing anything) ids that already exist."""
     clash = existing_environment_ids(session, (r.id for r in records))
     if clash:
-        sample = ", ".join(sorted(clash)[:5])
-        raise AlreadyExists(
-            f"{len(clash)} environment(s) already exist ({sample}…): every id must be new "
-            "(rooms generated with another --seed have other ids)"
-        )
+        raise already_exist(clash)
     session.add_all(
         Environment(
             id=r.id,
