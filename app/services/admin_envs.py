@@ -182,7 +182,7 @@ def cost_map(session: Session, env_id: str) -> CostMap:
     version = current_version(session)
     if version is None:
         return CostMap(model_version=None, url=None)
-    path = room_maps.artefact_path(version.id, room_maps.COST_MAP_KIND, env_id)
+    _kind, _key, path = room_maps.cost_map_picture(version.id, env_id)
     return CostMap(model_version=version.id, url=f"/media/{path}")
 
 

@@ -142,18 +142,21 @@ def _affordance_nodes(
         doc = params_to_json(params_from_json(version.parameters))
     except ValueError:
         return [], {}  # a version this code cannot read has no affordances to show
+    # Room cost maps are keyed by environment id, not by component: they are not an
+    # affordance's, and there is one per room drawn, so they are not even read.
     artefacts = list(
         session.scalars(
             select(Artefact)
-            .where(Artefact.model_version_id == version.id)
+            .where(
+                Artefact.model_version_id == version.id,
+                Artefact.kind.in_(sorted(AFFORDANCE_IMAGE_KINDS)),
+            )
             .order_by(Artefact.kind, Artefact.key)
         )
     )
     model_id = _id("model", version.id)
     nodes: list[dict[str, Any]] = []
     by_activity: dict[str, str] = {}
-    # Room cost maps are keyed by environment id, not by component: they are not an affordance's.
-    artefacts = [a for a in artefacts if a.kind in AFFORDANCE_IMAGE_KINDS]
     for component, parameters in doc["activities"].items():
         node_id = f"affordance/{component}/v{version.id}"
         images = [a for a in artefacts if a.key == component]
