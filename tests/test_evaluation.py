@@ -15,6 +15,7 @@ from app.services.evaluation import crowds_of, progress_steps, write_report
 from planit.affordance.features import instances_of
 from planit.affordance.model import cost_map
 from planit.affordance.params import REFERENCE_PARAMS
+from planit.evaluation import protocol
 from planit.evaluation.baselines import (
     hic_cost,
     hicmcc_cost,
@@ -56,6 +57,7 @@ from planit.evaluation.protocol import (
     learning_curve,
     subsample_labels,
     truth,
+    with_other_categories,
     within_category,
 )
 from planit.evaluation.report import DISPLAY_NAMES, margin_lines, options_table, table_rows
@@ -405,6 +407,35 @@ def test_within_category_refuses_fewer_rooms_than_folds() -> None:
     rooms = _crowd_rooms(2)
     with pytest.raises(TooFewRooms, match=r"living room: 2 room\(s\) .* fewer than the 3 folds"):
         within_category(rooms, "living_room", Settings(folds=3), methods=["chance"])
+
+
+def test_training_with_the_other_categories_keeps_within_categorys_test_rooms(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    living = _crowd_rooms(4)
+    bedroom = ROOM.model_copy(update={"category": "bedroom", "id": "bedroom"})
+    bedrooms = [Room(bedroom, r.trajectories) for r in _crowd_rooms(3, seed=1)]
+    rooms = living + bedrooms
+    trained_on: list[list[str]] = []
+    train_for = protocol._train_for
+
+    def recording(training: list[Room], *args: object) -> protocol.Scorers:
+        trained_on.append([*sorted({r.category for r in training}), str(len(training))])
+        return train_for(training, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(protocol, "_train_for", recording)
+    settings = Settings(folds=2)
+    methods = ["mcp", "planit-max"]
+    within = within_category(rooms, "living_room", settings, methods=methods)
+    pooled = with_other_categories(rooms, "living_room", settings, methods=methods)
+    assert trained_on == [["living_room", "2"]] * 2 + [["bedroom", "living_room", "5"]] * 2
+    # The same test rooms in the same order: what learns nothing scores them alike,
+    # and the learned model's two runs pair room by room.
+    assert pooled["mcp"]["misclassification"].values == within["mcp"]["misclassification"].values
+    gain = paired_difference(
+        within["planit-max"]["misclassification"], pooled["planit-max"]["misclassification"]
+    )
+    assert len(gain.values) == 4  # paired over the four test rooms (one may be undefined)
 
 
 def test_labels_are_subsampled_without_replacement() -> None:

@@ -4,6 +4,9 @@
   scored by a model trained on the other folds' rooms (bedrooms -> new
   bedrooms, living rooms -> new living rooms).
 - *Cross category*: trained on every room of one category, scored on the other.
+- *With the other categories* (beyond the paper): within category's folds, each
+  fold trained on the other folds' rooms and every room of the other categories,
+  as the service's learn trains on every label.
 - *Learning curve*: within category, in the same folds, each fold trained on
   only n of its training rooms' labels (n in :data:`LABEL_COUNTS`, drawn at
   random per seed, then all of them), for PlanIt (max) and GBM.
@@ -389,10 +392,46 @@ def within_category(
     ``seed`` picks the folds (and seeds training); with ``labels``, each fold
     trains on that many of its training rooms' labels, drawn with ``sample_seed``.
     """
+    return _cross_validated(rooms, category, settings, (), methods, labels, sample_seed, seed, tick)
+
+
+def with_other_categories(
+    rooms: Sequence[Room],
+    category: str,
+    settings: Settings,
+    *,
+    methods: Sequence[str] = BASELINES + BEYOND_PAPER + LEARNED,
+    seed: int = 0,
+    tick: Callable[[], None] | None = None,
+) -> dict[str, dict[str, Summary]]:
+    """:func:`within_category`'s folds and test rooms, each fold trained on the other
+    folds' rooms *and* on every room of the other categories.
+
+    Beyond the paper, whose protocols train on one category: the service's learn fits
+    one model to every label, whatever the room, so this is the model a user of the API
+    gets, scored on rooms it has not seen. The test rooms and their order are
+    :func:`within_category`'s with the same ``seed``, so the two pair room by room.
+    """
+    others = [r for r in rooms if r.category != category]
+    return _cross_validated(rooms, category, settings, others, methods, None, 0, seed, tick)
+
+
+def _cross_validated(
+    rooms: Sequence[Room],
+    category: str,
+    settings: Settings,
+    also_training: Sequence[Room],
+    methods: Sequence[str],
+    labels: int | None,
+    sample_seed: int,
+    seed: int,
+    tick: Callable[[], None] | None,
+) -> dict[str, dict[str, Summary]]:
     groups: Groups = {}
     folds = category_folds(rooms, category, settings, seed)
     for f, test in enumerate(folds):
         training = [r for g, fold in enumerate(folds) if g != f for r in fold]
+        training += also_training
         if labels is not None:
             training = subsample_labels(training, labels, np.random.default_rng([sample_seed, f]))
         _score(_train_for(training, settings, methods, seed + f), test, methods, settings, groups)
