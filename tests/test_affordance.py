@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from planit.affordance.closed_forms import BETA_SHAPE_MAX, beta_from_moments
 from planit.affordance.densities import log_beta, log_gaussian, log_vonmises
 from planit.affordance.em import (
     EMConfig,
@@ -92,6 +93,24 @@ def test_unweighted_beta_fit_matches_scipy_moments() -> None:
     ours = fit_beta_moments(d, np.ones(len(d)), fallback=1.001)
     theirs = stats.beta.fit(d, method="MM", floc=0, fscale=1)[:2]
     assert ours == pytest.approx(theirs, rel=1e-4)  # scipy solves the moment equations numerically
+
+
+@pytest.mark.parametrize("d", [0.1, 1 / 3, 0.7, 0.95])
+def test_a_beta_without_spread_is_the_fallback_whatever_the_rounding(d: float) -> None:
+    # The one-pass variance of one repeated value rounds to about +-1e-16: at 1/3 and 0.7
+    # it came out positive and gave shapes of 1e15, at 0.1 negative and the fallback.
+    m = d
+    v = d * d - m * m + (d * d * 1e-16)  # a few ulps either way
+    for rounding in (v, -v, 1e-17, -1e-17):
+        assert beta_from_moments(m, rounding, 1.001) == (1.001, 1.001)
+
+
+def test_a_tight_beta_is_capped_at_the_shape_bound_and_keeps_its_mean() -> None:
+    alpha, beta = beta_from_moments(0.7, 1e-6, 1.001)
+    assert max(alpha, beta) == pytest.approx(BETA_SHAPE_MAX)
+    assert alpha / (alpha + beta) == pytest.approx(0.7)
+    loose = beta_from_moments(0.7, 0.01, 1.001)  # alpha 13.98, beta 5.99: left alone
+    assert loose == pytest.approx((0.7 * 20.0, 0.3 * 20.0))
 
 
 def test_weighted_beta_and_gaussian_fits_match_a_direct_computation() -> None:

@@ -66,10 +66,24 @@ def weighted_moments(v: FloatArray, w: FloatArray) -> tuple[float, float]:
     return mean, float((w * (v - mean) ** 2).sum() / total)
 
 
+#: The largest Beta shape the closed form gives (the exposure refits' box,
+#: ``LOG_SHAPE_RANGE``, has the same top). Without it a spread of a few ulps (waypoints
+#: at one d̄, whose one-pass variance rounds to ±1e-16) gave shapes of 1e15.
+BETA_SHAPE_MAX = 200.0
+#: A variance at most this share of m(1 - m) is no spread (the moments' rounding, not
+#: data): the fallback, whatever sign the rounding gave it.
+BETA_NO_SPREAD = 1e-9
+
+
 def beta_from_moments(m: float, v: float, fallback: float) -> tuple[float, float]:
-    if not (0.0 < m < 1.0) or v <= 0.0 or v >= m * (1.0 - m):
+    """Method-of-moments Beta (alpha, beta) of mean ``m`` and variance ``v``; ``(fallback,
+    fallback)`` when they admit none (m outside (0, 1), no spread, v >= m(1 - m)). The
+    concentration alpha + beta is capped so that neither shape exceeds
+    :data:`BETA_SHAPE_MAX`, keeping the mean."""
+    spread = m * (1.0 - m)
+    if not (0.0 < m < 1.0) or v <= BETA_NO_SPREAD * spread or v >= spread:
         return fallback, fallback
-    common = m * (1.0 - m) / v - 1.0
+    common = min(spread / v - 1.0, BETA_SHAPE_MAX / max(m, 1.0 - m))
     return m * common, (1.0 - m) * common
 
 

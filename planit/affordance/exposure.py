@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
+from planit.affordance.closed_forms import BETA_SHAPE_MAX
 from planit.affordance.densities import FloatArray
 from planit.affordance.design import ONE, design_matrix, natural_params
 from planit.affordance.em import (
@@ -91,7 +92,7 @@ IntArray = NDArray[np.int64]
 LOG_KAPPA_MIN = np.log(1e-4)
 G_MAX_M = 4.0
 S2_MAX_M2 = 4.0
-LOG_SHAPE_RANGE = (np.log(0.05), np.log(200.0))
+LOG_SHAPE_RANGE = (np.log(0.05), np.log(BETA_SHAPE_MAX))
 #: The refit stops when its objective gains less than this per waypoint (EMConfig.tol, at
 #: least): at paper size 10⁻⁶ took 4x the iterations of 10⁻⁵ and moved no activity's grid
 #: correlation by more than 0.04 (docs/learning.md).

@@ -32,7 +32,7 @@ from scipy.optimize import minimize
 from scipy.special import betaln, digamma, i0e
 from threadpoolctl import threadpool_limits
 
-from planit.affordance.closed_forms import bessel_ratio
+from planit.affordance.closed_forms import BETA_SHAPE_MAX, bessel_ratio
 from planit.affordance.densities import LOG_2PI, FloatArray
 from planit.affordance.exposure import log_sum_by_runs
 from planit.manipulation.densities import log_shell, pair_features
@@ -71,7 +71,7 @@ ETA_STEPS = 50
 #: Bounds of the M-step's search.
 LOG_KAPPA_RANGE = (math.log(1e-4), math.log(500.0))
 G_RANGE_M = (0.0, 2.0)
-LOG_SHAPE_RANGE = (math.log(0.05), math.log(200.0))
+LOG_SHAPE_RANGE = (math.log(0.05), math.log(BETA_SHAPE_MAX))
 S2_MAX_M2 = 1.0
 Q_RTOL = 1e-12
 #: BLAS threads during the refit. Its searches are over 4-6 numbers, so threads buy nothing
