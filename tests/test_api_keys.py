@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -400,3 +401,39 @@ def test_every_research_route_checks_its_caller_before_the_database(settings: Se
         assert guards, f"{route.path} checks no key"
         if get_session in calls:
             assert guards[0] < calls.index(get_session), f"{route.path} opens a session first"
+
+
+def test_closed_reads_give_no_plan_grant(
+    settings: Settings, session_factory: SessionFactory
+) -> None:
+    """With ``PLANIT_API_READS_OPEN=false`` the ``/explore`` grant is no way around the key:
+    the page sets none, and a grant from before (or from an open server with the same
+    secret key) plans nothing."""
+    from app.services import world
+    from app.services.page_grants import GRANT_COOKIE, issue_grant
+    from planit.dataset import EnvironmentRecord
+    from tests.planning_fixtures import GOAL, START, watching_room
+
+    spec = watching_room()
+    with transaction(session_factory) as session:
+        world.add_environments(
+            session, [EnvironmentRecord(id=spec.id, description="", seed=None, spec=spec)]
+        )
+    quick = {"environment_id": spec.id, "start": list(START), "goal": list(GOAL)}
+    quick["planner"] = "shortest"
+    key = _new_key(session_factory, "lab-a")
+    closed = settings.model_copy(update={"api_reads_open": False})
+    with TestClient(_app(closed)) as client:
+        page = client.get("/explore")
+        assert page.status_code == 200
+        assert GRANT_COOKIE not in page.cookies
+        client.cookies.set(GRANT_COOKIE, issue_grant(closed.resolved_secret_key(), time.time()))
+        refused = client.post("/api/v1/plan", json=quick)
+        assert refused.status_code == 401, refused.text
+        assert "needs a key" in refused.json()["detail"]
+        assert refused.headers["www-authenticate"] == "Bearer"
+        client.cookies.clear()
+        assert client.post("/api/v1/plan", json=quick, headers=_bearer(key)).status_code == 200
+    with TestClient(_app(settings)) as client:  # open reads: the page's grant plans
+        assert GRANT_COOKIE in client.get("/explore").cookies
+        assert client.post("/api/v1/plan", json=quick).status_code == 200

@@ -15,7 +15,8 @@ key). Both apply the caller's rate limit (429 with ``Retry-After``).
   every limit.
 
 Planning (``PlanAccess``) takes a key, or the grant the ``/explore`` page hands
-its visitors in a cookie (:mod:`app.services.page_grants`). A grant's plans have
+its visitors in a cookie (:mod:`app.services.page_grants`); with
+``PLANIT_API_READS_OPEN=false`` only a key (the page hands out no grant then). A grant's plans have
 a bucket of their own per client address (:data:`EXPLORER_PLANS_PER_MINUTE`),
 and :mod:`app.api.plans` allows them only what the page asks for.
 
@@ -179,6 +180,9 @@ async def plan_access(request: Request, _scheme: _Documented) -> ApiCaller | Exp
         _limit_key(request, caller)
         return caller
     settings: Settings = request.app.state.settings
+    if not settings.api_reads_open:
+        # A server that wants a key for every read hands its model to no keyless planner.
+        raise _unauthorized(f"this server's API needs a key for planning: {HOW_TO_GET_A_KEY}")
     nonce = verify_grant(
         settings.resolved_secret_key(), request.cookies.get(GRANT_COOKIE), time.time()
     )

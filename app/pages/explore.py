@@ -2,7 +2,8 @@
 
 The page is static HTML plus ``static/explore.js``, which reads the public JSON
 API. It sets an explorer grant cookie (:mod:`app.services.page_grants`) so that
-its visitors can plan without an API key of their own.
+its visitors can plan without an API key of their own (none under
+``PLANIT_API_READS_OPEN=false``: there the page works with a key pasted into it).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ def explore_page(request: Request, settings: SettingsDep) -> HTMLResponse:
             "default_weight": EXPLORER_DEFAULT_WEIGHT,
         },
     )
+    if not settings.api_reads_open:
+        return response  # every call needs a key (app.api.auth.plan_access): no grant
     response.set_cookie(
         GRANT_COOKIE,
         issue_grant(settings.resolved_secret_key(), time.time()),
