@@ -242,6 +242,31 @@ def test_no_env_admin_without_the_setting(
         assert _login(client, "admin", ENV_PASSWORD).status_code == 401
 
 
+def test_every_refused_login_runs_one_argon2_verification(
+    settings: Settings,
+    session_factory: SessionFactory,
+    clock: FakeClock,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An unknown name, a wrong password and ``admin`` without ``PLANIT_ADMIN_PASSWORD``
+    cost the same hash, so the time a refusal takes says nothing about who exists."""
+    calls: list[str] = []
+    matches = admins.password_matches
+
+    def counted(password_hash: str, password: str) -> bool:
+        calls.append(password)
+        return matches(password_hash, password)
+
+    monkeypatch.setattr(admins, "password_matches", counted)
+    with transaction(session_factory) as session:
+        admins.create(session, "ada", "a long enough password")
+    with TestClient(_probe_app(settings, clock), follow_redirects=False) as client:
+        for name in ("admin", "nobody", "ada"):
+            calls.clear()
+            assert _login(client, name, "not the password").status_code == 401
+            assert len(calls) == 1, name
+
+
 def test_a_named_admin_logs_in_until_removed(
     client: TestClient, session_factory: SessionFactory
 ) -> None:

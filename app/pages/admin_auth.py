@@ -145,8 +145,11 @@ def login(
         response.headers["Retry-After"] = str(seconds)
         return response
     if name == admins.ENV_ADMIN_NAME:
+        # Unset, ``admin`` is an unknown name: the same one verification as any other, so
+        # the time a refusal takes does not say whether PLANIT_ADMIN_PASSWORD is set.
         password_hash = env_admin_hash(request)
-        ok = password_hash is not None and admins.password_matches(password_hash, form.password)
+        ok = admins.password_matches(password_hash or admins.dummy_hash(), form.password)
+        ok = ok and password_hash is not None
     else:
         ok = admins.verify(session, name, form.password) is not None
     if not ok:

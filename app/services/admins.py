@@ -33,8 +33,9 @@ hasher = PasswordHasher()
 
 
 @cache
-def _dummy_hash() -> str:
-    # Verified against when the name is unknown, so a miss costs the time a hit does.
+def dummy_hash() -> str:
+    """The hash verified against when the name is unknown, so a miss costs the time a hit
+    does (the login route's ``admin`` without ``PLANIT_ADMIN_PASSWORD`` uses it too)."""
     return hasher.hash("not the password of anyone")
 
 
@@ -117,6 +118,6 @@ def verify(session: Session, name: str, password: str) -> Admin | None:
     """The named admin if ``password`` is theirs, else ``None`` (the same work either way)."""
     admin = find(session, name)
     if admin is None:
-        password_matches(_dummy_hash(), password)
+        password_matches(dummy_hash(), password)
         return None
     return admin if password_matches(admin.password_hash, password) else None
