@@ -434,6 +434,8 @@ def test_an_admin_makes_a_key_shown_once_and_revokes_it(client: TestClient, csrf
     plaintext = re.search(r'<code class="plaintext" id="new-key">(planit_[^<]+)</code>', made.text)
     assert plaintext
     key = plaintext.group(1)
+    # The one answer that holds the secret is kept by no cache (nor the browser's history).
+    assert made.headers["cache-control"] == "no-store"
     auth = {"Authorization": f"Bearer {key}"}
     assert client.get("/api/v1/export/environments.jsonl", headers=auth).status_code == 200
     listing = client.get("/admin/keys")

@@ -1,7 +1,8 @@
 """``/admin/keys``: the research API's keys, as ``planit keys`` manages them (issue 13).
 
 A new key is shown once, in the answer to the form that made it (never in a
-redirect, a cookie or a log); only its hash is stored. Revoking answers with a
+redirect, a cookie or a log; that answer is ``Cache-Control: no-store``); only its
+hash is stored. Revoking answers with a
 303 back to the list (post, redirect, get).
 """
 
@@ -100,7 +101,7 @@ def create_key(
         return _page(
             request, session, admin, settings.api_key_rate_limit, error=str(exc), status_code=code
         )
-    return _page(
+    response = _page(
         request,
         session,
         admin,
@@ -108,6 +109,9 @@ def create_key(
         created=created,
         status_code=status.HTTP_201_CREATED,
     )
+    # The only answer that holds the key: no cache, disk or back button keeps it.
+    response.headers["Cache-Control"] = "no-store"
+    return response
 
 
 @router.post("/{key_id}/revoke", dependencies=[Depends(check_csrf)])
