@@ -430,6 +430,29 @@ def test_five_wrong_passwords_bring_a_growing_delay(client: TestClient, clock: F
     assert _login(client, "admin", ENV_PASSWORD).status_code == 303
 
 
+def test_a_login_counts_as_failed_while_its_password_is_checked(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The check and the count are one step: guesses sent at once (each waits for its
+    Argon2 hash) cannot all slip past the delay before the first of them is counted."""
+    delay: LoginDelay = client.app.state.admin_login_delay  # type: ignore[attr-defined]
+    keys = ("address:testclient", "name:admin")
+    seen: list[float] = []
+    matches = admins.password_matches
+
+    def in_flight(password_hash: str, password: str) -> bool:
+        seen.append(delay.retry_after(keys))  # what a guess sent now would be told
+        return matches(password_hash, password)
+
+    monkeypatch.setattr(admins, "password_matches", in_flight)
+    for _ in range(4):
+        assert _login(client, "admin", "wrong").status_code == 401
+    assert seen == [0.0] * 4
+    assert _login(client, "admin", "wrong").status_code == 401
+    assert seen[-1] == FIRST_DELAY_S  # the fifth guess locked the name while it ran
+    assert _login(client, "admin", ENV_PASSWORD).status_code == 429
+
+
 # --- the CLI -------------------------------------------------------------------------------
 
 

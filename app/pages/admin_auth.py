@@ -131,7 +131,7 @@ def login(
     client = request.client.host if request.client else "unknown"
     keys = (f"address:{client}", f"name:{name}")
     delay = login_delay(request)
-    wait = delay.retry_after(keys)
+    wait = delay.attempt(keys)  # counted as failed from here until it succeeds
     if wait > 0:
         seconds = math.ceil(wait)
         response = _login_page(
@@ -153,7 +153,6 @@ def login(
     else:
         ok = admins.verify(session, name, form.password) is not None
     if not ok:
-        delay.failed(keys)
         return _login_page(
             request,
             settings,

@@ -4,7 +4,9 @@ After :data:`FREE_FAILURES` failures in a row for a key (a client address, or
 an admin name), the key is locked for :data:`FIRST_DELAY_S`, doubling with each
 further failure up to :data:`MAX_DELAY_S`. While locked, a login for that key
 is answered 429 with ``Retry-After`` *without checking the password*, so
-guessing runs at one try per delay whatever the guesser does. A success resets
+guessing runs at one try per delay whatever the guesser does. A login counts as
+failed from the moment it passes the check (:meth:`LoginDelay.attempt`) until it
+succeeds, so guesses sent at once are counted before any of them is answered. A success resets
 both keys; a key forgotten after :data:`FORGET_AFTER_S` of quiet starts over.
 
 The state lives in this process's memory, bounded to :data:`MAX_KEYS` keys
@@ -44,7 +46,7 @@ class LoginDelay:
         self._clock = clock
         self._max_keys = max_keys
         self._keys: OrderedDict[str, _Failures] = OrderedDict()
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # attempt() holds it around the others
 
     def retry_after(self, keys: Iterable[str]) -> float:
         """Seconds until a login for these keys may be tried (0: now)."""
@@ -52,6 +54,20 @@ class LoginDelay:
         with self._lock:
             waits = [f.locked_until - now for k in keys if (f := self._keys.get(k)) is not None]
         return max([0.0, *waits])
+
+    def attempt(self, keys: Iterable[str]) -> float:
+        """Begin a login: the seconds to wait if a key is locked (nothing counted), else 0
+        with the attempt already counted as failed (:meth:`succeeded` forgets it).
+
+        Checking and counting are one step under the lock, so logins sent at once cannot
+        all pass the check while the first of them is still hashing its password.
+        """
+        keys = tuple(keys)
+        with self._lock:
+            wait = self.retry_after(keys)
+            if wait <= 0:
+                self.failed(keys)
+        return wait
 
     def failed(self, keys: Iterable[str]) -> None:
         """Count a failed login for each key; lock it once it is past the free failures."""
