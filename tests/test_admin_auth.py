@@ -226,6 +226,34 @@ def test_the_cookie_is_secure_behind_https(
     assert "secure" in {part.strip().lower() for part in cookie.split(";")}
 
 
+def test_the_flash_cookie_is_secure_behind_https(
+    admin_settings: Settings, session_factory: SessionFactory, clock: FakeClock
+) -> None:
+    """The one-shot message after a form (it names admins and annotators) is a cookie like
+    the session's: ``Secure`` when the site is https."""
+    from app.pages.admin import FLASH_COOKIE
+    from app.services import jobs
+
+    with transaction(session_factory) as session:
+        job_id = jobs.enqueue(session, "learn", {})
+    settings = admin_settings.model_copy(update={"public_base_url": "https://planit.example"})
+    with TestClient(
+        _probe_app(settings, clock), base_url="https://testserver", follow_redirects=False
+    ) as client:
+        assert _login(client, "admin", ENV_PASSWORD).status_code == 303
+        csrf = client.get("/admin/probe", headers=JSON).json()["csrf"]
+        for path in ("/admin/data/render", f"/admin/jobs/{job_id}/cancel"):
+            response = client.post(path, data={"csrf_token": csrf})
+            assert response.status_code == 303, (path, response.text)
+            cookie = next(
+                c
+                for c in response.headers.get_list("set-cookie")
+                if c.startswith(FLASH_COOKIE + "=")
+            )
+            flags = {part.strip().lower() for part in cookie.split(";")}
+            assert {"secure", "httponly", "samesite=strict", "path=/admin"} <= flags, path
+
+
 def test_a_wrong_password_or_name_is_refused(client: TestClient) -> None:
     for name, password in [("admin", "wrong"), ("nobody", ENV_PASSWORD), ("", ENV_PASSWORD)]:
         response = _login(client, name, password)

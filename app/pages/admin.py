@@ -11,23 +11,24 @@ from typing import Annotated
 from urllib.parse import quote, unquote, urlencode
 
 from fastapi import APIRouter, Depends, Query, Request, status
-from fastapi.responses import HTMLResponse, RedirectResponse
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import BeforeValidator, StringConstraints
 
 from app.api import admin_auth
 from app.api.admin_auth import AdminDep, check_csrf
-from app.api.deps import SessionDep
+from app.api.deps import SessionDep, SettingsDep
 from app.api.models import version_out
 from app.api.params import RowIdPath
 from app.models import JobStatus
 from app.schemas.admin import OverviewOut
 from app.services import admin_overview, jobs
 from app.services.learning import current_version
+from app.settings import Settings
 from app.web import templates
 
 router = APIRouter(prefix="/admin", include_in_schema=False)
 
-#: One-shot message shown by the next jobs page (set by retry and cancel).
+#: One-shot message shown by the next page (set by every form's redirect, :func:`set_flash`).
 FLASH_COOKIE = "planit_admin_flash"
 JOBS_PER_PAGE = 50
 MAX_PAGE = 100_000
@@ -117,20 +118,28 @@ def jobs_page(
 
 @router.post("/jobs/{job_id}/retry", dependencies=[Depends(check_csrf)])
 def retry_job(
-    job_id: RowIdPath, admin: AdminDep, session: SessionDep, back: BackQuery = None
+    job_id: RowIdPath,
+    admin: AdminDep,
+    session: SessionDep,
+    settings: SettingsDep,
+    back: BackQuery = None,
 ) -> RedirectResponse:
     """A failed or cancelled job back to queued, attempts reset; 404 unknown, 409 not failed."""
     job = jobs.retry(session, job_id)
-    return _back(back, f"Job {job.id} ({job.kind}) queued again by {admin.name}.")
+    return _back(back, f"Job {job.id} ({job.kind}) queued again by {admin.name}.", settings)
 
 
 @router.post("/jobs/{job_id}/cancel", dependencies=[Depends(check_csrf)])
 def cancel_job(
-    job_id: RowIdPath, admin: AdminDep, session: SessionDep, back: BackQuery = None
+    job_id: RowIdPath,
+    admin: AdminDep,
+    session: SessionDep,
+    settings: SettingsDep,
+    back: BackQuery = None,
 ) -> RedirectResponse:
     """A queued job failed with the error "cancelled by NAME"; 404 unknown, 409 not queued."""
     job = jobs.cancel(session, job_id, by=admin.name)
-    return _back(back, f"Job {job.id} ({job.kind}) cancelled.")
+    return _back(back, f"Job {job.id} ({job.kind}) cancelled.", settings)
 
 
 def _jobs_url(filters: dict[str, str], page: int) -> str:
@@ -138,11 +147,24 @@ def _jobs_url(filters: dict[str, str], page: int) -> str:
     return "/admin/jobs" + (f"?{query}" if query else "")
 
 
-def _back(back: str | None, message: str) -> RedirectResponse:
+def set_flash(response: Response, message: str, settings: Settings) -> Response:
+    """Leave ``message`` for the next page: a one-minute cookie, ``HttpOnly``, ``SameSite=Strict``,
+    and ``Secure`` when the site is https, like the session's."""
+    response.set_cookie(
+        FLASH_COOKIE,
+        quote(message),
+        max_age=60,
+        path="/admin",
+        httponly=True,
+        samesite="strict",
+        secure=settings.public_base_url.startswith("https://"),
+    )
+    return response
+
+
+def _back(back: str | None, message: str, settings: Settings) -> RedirectResponse:
     # Only a jobs-list URL of ours: an open redirect would let a link send the admin anywhere.
     target = back if back and back.startswith("/admin/jobs") and "//" not in back else "/admin/jobs"
     response = RedirectResponse(target, status_code=status.HTTP_303_SEE_OTHER)
-    response.set_cookie(
-        FLASH_COOKIE, quote(message), max_age=60, path="/admin", httponly=True, samesite="strict"
-    )
+    set_flash(response, message, settings)
     return response

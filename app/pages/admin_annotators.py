@@ -8,19 +8,20 @@ admin was and a one-shot flash message (the jobs pages' cookie).
 from __future__ import annotations
 
 from typing import Annotated
-from urllib.parse import quote, unquote, urlencode
+from urllib.parse import unquote, urlencode
 
 from fastapi import APIRouter, Depends, Query, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse
 
 from app.api import admin_auth
 from app.api.admin_auth import AdminDep, check_csrf
-from app.api.deps import SessionDep
+from app.api.deps import SessionDep, SettingsDep
 from app.api.params import RowIdPath
-from app.pages.admin import FLASH_COOKIE, MAX_PAGE
+from app.pages.admin import FLASH_COOKIE, MAX_PAGE, set_flash
 from app.services import annotator_stats
 from app.services.annotator_stats import BanFilter, SortKey
 from app.services.errors import Conflict
+from app.settings import Settings
 from app.web import templates
 
 router = APIRouter(prefix="/admin/annotators", include_in_schema=False)
@@ -85,34 +86,44 @@ def annotator_page(
 
 @router.post("/{annotator_id}/ban", dependencies=[Depends(check_csrf)])
 def ban_annotator(
-    annotator_id: RowIdPath, admin: AdminDep, session: SessionDep, back: BackQuery = None
+    annotator_id: RowIdPath,
+    admin: AdminDep,
+    session: SessionDep,
+    settings: SettingsDep,
+    back: BackQuery = None,
 ) -> RedirectResponse:
     """Ban: no new tasks, live reservations expired, labels left out of the next learning run
     (kept). 404 unknown; already banned: back with a message saying so."""
     try:
         annotator = annotator_stats.ban(session, annotator_id, by=admin.name)
     except Conflict as exc:
-        return _back(back, str(exc))
+        return _back(back, str(exc), settings)
     return _back(
         back,
         f"Annotator {annotator.id} ({annotator.source.value}:{annotator.external_id}) banned "
         f"by {admin.name}: no new tasks, and their labels are left out of the next model version.",
+        settings,
     )
 
 
 @router.post("/{annotator_id}/unban", dependencies=[Depends(check_csrf)])
 def unban_annotator(
-    annotator_id: RowIdPath, admin: AdminDep, session: SessionDep, back: BackQuery = None
+    annotator_id: RowIdPath,
+    admin: AdminDep,
+    session: SessionDep,
+    settings: SettingsDep,
+    back: BackQuery = None,
 ) -> RedirectResponse:
     """Lift a ban: tasks again, labels learnt from the next learning run on. 404 unknown."""
     try:
         annotator = annotator_stats.unban(session, annotator_id)
     except Conflict as exc:
-        return _back(back, str(exc))
+        return _back(back, str(exc), settings)
     return _back(
         back,
         f"Annotator {annotator.id} ({annotator.source.value}:{annotator.external_id}) unbanned: "
         "their labels count again from the next model version.",
+        settings,
     )
 
 
@@ -136,13 +147,11 @@ def _render(
     return response
 
 
-def _back(back: str | None, message: str) -> RedirectResponse:
+def _back(back: str | None, message: str, settings: Settings) -> RedirectResponse:
     # Only a page of ours: an open redirect would let a link send the admin anywhere.
     ours = back and back.startswith("/admin/annotators") and "//" not in back and "\\" not in back
     response = RedirectResponse(
         back if ours and back else "/admin/annotators", status_code=status.HTTP_303_SEE_OTHER
     )
-    response.set_cookie(
-        FLASH_COOKIE, quote(message), max_age=60, path="/admin", httponly=True, samesite="strict"
-    )
+    set_flash(response, message, settings)
     return response

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 from typing import Annotated
-from urllib.parse import quote, unquote
+from urllib.parse import unquote
 
 from fastapi import APIRouter, Depends, Form, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse, Response, StreamingResponse
@@ -24,7 +24,7 @@ from app.api.deps import SessionDep, SettingsDep
 from app.api.exports import NDJSON
 from app.api.params import MAX_ROW_ID
 from app.db import SessionFactory
-from app.pages.admin import FLASH_COOKIE
+from app.pages.admin import FLASH_COOKIE, set_flash
 from app.schemas.admin_data import DataProgressOut
 from app.services import admin_data, exports
 from app.services.data_jobs import MAX_FOLDER_CHARS
@@ -100,11 +100,9 @@ def data_progress(admin: AdminDep, session: SessionDep) -> DataProgressOut:
     return admin_data.progress(session)
 
 
-def _done(message: str) -> RedirectResponse:
+def _done(message: str, settings: Settings) -> RedirectResponse:
     response = RedirectResponse("/admin/data", status_code=status.HTTP_303_SEE_OTHER)
-    response.set_cookie(
-        FLASH_COOKIE, quote(message), max_age=60, path="/admin", httponly=True, samesite="strict"
-    )
+    set_flash(response, message, settings)
     return response
 
 
@@ -137,7 +135,9 @@ def generate(
     except ServiceError as exc:
         return _refused(request, session, settings, admin, exc)
     return _done(
-        f"Job {job_id} generates {bedrooms} bedrooms and {living_rooms} living rooms (seed {seed})."
+        f"Job {job_id} generates {bedrooms} bedrooms and {living_rooms} living rooms "
+        f"(seed {seed}).",
+        settings,
     )
 
 
@@ -155,18 +155,19 @@ def sample(
         job_id = admin_data.start_sample(session, per_env, seed)
     except ServiceError as exc:
         return _refused(request, session, settings, admin, exc)
-    return _done(f"Job {job_id} samples {per_env} trajectories per room (seed {seed}).")
+    return _done(f"Job {job_id} samples {per_env} trajectories per room (seed {seed}).", settings)
 
 
 @router.post("/render", dependencies=[Depends(check_csrf)])
-def render(admin: AdminDep, session: SessionDep) -> RedirectResponse:
+def render(admin: AdminDep, session: SessionDep, settings: SettingsDep) -> RedirectResponse:
     """Queue a ``render_video`` job for every trajectory without a video."""
     queued, missing = admin_data.start_renders(session)
     if not missing:
-        return _done("Every trajectory already has a video.")
+        return _done("Every trajectory already has a video.", settings)
     return _done(
         f"Queued {queued} render_video jobs ({missing - queued} of the {missing} "
-        "trajectories without a video were already queued or running)."
+        "trajectories without a video were already queued or running).",
+        settings,
     )
 
 
@@ -179,7 +180,7 @@ def learn(
         job_id = admin_data.start_learn(session)
     except ServiceError as exc:
         return _refused(request, session, settings, admin, exc)
-    return _done(f"Job {job_id} learns a new model version from every label.")
+    return _done(f"Job {job_id} learns a new model version from every label.", settings)
 
 
 @router.post("/import", response_class=HTMLResponse, dependencies=[Depends(check_csrf)])
@@ -191,7 +192,7 @@ def import_dataset(
         job_id, relative = admin_data.start_import(session, settings, path)
     except ServiceError as exc:
         return _refused(request, session, settings, admin, exc)
-    return _done(f"Job {job_id} imports the dataset in {relative}.")
+    return _done(f"Job {job_id} imports the dataset in {relative}.", settings)
 
 
 @router.post("/export", response_class=HTMLResponse, dependencies=[Depends(check_csrf)])
@@ -203,7 +204,7 @@ def export_dataset(
         job_id, relative = admin_data.start_export(session, settings, path)
     except ServiceError as exc:
         return _refused(request, session, settings, admin, exc)
-    return _done(f"Job {job_id} exports the dataset to {relative}.")
+    return _done(f"Job {job_id} exports the dataset to {relative}.", settings)
 
 
 @router.get("/download/{name}", response_class=StreamingResponse)

@@ -10,7 +10,7 @@ version's page and a one-shot flash message. Errors are the app's JSON errors
 from __future__ import annotations
 
 from typing import Annotated
-from urllib.parse import quote, unquote
+from urllib.parse import unquote
 
 from fastapi import APIRouter, Depends, Query, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse
@@ -19,18 +19,19 @@ from sqlalchemy.orm import Session
 
 from app.api import admin_auth
 from app.api.admin_auth import AdminDep, check_csrf
-from app.api.deps import SessionDep
+from app.api.deps import SessionDep, SettingsDep
 from app.api.heatmaps import heatmap_out
 from app.api.models import version_out
 from app.api.params import MAX_ROW_ID, RowIdPath
 from app.models import Job, JobStatus, ModelVersion
-from app.pages.admin import FLASH_COOKIE, MAX_PAGE
+from app.pages.admin import FLASH_COOKIE, MAX_PAGE, set_flash
 from app.pages.charts import trace_svg
 from app.pages.models import MAX_GALLERY_ROOMS
 from app.schemas.models import HeatmapOut
 from app.services import model_versions, room_maps
 from app.services.model_evaluation import SPLITS
 from app.services.model_versions import EVALUATE_KIND, PARAMETER_FIELDS
+from app.settings import Settings
 from app.web import templates
 
 router = APIRouter(prefix="/admin/models", include_in_schema=False)
@@ -72,13 +73,11 @@ def _render(
     return response
 
 
-def _redirect(version_id: int, message: str) -> RedirectResponse:
+def _redirect(version_id: int, message: str, settings: Settings) -> RedirectResponse:
     response = RedirectResponse(
         f"/admin/models/{version_id}", status_code=status.HTTP_303_SEE_OTHER
     )
-    response.set_cookie(
-        FLASH_COOKIE, quote(message), max_age=60, path="/admin", httponly=True, samesite="strict"
-    )
+    set_flash(response, message, settings)
     return response
 
 
@@ -205,21 +204,33 @@ def model_page(
 
 
 @router.post("/{version_id}/make-current", dependencies=[Depends(check_csrf)])
-def make_current(version_id: RowIdPath, admin: AdminDep, session: SessionDep) -> RedirectResponse:
+def make_current(
+    version_id: RowIdPath, admin: AdminDep, session: SessionDep, settings: SettingsDep
+) -> RedirectResponse:
     """Switch the current version to this one; 404 unknown, 409 never published."""
     was_current = session.scalar(
         select(ModelVersion.is_current).where(ModelVersion.id == version_id)
     )
     version = model_versions.make_current(session, version_id)
     if was_current:
-        return _redirect(version.id, f"Version {version.id} is already the current model.")
-    return _redirect(version.id, f"Version {version.id} made the current model by {admin.name}.")
+        return _redirect(
+            version.id, f"Version {version.id} is already the current model.", settings
+        )
+    return _redirect(
+        version.id, f"Version {version.id} made the current model by {admin.name}.", settings
+    )
 
 
 @router.post("/{version_id}/evaluate", dependencies=[Depends(check_csrf)])
-def evaluate(version_id: RowIdPath, admin: AdminDep, session: SessionDep) -> RedirectResponse:
+def evaluate(
+    version_id: RowIdPath, admin: AdminDep, session: SessionDep, settings: SettingsDep
+) -> RedirectResponse:
     """Queue an ``evaluate_model`` job for this version; 404 unknown."""
     job_id = model_versions.request_evaluation(session, version_id)
     if job_id is None:
-        return _redirect(version_id, f"An evaluation of version {version_id} is already queued.")
-    return _redirect(version_id, f"Evaluation of version {version_id} queued as job {job_id}.")
+        return _redirect(
+            version_id, f"An evaluation of version {version_id} is already queued.", settings
+        )
+    return _redirect(
+        version_id, f"Evaluation of version {version_id} queued as job {job_id}.", settings
+    )

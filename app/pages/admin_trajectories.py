@@ -24,7 +24,7 @@ from app.api.deps import SessionDep, SettingsDep
 from app.api.errors import field_path
 from app.api.params import DATASET_ID_MAX, DATASET_ID_PATTERN, DatasetIdPath
 from app.models import Trajectory
-from app.pages.admin import FLASH_COOKIE
+from app.pages.admin import FLASH_COOKIE, set_flash
 from app.schemas.crowd import SegmentIn
 from app.services import admin_trajectories, gold
 from app.services.admin_trajectories import TrajectoryDetail, YesNo
@@ -232,12 +232,13 @@ def set_gold(
         trajectory_id,
         f"{trajectory_id} is gold with {len(stored)} segment(s) by {admin.name}; "
         "its annotators were rescored.",
+        settings,
     )
 
 
 @router.post("/{trajectory_id}/gold/remove", dependencies=[Depends(check_csrf)])
 def remove_gold(
-    trajectory_id: DatasetIdPath, admin: AdminDep, session: SessionDep
+    trajectory_id: DatasetIdPath, admin: AdminDep, session: SessionDep, settings: SettingsDep
 ) -> RedirectResponse:
     """The trajectory is regular again, its annotators rescored without it; 303 back."""
     if session.get(Trajectory, trajectory_id) is None:
@@ -249,14 +250,12 @@ def remove_gold(
         if removed
         else f"{trajectory_id} was not gold."
     )
-    return _back(trajectory_id, message)
+    return _back(trajectory_id, message, settings)
 
 
-def _back(trajectory_id: str, message: str) -> RedirectResponse:
+def _back(trajectory_id: str, message: str, settings: Settings) -> RedirectResponse:
     response = RedirectResponse(
         f"/admin/trajectories/{quote(trajectory_id)}", status_code=status.HTTP_303_SEE_OTHER
     )
-    response.set_cookie(
-        FLASH_COOKIE, quote(message), max_age=60, path="/admin", httponly=True, samesite="strict"
-    )
+    set_flash(response, message, settings)
     return response
