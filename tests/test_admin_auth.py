@@ -481,6 +481,36 @@ def test_a_login_counts_as_failed_while_its_password_is_checked(
     assert _login(client, "admin", ENV_PASSWORD).status_code == 429
 
 
+def test_a_login_hashes_without_holding_a_database_slot(
+    client: TestClient, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Argon2 (64 MiB, ~0.1 s) runs outside the request's database slots, so a flood of
+    logins from many addresses cannot keep the crowd's and the API's requests waiting
+    for one; the hashes take a few CPU slots of their own."""
+    with transaction(session_factory) as session:
+        admins.create(session, "ada", "a long enough password")
+    state = client.app.state  # type: ignore[attr-defined]
+    held: list[int] = []
+    matches = admins.password_matches
+
+    def in_flight(password_hash: str, password: str) -> bool:
+        held.append(state.db_slots.borrowed_tokens)
+        slots = getattr(state, "password_slots", None)
+        held.append(-slots.borrowed_tokens if slots is not None else 0)
+        return matches(password_hash, password)
+
+    monkeypatch.setattr(admins, "password_matches", in_flight)
+    for name, password, code in [
+        ("ada", "a long enough password", 303),
+        ("ada", "wrong", 401),
+        ("nobody", "wrong", 401),
+        ("admin", ENV_PASSWORD, 303),
+    ]:
+        held.clear()
+        assert _login(client, name, password).status_code == code, name
+        assert held == [0, -1], name
+
+
 # --- the CLI -------------------------------------------------------------------------------
 
 

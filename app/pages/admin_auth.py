@@ -12,8 +12,10 @@ from __future__ import annotations
 import math
 import re
 import time
+from functools import partial
 from typing import Annotated
 
+import anyio
 from fastapi import APIRouter, Depends, Form, Query, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import BaseModel, Field
@@ -27,8 +29,9 @@ from app.api.admin_auth import (
     require_admin,
     safe_next,
 )
-from app.api.deps import SessionDep, SettingsDep
+from app.api.deps import SettingsDep, cpu_slots
 from app.api.limits import AdminLoginLimit
+from app.db import SessionFactory
 from app.services import admins
 from app.services.admin_sessions import (
     LOGIN_COOKIE,
@@ -46,6 +49,10 @@ from app.web import templates
 router = APIRouter(include_in_schema=False)
 
 _NONCE = re.compile(r"[0-9a-f]{32}")
+
+#: Password checks one server process runs at once (app.api.deps.CPU_SLOTS): each is an
+#: Argon2 verification of 64 MiB, and none holds a database slot while it runs.
+PasswordSlotsDep = Annotated[anyio.CapacityLimiter, Depends(cpu_slots("password_slots"))]
 
 
 class LoginForm(BaseModel):
@@ -107,12 +114,28 @@ def login_page(
     return _login_page(request, settings, target=next)
 
 
+def _password_is_right(request: Request, name: str, password: str) -> bool:
+    """Whether ``password`` is ``name``'s: the stored hash read in a short session of its
+    own, then one Argon2 verification with no database session open (also for a name no
+    admin has, and for ``admin`` without ``PLANIT_ADMIN_PASSWORD``: the same work, so the
+    time a refusal takes does not say who exists)."""
+    if name == admins.ENV_ADMIN_NAME:
+        password_hash = env_admin_hash(request)
+    else:
+        factory: SessionFactory = request.app.state.session_factory
+        with factory() as db:
+            admin = admins.find(db, name)
+            password_hash = None if admin is None else admin.password_hash
+    right = admins.password_matches(password_hash or admins.dummy_hash(), password)
+    return right and password_hash is not None
+
+
 @router.post("/admin/login", response_class=HTMLResponse, dependencies=[AdminLoginLimit])
-def login(
+async def login(
     request: Request,
     form: Annotated[LoginForm, Form()],
     settings: SettingsDep,
-    session: SessionDep,
+    slots: PasswordSlotsDep,
 ) -> Response:
     nonce = request.cookies.get(LOGIN_COOKIE, "")
     secret = settings.resolved_secret_key()
@@ -144,14 +167,9 @@ def login(
         )
         response.headers["Retry-After"] = str(seconds)
         return response
-    if name == admins.ENV_ADMIN_NAME:
-        # Unset, ``admin`` is an unknown name: the same one verification as any other, so
-        # the time a refusal takes does not say whether PLANIT_ADMIN_PASSWORD is set.
-        password_hash = env_admin_hash(request)
-        ok = admins.password_matches(password_hash or admins.dummy_hash(), form.password)
-        ok = ok and password_hash is not None
-    else:
-        ok = admins.verify(session, name, form.password) is not None
+    ok = await anyio.to_thread.run_sync(
+        partial(_password_is_right, request, name, form.password), limiter=slots
+    )
     if not ok:
         return _login_page(
             request,
