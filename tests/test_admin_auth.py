@@ -226,6 +226,34 @@ def test_the_cookie_is_secure_behind_https(
     assert "secure" in {part.strip().lower() for part in cookie.split(";")}
 
 
+def test_the_flash_cookie_is_secure_behind_https(
+    admin_settings: Settings, session_factory: SessionFactory, clock: FakeClock
+) -> None:
+    """The one-shot message after a form (it names admins and annotators) is a cookie like
+    the session's: ``Secure`` when the site is https."""
+    from app.pages.admin import FLASH_COOKIE
+    from app.services import jobs
+
+    with transaction(session_factory) as session:
+        job_id = jobs.enqueue(session, "learn", {})
+    settings = admin_settings.model_copy(update={"public_base_url": "https://planit.example"})
+    with TestClient(
+        _probe_app(settings, clock), base_url="https://testserver", follow_redirects=False
+    ) as client:
+        assert _login(client, "admin", ENV_PASSWORD).status_code == 303
+        csrf = client.get("/admin/probe", headers=JSON).json()["csrf"]
+        for path in ("/admin/data/render", f"/admin/jobs/{job_id}/cancel"):
+            response = client.post(path, data={"csrf_token": csrf})
+            assert response.status_code == 303, (path, response.text)
+            cookie = next(
+                c
+                for c in response.headers.get_list("set-cookie")
+                if c.startswith(FLASH_COOKIE + "=")
+            )
+            flags = {part.strip().lower() for part in cookie.split(";")}
+            assert {"secure", "httponly", "samesite=strict", "path=/admin"} <= flags, path
+
+
 def test_a_wrong_password_or_name_is_refused(client: TestClient) -> None:
     for name, password in [("admin", "wrong"), ("nobody", ENV_PASSWORD), ("", ENV_PASSWORD)]:
         response = _login(client, name, password)
@@ -240,6 +268,31 @@ def test_no_env_admin_without_the_setting(
 ) -> None:
     with TestClient(_probe_app(settings, clock), follow_redirects=False) as client:
         assert _login(client, "admin", ENV_PASSWORD).status_code == 401
+
+
+def test_every_refused_login_runs_one_argon2_verification(
+    settings: Settings,
+    session_factory: SessionFactory,
+    clock: FakeClock,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An unknown name, a wrong password and ``admin`` without ``PLANIT_ADMIN_PASSWORD``
+    cost the same hash, so the time a refusal takes says nothing about who exists."""
+    calls: list[str] = []
+    matches = admins.password_matches
+
+    def counted(password_hash: str, password: str) -> bool:
+        calls.append(password)
+        return matches(password_hash, password)
+
+    monkeypatch.setattr(admins, "password_matches", counted)
+    with transaction(session_factory) as session:
+        admins.create(session, "ada", "a long enough password")
+    with TestClient(_probe_app(settings, clock), follow_redirects=False) as client:
+        for name in ("admin", "nobody", "ada"):
+            calls.clear()
+            assert _login(client, name, "not the password").status_code == 401
+            assert len(calls) == 1, name
 
 
 def test_a_named_admin_logs_in_until_removed(
@@ -403,6 +456,59 @@ def test_five_wrong_passwords_bring_a_growing_delay(client: TestClient, clock: F
     # A success resets: one wrong password is just a wrong password again.
     assert _login(client, "admin", "wrong").status_code == 401
     assert _login(client, "admin", ENV_PASSWORD).status_code == 303
+
+
+def test_a_login_counts_as_failed_while_its_password_is_checked(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The check and the count are one step: guesses sent at once (each waits for its
+    Argon2 hash) cannot all slip past the delay before the first of them is counted."""
+    delay: LoginDelay = client.app.state.admin_login_delay  # type: ignore[attr-defined]
+    keys = ("address:testclient", "name:admin")
+    seen: list[float] = []
+    matches = admins.password_matches
+
+    def in_flight(password_hash: str, password: str) -> bool:
+        seen.append(delay.retry_after(keys))  # what a guess sent now would be told
+        return matches(password_hash, password)
+
+    monkeypatch.setattr(admins, "password_matches", in_flight)
+    for _ in range(4):
+        assert _login(client, "admin", "wrong").status_code == 401
+    assert seen == [0.0] * 4
+    assert _login(client, "admin", "wrong").status_code == 401
+    assert seen[-1] == FIRST_DELAY_S  # the fifth guess locked the name while it ran
+    assert _login(client, "admin", ENV_PASSWORD).status_code == 429
+
+
+def test_a_login_hashes_without_holding_a_database_slot(
+    client: TestClient, session_factory: SessionFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Argon2 (64 MiB, ~0.1 s) runs outside the request's database slots, so a flood of
+    logins from many addresses cannot keep the crowd's and the API's requests waiting
+    for one; the hashes take a few CPU slots of their own."""
+    with transaction(session_factory) as session:
+        admins.create(session, "ada", "a long enough password")
+    state = client.app.state  # type: ignore[attr-defined]
+    held: list[int] = []
+    matches = admins.password_matches
+
+    def in_flight(password_hash: str, password: str) -> bool:
+        held.append(state.db_slots.borrowed_tokens)
+        slots = getattr(state, "password_slots", None)
+        held.append(-slots.borrowed_tokens if slots is not None else 0)
+        return matches(password_hash, password)
+
+    monkeypatch.setattr(admins, "password_matches", in_flight)
+    for name, password, code in [
+        ("ada", "a long enough password", 303),
+        ("ada", "wrong", 401),
+        ("nobody", "wrong", 401),
+        ("admin", ENV_PASSWORD, 303),
+    ]:
+        held.clear()
+        assert _login(client, name, password).status_code == code, name
+        assert held == [0, -1], name
 
 
 # --- the CLI -------------------------------------------------------------------------------
