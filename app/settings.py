@@ -26,6 +26,10 @@ from sqlalchemy.exc import ArgumentError
 #: :func:`placeholder_form` (so ``change-me``, ``Change_Me`` and ``CHANGE ME`` are ``changeme``).
 PLACEHOLDER_SECRETS = frozenset({"changethis", "changeme", "secret", "planit"})
 
+#: The shortest admin password, ``PLANIT_ADMIN_PASSWORD``'s and every named admin's
+#: (people pick guessable short ones).
+ADMIN_PASSWORD_MIN_CHARS = 12
+
 #: Log level names that both Python logging and uvicorn (``planit serve``) accept.
 LogLevel = Literal["CRITICAL", "ERROR", "WARNING", "INFO", "DEBUG"]
 LOG_LEVELS: tuple[str, ...] = get_args(LogLevel)
@@ -284,6 +288,17 @@ class Settings(BaseSettings):
         text = value.get_secret_value() if isinstance(value, SecretStr) else value
         if isinstance(text, str) and not text.strip():
             return None
+        return value
+
+    @field_validator("admin_password")
+    @classmethod
+    def _long_enough(cls, value: SecretStr | None) -> SecretStr | None:
+        """The rule every named admin's password follows (``planit admins create``)."""
+        if value is not None and len(value.get_secret_value()) < ADMIN_PASSWORD_MIN_CHARS:
+            raise ValueError(
+                f"must be at least {ADMIN_PASSWORD_MIN_CHARS} characters, as every admin's "
+                "password (for example `openssl rand -base64 18`)"
+            )
         return value
 
     @field_validator("database_url")

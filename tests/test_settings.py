@@ -11,7 +11,14 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from app.settings import LOG_LEVELS, Settings, get_settings
+from app.services.admins import MIN_PASSWORD_CHARS
+from app.settings import (
+    ADMIN_PASSWORD_MIN_CHARS,
+    LOG_LEVELS,
+    Settings,
+    describe_invalid,
+    get_settings,
+)
 
 
 def test_defaults_are_the_embedded_setup(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -59,21 +66,49 @@ def test_log_levels_are_names_logging_and_uvicorn_both_know(given: str, level: s
             Settings(_env_file=None, log_level=bad)
 
 
-@pytest.mark.parametrize("field", ["secret_key", "admin_password"])
-@pytest.mark.parametrize(
-    "placeholder",
-    ["changethis", "changeme", "change-me", "Change_Me", "CHANGE ME", "Secret!", "plan.it"],
-)
-def test_placeholders_are_refused_outside_development(field: str, placeholder: str) -> None:
+PLACEHOLDERS = [
+    "changethis",
+    "changeme",
+    "change-me",
+    "Change_Me",
+    "CHANGE ME",
+    "Secret!",
+    "plan.it",
+]
+
+
+@pytest.mark.parametrize("placeholder", PLACEHOLDERS)
+def test_placeholders_are_refused_outside_development(placeholder: str) -> None:
     def make(environment: str, value: str) -> Settings:
-        return Settings.model_validate({"environment": environment, field: value})
+        return Settings.model_validate({"environment": environment, "secret_key": value})
 
     assert make("development", placeholder)
     for environment in ("test", "production"):
-        with pytest.raises(ValidationError, match=f"PLANIT_{field.upper()} is a known placeholder"):
+        with pytest.raises(ValidationError, match="PLANIT_SECRET_KEY is a known placeholder"):
             make(environment, placeholder)
     assert make("production", "a-real-long-secret-value")
     assert make("production", "change-me-to-x7Qp2")  # only the whole value is compared
+
+
+@pytest.mark.parametrize("environment", ["development", "test", "production"])
+def test_the_admin_password_is_as_long_as_any_admins(environment: str) -> None:
+    """``PLANIT_ADMIN_PASSWORD`` follows the named admins' rule, in every environment (so
+    every placeholder, all shorter, is refused too); outside development a placeholder of
+    that length would still be refused as one."""
+
+    def make(value: str) -> Settings:
+        return Settings.model_validate({"environment": environment, "admin_password": value})
+
+    for short in [*PLACEHOLDERS, "x" * (ADMIN_PASSWORD_MIN_CHARS - 1)]:
+        with pytest.raises(ValidationError) as refused:
+            make(short)
+        line = describe_invalid(refused.value)
+        assert line.startswith(
+            "invalid setting: PLANIT_ADMIN_PASSWORD=(hidden): must be at least 12 characters"
+        )
+        assert short not in line
+    assert make("x" * ADMIN_PASSWORD_MIN_CHARS).admin_password is not None
+    assert MIN_PASSWORD_CHARS == ADMIN_PASSWORD_MIN_CHARS
 
 
 @pytest.mark.parametrize("empty", ["", "  ", "\t"])
