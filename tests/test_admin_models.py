@@ -32,7 +32,7 @@ from app.models import (
 )
 from app.pages import admin_models
 from app.pages.charts import trace_svg
-from app.services import learning, room_maps, simulation
+from app.services import learning, model_versions, room_maps, simulation
 from app.services.model_evaluation import HELD_OUT, IN_SAMPLE
 from app.services.model_versions import ParameterValues, compare_parameters, parameter_table
 from app.settings import Settings
@@ -121,6 +121,44 @@ def _annotator_rows(html: str, table_id: str) -> set[int]:
     table = re.search(rf'<table[^>]*id="{table_id}".*?</table>', html, re.S)
     assert table, f"no table {table_id}"
     return {int(i) for i in re.findall(r'data-annotator-id="(\d+)"', table.group(0))}
+
+
+def _by_labels(factory: SessionFactory, version_id: int) -> list[int]:
+    """The version's annotators, most labels first (then by id)."""
+    with factory() as session:
+        return list(
+            session.scalars(
+                select(ModelVersionAnnotator.annotator_id)
+                .where(ModelVersionAnnotator.model_version_id == version_id)
+                .order_by(ModelVersionAnnotator.n_labels.desc(), ModelVersionAnnotator.annotator_id)
+            )
+        )
+
+
+def test_the_annotator_tables_show_those_with_most_labels_and_say_how_many(
+    client: TestClient,
+    session_factory: SessionFactory,
+    versions: Versions,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A crowd of thousands is not a page of thousands of rows: each table lists the
+    annotators with most labels, and says so when it leaves some out."""
+    first, second = _by_labels(session_factory, versions.first), versions.second
+    assert len(first) > 2
+    monkeypatch.setattr(model_versions, "MAX_ANNOTATOR_ROWS", 2)
+    html = client.get(f"/admin/models/{versions.first}").text
+    table = re.search(r'<table[^>]*id="annotators-used".*?</table>', html, re.S)
+    assert table
+    assert [int(i) for i in re.findall(r'data-annotator-id="(\d+)"', table.group(0))] == first[:2]
+    assert f"The 2 with the most labels of {len(first)};" in html
+
+    compare = client.get(f"/admin/models/compare?a={versions.first}&b={second}").text
+    in_second = set(_by_labels(session_factory, second))
+    both = [i for i in first if i in in_second]
+    assert len(both) > 2
+    assert _annotator_rows(compare, "annotators-both") == set(both[:2])
+    assert f"The 2 with the most labels of {len(both)};" in compare
+    assert _annotator_rows(compare, "annotators-only-a") == {versions.banned}  # 1 of 1: no note
 
 
 def test_list_detail_and_compare(

@@ -154,8 +154,6 @@ def compare_page(
         if tables["a"] is not None and tables["b"] is not None
         else None
     )
-    used = {k: model_versions.annotators_used(session, v.id) for k, v in versions.items()}
-    ids = {k: {u.annotator_id: u for u in rows} for k, rows in used.items()}
     heatmaps = _side_by_side(session, versions)
     keys = {
         kind: sorted({key for h in heatmaps.values() for (k, key) in h if k == kind})
@@ -174,9 +172,9 @@ def compare_page(
         trace=trace,
         heatmaps=heatmaps,
         heatmap_keys=keys,
-        only_a=[u for i, u in ids["a"].items() if i not in ids["b"]],
-        only_b=[u for i, u in ids["b"].items() if i not in ids["a"]],
-        both=[(u, ids["b"][i]) for i, u in ids["a"].items() if i in ids["b"]],
+        only_a=model_versions.annotators_used(session, a, not_in=b),
+        only_b=model_versions.annotators_used(session, b, not_in=a),
+        both=model_versions.annotators_in_both(session, a, b),
     )
 
 

@@ -12,9 +12,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from sqlalchemy import exists, func, select, update
+from sqlalchemy import ColumnElement, exists, func, select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from app.models import (
     Annotator,
@@ -200,25 +200,87 @@ class AnnotatorUsed:
     banned_now: bool
 
 
-def annotators_used(session: Session, version_id: int) -> list[AnnotatorUsed]:
-    """The version's annotators, by annotator id, with who they are and whether banned now."""
-    rows = session.execute(
-        select(ModelVersionAnnotator, Annotator)
-        .join(Annotator, Annotator.id == ModelVersionAnnotator.annotator_id)
-        .where(ModelVersionAnnotator.model_version_id == version_id)
-        .order_by(ModelVersionAnnotator.annotator_id)
-    ).all()
-    return [
-        AnnotatorUsed(
-            used.annotator_id,
-            annotator.source,
-            annotator.external_id,
-            used.n_labels,
-            used.weight,
-            annotator.banned_at is not None,
+#: Annotators a page lists per table: those with the most labels (a crowd of thousands
+#: would be a page of thousands of rows); the table says how many it leaves out.
+MAX_ANNOTATOR_ROWS = 200
+
+
+@dataclass(frozen=True)
+class AnnotatorsShown:
+    """Some of a version's annotators (most labels first) and how many there are in all."""
+
+    rows: list[AnnotatorUsed]
+    total: int
+
+
+def _used(used: ModelVersionAnnotator, annotator: Annotator) -> AnnotatorUsed:
+    return AnnotatorUsed(
+        used.annotator_id,
+        annotator.source,
+        annotator.external_id,
+        used.n_labels,
+        used.weight,
+        annotator.banned_at is not None,
+    )
+
+
+def annotators_used(
+    session: Session,
+    version_id: int,
+    *,
+    not_in: int | None = None,
+    limit: int | None = None,
+) -> AnnotatorsShown:
+    """The version's annotators (those the version ``not_in`` did not use, if given), with
+    who they are and whether banned now: the ``limit`` with most labels (then by id), and
+    how many in all (``limit`` defaults to :data:`MAX_ANNOTATOR_ROWS`)."""
+    used = ModelVersionAnnotator
+    where: list[ColumnElement[bool]] = [used.model_version_id == version_id]
+    if not_in is not None:
+        other = aliased(ModelVersionAnnotator)
+        where.append(
+            ~select(other.annotator_id)
+            .where(other.model_version_id == not_in, other.annotator_id == used.annotator_id)
+            .exists()
         )
-        for used, annotator in rows
-    ]
+    total = session.scalar(select(func.count()).select_from(used).where(*where)) or 0
+    rows = session.execute(
+        select(used, Annotator)
+        .join(Annotator, Annotator.id == used.annotator_id)
+        .where(*where)
+        .order_by(used.n_labels.desc(), used.annotator_id)
+        .limit(MAX_ANNOTATOR_ROWS if limit is None else limit)
+    ).all()
+    return AnnotatorsShown([_used(u, a) for u, a in rows], int(total))
+
+
+@dataclass(frozen=True)
+class AnnotatorsInBoth:
+    """Annotators two versions both used, as each version recorded them, and how many."""
+
+    rows: list[tuple[AnnotatorUsed, AnnotatorUsed]]
+    total: int
+
+
+def annotators_in_both(
+    session: Session, a: int, b: int, *, limit: int | None = None
+) -> AnnotatorsInBoth:
+    """The annotators versions ``a`` and ``b`` both learned from: the ``limit`` with most
+    labels in ``a`` (then by id), each as ``a`` and as ``b`` used them, and how many in all."""
+    in_a, in_b = aliased(ModelVersionAnnotator), aliased(ModelVersionAnnotator)
+    joined = (
+        select(in_a, in_b, Annotator)
+        .join(in_b, (in_b.annotator_id == in_a.annotator_id) & (in_b.model_version_id == b))
+        .join(Annotator, Annotator.id == in_a.annotator_id)
+        .where(in_a.model_version_id == a)
+    )
+    total = session.scalar(select(func.count()).select_from(joined.subquery())) or 0
+    rows = session.execute(
+        joined.order_by(in_a.n_labels.desc(), in_a.annotator_id).limit(
+            MAX_ANNOTATOR_ROWS if limit is None else limit
+        )
+    ).all()
+    return AnnotatorsInBoth([(_used(ua, who), _used(ub, who)) for ua, ub, who in rows], int(total))
 
 
 def make_current(session: Session, version_id: int) -> ModelVersion:
