@@ -40,6 +40,7 @@ const seconds = (k) => k / fps;
 const fmt = (k) => `${seconds(k).toFixed(2)} s`;
 const byId = (id) => segments.find((s) => s.id === id) || null;
 const selectedSegment = () => byId(selected);
+const describe = (s) => `${fmt(s.start)} – ${fmt(s.end)}, ${s.label || "no label yet"}`;
 
 function say(text, isError = false) {
   message.textContent = text;
@@ -69,8 +70,14 @@ function travel(from, to) {
   ({ segments, selected } = JSON.parse(from.pop()));
   render();
 }
-const undo = () => travel(undoStack, redoStack);
-const redo = () => travel(redoStack, undoStack);
+const undo = () => {
+  if (undoStack.length) say("Undone.");
+  travel(undoStack, redoStack);
+};
+const redo = () => {
+  if (redoStack.length) say("Redone.");
+  travel(redoStack, undoStack);
+};
 
 // ---- geometry ----------------------------------------------------------------
 
@@ -146,7 +153,7 @@ function applyLabel(label) {
   edit(() => {
     seg.label = label;
   });
-  say("");
+  say(`Labelled ${describe(seg)}.`);
 }
 
 function removeSelected() {
@@ -156,6 +163,7 @@ function removeSelected() {
     segments = segments.filter((s) => s !== seg);
     selected = null;
   });
+  say(`Deleted ${describe(seg)}. Undo: Ctrl+Z.`);
 }
 
 function selectStep(delta) {
@@ -164,6 +172,53 @@ function selectStep(delta) {
   const j = i < 0 ? (delta > 0 ? 0 : segments.length - 1) : clamp(i + delta, 0, segments.length - 1);
   selected = segments[j].id;
   render();
+  say(`Selected ${describe(segments[j])}.`);
+}
+
+// Marking at the frame on screen (keys I and O, or the buttons): how a keyboard marks a
+// stretch, and how anyone marks one to the frame after stepping to it with ← →.
+const segmentAtFrame = (i) => segments.find((s) => s.start <= i && i < s.end) || null;
+
+// The stretch an edge at frame i is for: the one holding that frame, else the selected one
+// when it can reach it without crossing another; else none.
+function markTarget(i, side) {
+  const seg = segmentAtFrame(i);
+  if (seg) return seg;
+  const sel = selectedSegment();
+  if (!sel) return null;
+  const [lo, hi] = neighbours(sel);
+  return (side === "start" ? lo <= i && i < sel.start : sel.end <= i && i < hi) ? sel : null;
+}
+
+function markStart() {
+  const i = currentFrame();
+  const seg = markTarget(i, "start");
+  if (seg) {
+    const [lo] = neighbours(seg);
+    edit(() => {
+      seg.start = clamp(i, lo, seg.end - 1);
+      selected = seg.id;
+    });
+    return say(`Start moved: ${describe(seg)}.`);
+  }
+  const created = { id: nextId++, start: i, end: i + 1, label: null };
+  edit(() => {
+    segments.push(created);
+    selected = created.id;
+  });
+  say(`Stretch started at ${fmt(i)}. Go to its last frame and press End here (O), then choose a label.`);
+}
+
+function markEnd() {
+  const i = currentFrame();
+  const seg = markTarget(i, "end");
+  if (!seg) return say("Press Start here (I) on the stretch's first frame first, or select a stretch.");
+  const [, hi] = neighbours(seg);
+  edit(() => {
+    seg.end = clamp(i + 1, seg.start + 1, hi);
+    selected = seg.id;
+  });
+  say(`End moved: ${describe(seg)}.${seg.label ? "" : " Now choose a label: Bad (B), Neutral (N) or Good (G)."}`);
 }
 
 function onPointerDown(e) {
@@ -349,6 +404,8 @@ function onKey(e) {
   else if (key === "ArrowLeft") step(-1);
   else if (key === "ArrowRight") step(1);
   else if (key === "p") playSelection();
+  else if (key === "i") markStart();
+  else if (key === "o") markEnd();
   else if (key === "[") selectStep(-1);
   else if (key === "]") selectStep(1);
   else if (key === "Delete" || key === "Backspace") removeSelected();
@@ -395,6 +452,8 @@ $("play").addEventListener("click", togglePlay);
 $("frame-back").addEventListener("click", () => step(-1));
 $("frame-forward").addEventListener("click", () => step(1));
 $("play-selection").addEventListener("click", playSelection);
+$("mark-start").addEventListener("click", markStart);
+$("mark-end").addEventListener("click", markEnd);
 $("delete").addEventListener("click", removeSelected);
 $("undo").addEventListener("click", undo);
 $("redo").addEventListener("click", redo);

@@ -258,3 +258,76 @@ def test_a_phone_marks_a_segment_by_touch(
     assert segment[1] > segment[0]
     page.screenshot(path=shots / "crowd-labeling-360.png", full_page=True)
     context.close()
+
+
+def _start_labeling(page: Page, base_url: str) -> None:
+    page.goto(f"{base_url}/crowd")
+    page.check("input[name=consent]")
+    with page.expect_navigation():
+        page.click("#start")
+
+
+def _fps(page: Page) -> float:
+    value: float = page.evaluate(
+        "JSON.parse(document.getElementById('task-config').textContent).video.fps"
+    )
+    return value
+
+
+def test_a_keyboard_alone_marks_a_stretch_to_the_frame(
+    browser: Browser, base_url: str, session_factory: SessionFactory, shots: Path
+) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(f"{base_url}/crowd")
+    page.focus("input[name=consent]")
+    page.keyboard.press("Space")
+    page.keyboard.press("Tab")
+    with page.expect_navigation():
+        page.keyboard.press("Enter")
+    _wait_for_video(page)
+    fps = _fps(page)
+
+    # Step to frame 3, start a stretch there (I), step to frame 8, end it there (O).
+    for _ in range(3):
+        page.keyboard.press("ArrowRight")
+    page.keyboard.press("i")
+    for _ in range(5):
+        page.keyboard.press("ArrowRight")
+    page.keyboard.press("o")
+    page.keyboard.press("b")
+    assert _segments(page) == [(pytest.approx(3 / fps), pytest.approx(9 / fps), "bad")]
+    assert "bad" in page.inner_text("#message")  # the status region says what happened
+    # The edges move to the frame on screen too: back to frame 6, end there.
+    for _ in range(2):
+        page.keyboard.press("ArrowLeft")
+    page.keyboard.press("o")
+    assert _segments(page) == [(pytest.approx(3 / fps), pytest.approx(7 / fps), "bad")]
+    # The buttons do the same: clear the selection, start a second stretch at frame 10.
+    page.keyboard.press("Escape")
+    for _ in range(4):
+        page.keyboard.press("ArrowRight")
+    page.click("#mark-start")
+    page.keyboard.press("ArrowRight")
+    page.click("#mark-end")
+    page.keyboard.press("g")
+    assert [s[2] for s in _segments(page)] == ["bad", "good"]
+    assert _segments(page)[1][:2] == (pytest.approx(10 / fps), pytest.approx(12 / fps))
+    page.screenshot(path=shots / "crowd-keyboard-1366.png")
+
+    page.focus("#submit")
+    with page.expect_navigation():
+        page.keyboard.press("Enter")
+    with session_factory() as session:
+        stored = session.scalars(
+            select(LabelSubmission).options(selectinload(LabelSubmission.segments))
+        ).one()
+        got = [(s.start_s, s.end_s, s.label.value) for s in stored.segments]
+    assert got == [
+        (pytest.approx(3 / fps), pytest.approx(7 / fps), "bad"),
+        (pytest.approx(10 / fps), pytest.approx(12 / fps), "good"),
+    ]
+    assert not errors, errors
+    context.close()
