@@ -9,6 +9,7 @@ const config = JSON.parse(document.getElementById("task-config").textContent);
 const fps = config.video.fps;
 const nFrames = config.video.n_frames;
 const KEY_LABEL = { b: "bad", n: "neutral", g: "good", 1: "bad", 2: "neutral", 3: "good" };
+const LABELS = { bad: 1, neutral: 1, good: 1 };
 // A press that moves less than this is a click (seek or select), not a drag.
 const DRAG_THRESHOLD_PX = 4;
 // Seek a little past a frame's start so the decoder shows that frame, not the one before.
@@ -31,9 +32,41 @@ let playUntil = null; // boundary at which "play selection" pauses
 let submitted = false;
 const undoStack = [];
 const redoStack = [];
-const submissionId = Array.from(crypto.getRandomValues(new Uint8Array(16)), (b) =>
-  b.toString(16).padStart(2, "0"),
-).join("");
+// The marks of this task survive a reload (or a crash of the tab) in sessionStorage,
+// with the submission id, so a retry after a reload is still the same submission.
+const draftKey = `planit-labels-${config.assignment_id}`;
+const draft = loadDraft();
+const submissionId =
+  draft?.submissionId ||
+  Array.from(crypto.getRandomValues(new Uint8Array(16)), (b) => b.toString(16).padStart(2, "0")).join("");
+if (draft) {
+  segments = draft.segments;
+  nextId = Math.max(0, ...segments.map((s) => s.id)) + 1;
+}
+
+function loadDraft() {
+  try {
+    const saved = JSON.parse(sessionStorage.getItem(draftKey));
+    const valid = (s) =>
+      Number.isInteger(s.id) && Number.isInteger(s.start) && Number.isInteger(s.end) &&
+      s.start >= 0 && s.start < s.end && s.end <= nFrames && (s.label === null || s.label in LABELS);
+    const ordered = (s, i, all) => i === 0 || all[i - 1].end <= s.start;
+    if (saved && Array.isArray(saved.segments) && saved.segments.every(valid) && saved.segments.every(ordered))
+      return saved;
+  } catch {
+    // no storage (private mode, blocked): the marks live only on the page
+  }
+  return null;
+}
+
+function saveDraft() {
+  try {
+    if (submitted) sessionStorage.removeItem(draftKey);
+    else sessionStorage.setItem(draftKey, JSON.stringify({ submissionId, segments }));
+  } catch {
+    // as above
+  }
+}
 
 const clamp = (x, lo, hi) => Math.min(Math.max(x, lo), hi);
 const seconds = (k) => k / fps;
@@ -336,6 +369,7 @@ function render() {
   $("play-selection").disabled = !seg;
   $("undo").disabled = !undoStack.length;
   $("redo").disabled = !redoStack.length;
+  saveDraft();
 }
 
 // ---- submission --------------------------------------------------------------
@@ -373,6 +407,7 @@ async function submit() {
     }
     if (response && response.ok) {
       submitted = true;
+      saveDraft();
       location.assign(config.next_url);
       return;
     }

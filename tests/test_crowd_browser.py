@@ -331,3 +331,23 @@ def test_a_keyboard_alone_marks_a_stretch_to_the_frame(
     ]
     assert not errors, errors
     context.close()
+
+
+def test_a_reload_keeps_the_marks(browser: Browser, base_url: str) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    page.on("dialog", lambda dialog: dialog.accept())  # "leave the page?" on reload
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    timeline = Timeline(page)
+    timeline.drag_fraction(0.10, 0.30)
+    page.keyboard.press("b")
+    timeline.drag_fraction(0.50, 0.60)  # not labelled yet
+    marked = _segments(page)
+    task = _task_id(page)
+    page.reload()
+    _wait_for_video(page)
+    assert _task_id(page) == task
+    assert _segments(page) == marked
+    assert page.locator("#segment-list li").count() == 2
+    context.close()
