@@ -146,9 +146,13 @@ function seek(k) {
   video.currentTime = seconds(clamp(k, 0, nFrames - 1)) + SEEK_INTO_FRAME_S;
 }
 
+// play() refuses (a rejected promise) while the video cannot play: the error handler
+// below has said why already.
+const play = () => video.play().catch(() => {});
+
 function togglePlay() {
   playUntil = null;
-  if (video.paused) video.play();
+  if (video.paused) play();
   else video.pause();
 }
 
@@ -162,7 +166,7 @@ function playSelection() {
   if (!seg) return say("Select a stretch first: click it on the bar.");
   playUntil = seg.end;
   seek(seg.start);
-  video.play();
+  play();
 }
 
 function tick() {
@@ -493,6 +497,14 @@ $("delete").addEventListener("click", removeSelected);
 $("undo").addEventListener("click", undo);
 $("redo").addEventListener("click", redo);
 submitButton.addEventListener("click", submit);
+const LOADING = "Loading the video…";
+if (video.readyState < 2) say(LOADING);
+video.addEventListener("loadeddata", () => {
+  if (message.textContent === LOADING) say("");
+});
+video.addEventListener("error", () =>
+  say("The video could not be loaded. Check your connection and reload the page; your marks are kept.", true),
+);
 video.addEventListener("play", () => ($("play").textContent = "Pause"));
 video.addEventListener("pause", () => ($("play").textContent = "Play"));
 window.addEventListener("beforeunload", (e) => {

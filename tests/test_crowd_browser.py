@@ -351,3 +351,24 @@ def test_a_reload_keeps_the_marks(browser: Browser, base_url: str) -> None:
     assert _segments(page) == marked
     assert page.locator("#segment-list li").count() == 2
     context.close()
+
+
+def test_a_video_that_does_not_load_is_said_and_playing_it_raises_nothing(
+    browser: Browser, base_url: str
+) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.route("**/media/**", lambda route: route.fulfill(status=404, body="gone"))
+    _start_labeling(page, base_url)
+    page.wait_for_function(
+        "() => document.getElementById('message').textContent.includes('could not be loaded')",
+        timeout=10_000,
+    )
+    assert page.locator("#message.error").count() == 1
+    page.click("#play")
+    page.keyboard.press("Space")
+    page.wait_for_timeout(300)
+    assert not errors, errors
+    context.close()
