@@ -365,6 +365,7 @@ function render() {
     const item = document.createElement("li");
     item.className = `${s.label || "unlabeled"}${s.id === selected ? " selected" : ""}`;
     item.dataset.id = s.id;
+    if (s.id === selected) item.setAttribute("aria-current", "true");
     item.textContent = `${i + 1}. ${fmt(s.start)} – ${fmt(s.end)} · ${s.label || "choose a label"}`;
     list.append(item);
   });
@@ -476,7 +477,10 @@ for (const button of document.querySelectorAll("button.label")) {
 for (const button of document.querySelectorAll("button.speed")) {
   button.addEventListener("click", () => {
     video.playbackRate = Number(button.dataset.rate);
-    for (const b of document.querySelectorAll("button.speed")) b.classList.toggle("active", b === button);
+    for (const b of document.querySelectorAll("button.speed")) {
+      b.classList.toggle("active", b === button);
+      b.setAttribute("aria-pressed", String(b === button));
+    }
   });
 }
 list.addEventListener("click", (e) => {

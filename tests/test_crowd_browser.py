@@ -372,3 +372,57 @@ def test_a_video_that_does_not_load_is_said_and_playing_it_raises_nothing(
     page.wait_for_timeout(300)
     assert not errors, errors
     context.close()
+
+
+def _contrast(page: Page, selector: str) -> float:
+    """WCAG contrast ratio of the element's text colour on its background colour."""
+    ratio: float = page.eval_on_selector(
+        selector,
+        """el => {
+          const rgb = (c) => c.match(/[\\d.]+/g).slice(0, 3).map(Number);
+          const lum = (c) => {
+            const [r, g, b] = rgb(c).map((v) => {
+              v /= 255;
+              return v <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4;
+            });
+            return 0.2126 * r + 0.7152 * g + 0.0722 * b;
+          };
+          const style = getComputedStyle(el);
+          const [a, b] = [lum(style.color), lum(style.backgroundColor)].sort((x, y) => y - x);
+          return (a + 0.05) / (b + 0.05);
+        }""",
+    )
+    return ratio
+
+
+def test_the_labeling_page_tells_assistive_technology_its_state(
+    browser: Browser, base_url: str
+) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    # One top-level heading: which video of how many; the progress bar has a name.
+    assert page.locator("h1").count() == 1
+    assert "Video 1 of 2" in page.inner_text("h1")
+    assert page.get_by_role("progressbar", name="Video 1 of 2").count() == 1
+    # The speed buttons say which one is on.
+    pressed = "els => els.map(e => e.getAttribute('aria-pressed'))"
+    assert page.eval_on_selector_all("button.speed", pressed) == ["false", "true", "false"]
+    page.click("button.speed[data-rate='0.5']")
+    assert page.eval_on_selector_all("button.speed", pressed) == ["true", "false", "false"]
+    # The selected stretch is marked as such in the list, and a selection is announced.
+    timeline = Timeline(page)
+    timeline.drag_fraction(0.10, 0.30)
+    page.keyboard.press("n")
+    timeline.drag_fraction(0.50, 0.60)
+    page.keyboard.press("g")
+    page.keyboard.press("[")
+    current = page.locator("#segment-list li[aria-current='true']")
+    assert current.count() == 1
+    assert "neutral" in current.inner_text()
+    assert "neutral" in page.inner_text("#message")
+    # Text on the label buttons and error messages is readable (WCAG AA, 4.5:1).
+    for selector in ("button.label.bad", "button.label.neutral", "button.label.good"):
+        assert _contrast(page, selector) >= 4.5, selector
+    context.close()
