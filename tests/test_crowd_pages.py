@@ -159,3 +159,17 @@ def test_waiting_for_videos(settings: Settings, session_factory: SessionFactory)
         assert waiting.status_code == 200
         assert 'http-equiv="refresh"' in waiting.text
         assert "Finish now" not in waiting.text
+
+
+def test_back_on_the_entry_page_leads_first_to_the_session_in_progress(
+    client: TestClient,
+) -> None:
+    # Back from a labeling page lands here: Continue comes before the form that would
+    # start a new session (and leave the labelled videos in the old one).
+    assert 'id="resume"' not in client.get("/crowd").text
+    _start(client)
+    page = client.get("/crowd").text
+    resume = re.search(r'<a class="primary button" href="/crowd/task" id="resume">', page)
+    assert resume, page
+    assert resume.start() < page.index('action="/crowd/start"')
+    assert "new session" in page[page.index('action="/crowd/start"') :]
