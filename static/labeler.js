@@ -382,6 +382,7 @@ function render() {
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
 async function submit() {
+  if (submitted) return location.assign(config.next_url); // "Go on" after a 409
   if (!segments.length) return say("Mark at least one stretch of the video before you submit.", true);
   const missing = segments.find((s) => !s.label);
   if (missing) {
@@ -418,8 +419,18 @@ async function submit() {
     }
     if (response && response.status < 500) {
       const problem = await response.json().catch(() => ({}));
+      const detail =
+        typeof problem.detail === "string" ? problem.detail : `The server refused these labels (${response.status}).`;
       submitButton.disabled = false;
-      return say(problem.detail || `The server refused these labels (${response.status}).`, true);
+      if (response.status === 409) {
+        // This task is closed (submitted already, from another tab; or the session is
+        // complete): no retry can store it, so lead on to the session's current task.
+        submitted = true;
+        saveDraft();
+        submitButton.textContent = "Go on";
+        return say(`${detail}. Nothing more can be stored for this video: press Go on to continue.`, true);
+      }
+      return say(detail, true);
     }
     await sleep(500 * 2 ** attempt);
   }

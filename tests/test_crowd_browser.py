@@ -426,3 +426,32 @@ def test_the_labeling_page_tells_assistive_technology_its_state(
     for selector in ("button.label.bad", "button.label.neutral", "button.label.good"):
         assert _contrast(page, selector) >= 4.5, selector
     context.close()
+
+
+def test_a_task_closed_elsewhere_leads_on_to_the_current_one(
+    browser: Browser, base_url: str
+) -> None:
+    # The same task open in two tabs: the first submits it, the second is answered 409.
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    first = context.new_page()
+    _start_labeling(first, base_url)
+    _wait_for_video(first)
+    second = context.new_page()
+    second.goto(f"{base_url}/crowd/task")
+    _wait_for_video(second)
+    task = _task_id(second)
+    for page in (first, second):
+        page.bring_to_front()
+        Timeline(page).drag_fraction(0.2, 0.4)
+        page.keyboard.press("g")
+    with first.expect_navigation():
+        first.click("#submit")
+    second.bring_to_front()
+    second.click("#submit")
+    second.wait_for_function("() => document.getElementById('submit').textContent === 'Go on'")
+    assert "already submitted" in second.inner_text("#message")
+    with second.expect_navigation():
+        second.click("#submit")
+    _wait_for_video(second)
+    assert _task_id(second) != task
+    context.close()
