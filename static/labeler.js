@@ -450,6 +450,8 @@ function onKey(e) {
     return;
   }
   if (e.ctrlKey || e.metaKey || e.altKey) return; // every other chord belongs to the browser
+  // Space and Enter press the button (or open the help) that the keyboard focused.
+  if ((key === " " || key === "Enter") && e.target.closest("button, summary, a")) return;
   if (key in KEY_LABEL) applyLabel(KEY_LABEL[key]);
   else if (key === " ") togglePlay();
   else if (key === "ArrowLeft") step(-1);

@@ -455,3 +455,23 @@ def test_a_task_closed_elsewhere_leads_on_to_the_current_one(
     _wait_for_video(second)
     assert _task_id(second) != task
     context.close()
+
+
+def test_space_presses_the_focused_button(browser: Browser, base_url: str) -> None:
+    # A keyboard user tabs to a button and presses Space, as on any page: it presses
+    # that button. Space means play / pause everywhere else (the timeline, the page).
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    fps = _fps(page)
+    page.focus("#frame-forward")
+    page.keyboard.press("Space")
+    page.wait_for_function(f"() => document.getElementById('video').currentTime >= {0.9 / fps}")
+    assert page.evaluate("document.getElementById('video').paused")
+    page.focus("#timeline")
+    page.keyboard.press("Space")
+    page.wait_for_function("() => !document.getElementById('video').paused")
+    page.keyboard.press("Space")
+    assert page.evaluate("document.getElementById('video').paused")
+    context.close()
