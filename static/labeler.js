@@ -47,12 +47,13 @@ if (draft) {
 function loadDraft() {
   try {
     const saved = JSON.parse(sessionStorage.getItem(draftKey));
-    const valid = (s) =>
-      Number.isInteger(s.id) && Number.isInteger(s.start) && Number.isInteger(s.end) &&
-      s.start >= 0 && s.start < s.end && s.end <= nFrames && (s.label === null || s.label in LABELS);
-    const ordered = (s, i, all) => i === 0 || all[i - 1].end <= s.start;
-    if (saved && Array.isArray(saved.segments) && saved.segments.every(valid) && saved.segments.every(ordered))
-      return saved;
+    const valid = (s, i, all) =>
+      [s.id, s.start, s.end].every(Number.isInteger) &&
+      (i === 0 ? s.start >= 0 : s.start >= all[i - 1].end) &&
+      s.start < s.end &&
+      s.end <= nFrames &&
+      (s.label === null || s.label in LABELS);
+    if (saved && Array.isArray(saved.segments) && saved.segments.every(valid)) return saved;
   } catch {
     // no storage (private mode, blocked): the marks live only on the page
   }
@@ -255,7 +256,8 @@ function markEnd() {
     seg.end = clamp(i + 1, seg.start + 1, hi);
     selected = seg.id;
   });
-  say(`End moved: ${describe(seg)}.${seg.label ? "" : " Now choose a label: Bad (B), Neutral (N) or Good (G)."}`);
+  const next = seg.label ? "" : " Now choose a label: Bad (B), Neutral (N) or Good (G).";
+  say(`End moved: ${describe(seg)}.${next}`);
 }
 
 function onPointerDown(e) {
@@ -420,7 +422,9 @@ async function submit() {
     if (response && response.status < 500) {
       const problem = await response.json().catch(() => ({}));
       const detail =
-        typeof problem.detail === "string" ? problem.detail : `The server refused these labels (${response.status}).`;
+        typeof problem.detail === "string"
+          ? problem.detail
+          : `The server refused these labels (${response.status}).`;
       submitButton.disabled = false;
       if (response.status === 409) {
         // This task is closed (submitted already, from another tab; or the session is
@@ -428,7 +432,8 @@ async function submit() {
         submitted = true;
         saveDraft();
         submitButton.textContent = "Go on";
-        return say(`${detail}. Nothing more can be stored for this video: press Go on to continue.`, true);
+        const closed = "Nothing more can be stored for this video: press Go on to continue.";
+        return say(`${detail.replace(/\.$/, "")}. ${closed}`, true);
       }
       return say(detail, true);
     }
@@ -515,13 +520,15 @@ $("undo").addEventListener("click", undo);
 $("redo").addEventListener("click", redo);
 submitButton.addEventListener("click", submit);
 const LOADING = "Loading the video…";
-if (video.readyState < 2) say(LOADING);
+const videoFailed = () =>
+  say("The video could not be loaded. Check your connection and reload the page (your marks are kept).", true);
+// The video may have failed, or loaded, before this module ran.
+if (video.error) videoFailed();
+else if (video.readyState < 2) say(LOADING);
 video.addEventListener("loadeddata", () => {
   if (message.textContent === LOADING) say("");
 });
-video.addEventListener("error", () =>
-  say("The video could not be loaded. Check your connection and reload the page; your marks are kept.", true),
-);
+video.addEventListener("error", videoFailed);
 video.addEventListener("play", () => ($("play").textContent = "Pause"));
 video.addEventListener("pause", () => ($("play").textContent = "Play"));
 window.addEventListener("beforeunload", (e) => {
