@@ -180,6 +180,7 @@ function tick() {
   playhead.style.left = `${(clamp(k, 0, nFrames) / nFrames) * 100}%`;
   $("clock").textContent = `${t.toFixed(2)} / ${seconds(nFrames).toFixed(2)} s`;
   timeline.setAttribute("aria-valuenow", t.toFixed(2));
+  timeline.setAttribute("aria-valuetext", `${t.toFixed(2)} of ${seconds(nFrames).toFixed(2)} seconds`);
   requestAnimationFrame(tick);
 }
 
@@ -459,8 +460,10 @@ function onKey(e) {
   if ((key === " " || key === "Enter") && e.target.closest("button, summary, a")) return;
   if (key in KEY_LABEL) applyLabel(KEY_LABEL[key]);
   else if (key === " ") togglePlay();
-  else if (key === "ArrowLeft") step(-1);
-  else if (key === "ArrowRight") step(1);
+  else if (key === "ArrowLeft") step(e.shiftKey ? -Math.round(fps) : -1); // Shift: a second
+  else if (key === "ArrowRight") step(e.shiftKey ? Math.round(fps) : 1);
+  else if (key === "Home" && e.target === timeline) step(-nFrames);
+  else if (key === "End" && e.target === timeline) step(nFrames);
   else if (key === "p") playSelection();
   else if (key === "i") markStart();
   else if (key === "o") markEnd();

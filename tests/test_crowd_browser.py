@@ -475,3 +475,33 @@ def test_space_presses_the_focused_button(browser: Browser, base_url: str) -> No
     page.keyboard.press("Space")
     assert page.evaluate("document.getElementById('video').paused")
     context.close()
+
+
+def test_the_timeline_slider_moves_by_seconds_and_to_its_ends(
+    browser: Browser, base_url: str
+) -> None:
+    # Frame by frame alone, a keyboard takes a hundred presses to cross a video.
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    fps = _fps(page)
+    n_frames = page.evaluate(
+        "JSON.parse(document.getElementById('task-config').textContent).video.n_frames"
+    )
+    time = "() => document.getElementById('video').currentTime"
+    page.focus("#timeline")
+    page.keyboard.press("Shift+ArrowRight")
+    assert page.evaluate(time) == pytest.approx(round(fps) / fps, abs=0.5 / fps)
+    page.keyboard.press("End")
+    assert page.evaluate(time) == pytest.approx((n_frames - 1) / fps, abs=0.5 / fps)
+    page.keyboard.press("Shift+ArrowLeft")
+    assert page.evaluate(time) == pytest.approx((n_frames - 1 - round(fps)) / fps, abs=0.5 / fps)
+    page.keyboard.press("Home")
+    assert page.evaluate(time) == pytest.approx(0, abs=0.5 / fps)
+    # A screen reader reads the position in words, not a bare number.
+    page.wait_for_function(
+        "() => (document.getElementById('timeline').getAttribute('aria-valuetext') || '')"
+        ".endsWith(' seconds')"
+    )
+    context.close()
