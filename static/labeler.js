@@ -9,7 +9,7 @@ const config = JSON.parse(document.getElementById("task-config").textContent);
 const fps = config.video.fps;
 const nFrames = config.video.n_frames;
 const KEY_LABEL = { b: "bad", n: "neutral", g: "good", 1: "bad", 2: "neutral", 3: "good" };
-const LABELS = { bad: 1, neutral: 1, good: 1 };
+const LABELS = new Set(Object.values(KEY_LABEL));
 // A press that moves less than this is a click (seek or select), not a drag.
 const DRAG_THRESHOLD_PX = 4;
 // Seek a little past a frame's start so the decoder shows that frame, not the one before.
@@ -52,7 +52,7 @@ function loadDraft() {
       (i === 0 ? s.start >= 0 : s.start >= all[i - 1].end) &&
       s.start < s.end &&
       s.end <= nFrames &&
-      (s.label === null || s.label in LABELS);
+      (s.label === null || LABELS.has(s.label));
     if (saved && Array.isArray(saved.segments) && saved.segments.every(valid)) return saved;
   } catch {
     // no storage (private mode, blocked): the marks live only on the page
@@ -94,7 +94,7 @@ function edit(change) {
   const before = state();
   change();
   segments.sort((a, b) => a.start - b.start);
-  remember(before);
+  if (state() !== before) remember(before); // an edit that changed nothing is no step to undo
   render();
 }
 
