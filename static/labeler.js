@@ -9,6 +9,7 @@ const config = JSON.parse(document.getElementById("task-config").textContent);
 const fps = config.video.fps;
 const nFrames = config.video.n_frames;
 const KEY_LABEL = { b: "bad", n: "neutral", g: "good", 1: "bad", 2: "neutral", 3: "good" };
+const LABELS = new Set(Object.values(KEY_LABEL));
 // A press that moves less than this is a click (seek or select), not a drag.
 const DRAG_THRESHOLD_PX = 4;
 // Seek a little past a frame's start so the decoder shows that frame, not the one before.
@@ -31,15 +32,49 @@ let playUntil = null; // boundary at which "play selection" pauses
 let submitted = false;
 const undoStack = [];
 const redoStack = [];
-const submissionId = Array.from(crypto.getRandomValues(new Uint8Array(16)), (b) =>
-  b.toString(16).padStart(2, "0"),
-).join("");
+// The marks of this task survive a reload (or a crash of the tab) in sessionStorage,
+// with the submission id, so a retry after a reload is still the same submission.
+const draftKey = `planit-labels-${config.assignment_id}`;
+const draft = loadDraft();
+const submissionId =
+  draft?.submissionId ||
+  Array.from(crypto.getRandomValues(new Uint8Array(16)), (b) => b.toString(16).padStart(2, "0")).join("");
+if (draft) {
+  segments = draft.segments;
+  nextId = Math.max(0, ...segments.map((s) => s.id)) + 1;
+}
+
+function loadDraft() {
+  try {
+    const saved = JSON.parse(sessionStorage.getItem(draftKey));
+    const valid = (s, i, all) =>
+      [s.id, s.start, s.end].every(Number.isInteger) &&
+      (i === 0 ? s.start >= 0 : s.start >= all[i - 1].end) &&
+      s.start < s.end &&
+      s.end <= nFrames &&
+      (s.label === null || LABELS.has(s.label));
+    if (saved && Array.isArray(saved.segments) && saved.segments.every(valid)) return saved;
+  } catch {
+    // no storage (private mode, blocked): the marks live only on the page
+  }
+  return null;
+}
+
+function saveDraft() {
+  try {
+    if (submitted) sessionStorage.removeItem(draftKey);
+    else sessionStorage.setItem(draftKey, JSON.stringify({ submissionId, segments }));
+  } catch {
+    // as above
+  }
+}
 
 const clamp = (x, lo, hi) => Math.min(Math.max(x, lo), hi);
 const seconds = (k) => k / fps;
 const fmt = (k) => `${seconds(k).toFixed(2)} s`;
 const byId = (id) => segments.find((s) => s.id === id) || null;
 const selectedSegment = () => byId(selected);
+const describe = (s) => `${fmt(s.start)} – ${fmt(s.end)}, ${s.label || "no label yet"}`;
 
 function say(text, isError = false) {
   message.textContent = text;
@@ -59,7 +94,7 @@ function edit(change) {
   const before = state();
   change();
   segments.sort((a, b) => a.start - b.start);
-  remember(before);
+  if (state() !== before) remember(before); // an edit that changed nothing is no step to undo
   render();
 }
 
@@ -69,8 +104,14 @@ function travel(from, to) {
   ({ segments, selected } = JSON.parse(from.pop()));
   render();
 }
-const undo = () => travel(undoStack, redoStack);
-const redo = () => travel(redoStack, undoStack);
+const undo = () => {
+  if (undoStack.length) say("Undone.");
+  travel(undoStack, redoStack);
+};
+const redo = () => {
+  if (redoStack.length) say("Redone.");
+  travel(redoStack, undoStack);
+};
 
 // ---- geometry ----------------------------------------------------------------
 
@@ -106,9 +147,13 @@ function seek(k) {
   video.currentTime = seconds(clamp(k, 0, nFrames - 1)) + SEEK_INTO_FRAME_S;
 }
 
+// play() refuses (a rejected promise) while the video cannot play: the error handler
+// below has said why already.
+const play = () => video.play().catch(() => {});
+
 function togglePlay() {
   playUntil = null;
-  if (video.paused) video.play();
+  if (video.paused) play();
   else video.pause();
 }
 
@@ -122,7 +167,7 @@ function playSelection() {
   if (!seg) return say("Select a stretch first: click it on the bar.");
   playUntil = seg.end;
   seek(seg.start);
-  video.play();
+  play();
 }
 
 function tick() {
@@ -135,6 +180,7 @@ function tick() {
   playhead.style.left = `${(clamp(k, 0, nFrames) / nFrames) * 100}%`;
   $("clock").textContent = `${t.toFixed(2)} / ${seconds(nFrames).toFixed(2)} s`;
   timeline.setAttribute("aria-valuenow", t.toFixed(2));
+  timeline.setAttribute("aria-valuetext", `${t.toFixed(2)} of ${seconds(nFrames).toFixed(2)} seconds`);
   requestAnimationFrame(tick);
 }
 
@@ -146,7 +192,7 @@ function applyLabel(label) {
   edit(() => {
     seg.label = label;
   });
-  say("");
+  say(`Labelled ${describe(seg)}.`);
 }
 
 function removeSelected() {
@@ -156,6 +202,7 @@ function removeSelected() {
     segments = segments.filter((s) => s !== seg);
     selected = null;
   });
+  say(`Deleted ${describe(seg)}. Undo: Ctrl+Z.`);
 }
 
 function selectStep(delta) {
@@ -164,6 +211,54 @@ function selectStep(delta) {
   const j = i < 0 ? (delta > 0 ? 0 : segments.length - 1) : clamp(i + delta, 0, segments.length - 1);
   selected = segments[j].id;
   render();
+  say(`Selected ${describe(segments[j])}.`);
+}
+
+// Marking at the frame on screen (keys I and O, or the buttons): how a keyboard marks a
+// stretch, and how anyone marks one to the frame after stepping to it with ← →.
+const segmentAtFrame = (i) => segments.find((s) => s.start <= i && i < s.end) || null;
+
+// The stretch an edge at frame i is for: the one holding that frame, else the selected one
+// when it can reach it without crossing another; else none.
+function markTarget(i, side) {
+  const seg = segmentAtFrame(i);
+  if (seg) return seg;
+  const sel = selectedSegment();
+  if (!sel) return null;
+  const [lo, hi] = neighbours(sel);
+  return (side === "start" ? lo <= i && i < sel.start : sel.end <= i && i < hi) ? sel : null;
+}
+
+function markStart() {
+  const i = currentFrame();
+  const seg = markTarget(i, "start");
+  if (seg) {
+    const [lo] = neighbours(seg);
+    edit(() => {
+      seg.start = clamp(i, lo, seg.end - 1);
+      selected = seg.id;
+    });
+    return say(`Start moved: ${describe(seg)}.`);
+  }
+  const created = { id: nextId++, start: i, end: i + 1, label: null };
+  edit(() => {
+    segments.push(created);
+    selected = created.id;
+  });
+  say(`Stretch started at ${fmt(i)}. Go to its last frame and press End here (O), then choose a label.`);
+}
+
+function markEnd() {
+  const i = currentFrame();
+  const seg = markTarget(i, "end");
+  if (!seg) return say("Press Start here (I) on the stretch's first frame first, or select a stretch.");
+  const [, hi] = neighbours(seg);
+  edit(() => {
+    seg.end = clamp(i + 1, seg.start + 1, hi);
+    selected = seg.id;
+  });
+  const next = seg.label ? "" : " Now choose a label: Bad (B), Neutral (N) or Good (G).";
+  say(`End moved: ${describe(seg)}.${next}`);
 }
 
 function onPointerDown(e) {
@@ -273,6 +368,7 @@ function render() {
     const item = document.createElement("li");
     item.className = `${s.label || "unlabeled"}${s.id === selected ? " selected" : ""}`;
     item.dataset.id = s.id;
+    if (s.id === selected) item.setAttribute("aria-current", "true");
     item.textContent = `${i + 1}. ${fmt(s.start)} – ${fmt(s.end)} · ${s.label || "choose a label"}`;
     list.append(item);
   });
@@ -281,6 +377,7 @@ function render() {
   $("play-selection").disabled = !seg;
   $("undo").disabled = !undoStack.length;
   $("redo").disabled = !redoStack.length;
+  saveDraft();
 }
 
 // ---- submission --------------------------------------------------------------
@@ -288,6 +385,7 @@ function render() {
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
 async function submit() {
+  if (submitted) return location.assign(config.next_url); // "Go on" after a 409
   if (!segments.length) return say("Mark at least one stretch of the video before you submit.", true);
   const missing = segments.find((s) => !s.label);
   if (missing) {
@@ -318,13 +416,27 @@ async function submit() {
     }
     if (response && response.ok) {
       submitted = true;
+      saveDraft();
       location.assign(config.next_url);
       return;
     }
     if (response && response.status < 500) {
       const problem = await response.json().catch(() => ({}));
+      const detail =
+        typeof problem.detail === "string"
+          ? problem.detail
+          : `The server refused these labels (${response.status}).`;
       submitButton.disabled = false;
-      return say(problem.detail || `The server refused these labels (${response.status}).`, true);
+      if (response.status === 409) {
+        // This task is closed (submitted already, from another tab; or the session is
+        // complete): no retry can store it, so lead on to the session's current task.
+        submitted = true;
+        saveDraft();
+        submitButton.textContent = "Go on";
+        const closed = "Nothing more can be stored for this video: press Go on to continue.";
+        return say(`${detail.replace(/\.$/, "")}. ${closed}`, true);
+      }
+      return say(detail, true);
     }
     await sleep(500 * 2 ** attempt);
   }
@@ -344,11 +456,17 @@ function onKey(e) {
     return;
   }
   if (e.ctrlKey || e.metaKey || e.altKey) return; // every other chord belongs to the browser
+  // Space and Enter press the button (or open the help) that the keyboard focused.
+  if ((key === " " || key === "Enter") && e.target.closest("button, summary, a")) return;
   if (key in KEY_LABEL) applyLabel(KEY_LABEL[key]);
   else if (key === " ") togglePlay();
-  else if (key === "ArrowLeft") step(-1);
-  else if (key === "ArrowRight") step(1);
+  else if (key === "ArrowLeft") step(e.shiftKey ? -Math.round(fps) : -1); // Shift: a second
+  else if (key === "ArrowRight") step(e.shiftKey ? Math.round(fps) : 1);
+  else if (key === "Home" && e.target === timeline) step(-nFrames);
+  else if (key === "End" && e.target === timeline) step(nFrames);
   else if (key === "p") playSelection();
+  else if (key === "i") markStart();
+  else if (key === "o") markEnd();
   else if (key === "[") selectStep(-1);
   else if (key === "]") selectStep(1);
   else if (key === "Delete" || key === "Backspace") removeSelected();
@@ -380,7 +498,10 @@ for (const button of document.querySelectorAll("button.label")) {
 for (const button of document.querySelectorAll("button.speed")) {
   button.addEventListener("click", () => {
     video.playbackRate = Number(button.dataset.rate);
-    for (const b of document.querySelectorAll("button.speed")) b.classList.toggle("active", b === button);
+    for (const b of document.querySelectorAll("button.speed")) {
+      b.classList.toggle("active", b === button);
+      b.setAttribute("aria-pressed", String(b === button));
+    }
   });
 }
 list.addEventListener("click", (e) => {
@@ -395,10 +516,22 @@ $("play").addEventListener("click", togglePlay);
 $("frame-back").addEventListener("click", () => step(-1));
 $("frame-forward").addEventListener("click", () => step(1));
 $("play-selection").addEventListener("click", playSelection);
+$("mark-start").addEventListener("click", markStart);
+$("mark-end").addEventListener("click", markEnd);
 $("delete").addEventListener("click", removeSelected);
 $("undo").addEventListener("click", undo);
 $("redo").addEventListener("click", redo);
 submitButton.addEventListener("click", submit);
+const LOADING = "Loading the video…";
+const videoFailed = () =>
+  say("The video could not be loaded. Check your connection and reload the page (your marks are kept).", true);
+// The video may have failed, or loaded, before this module ran.
+if (video.error) videoFailed();
+else if (video.readyState < 2) say(LOADING);
+video.addEventListener("loadeddata", () => {
+  if (message.textContent === LOADING) say("");
+});
+video.addEventListener("error", videoFailed);
 video.addEventListener("play", () => ($("play").textContent = "Pause"));
 video.addEventListener("pause", () => ($("play").textContent = "Play"));
 window.addEventListener("beforeunload", (e) => {

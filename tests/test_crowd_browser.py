@@ -258,3 +258,250 @@ def test_a_phone_marks_a_segment_by_touch(
     assert segment[1] > segment[0]
     page.screenshot(path=shots / "crowd-labeling-360.png", full_page=True)
     context.close()
+
+
+def _start_labeling(page: Page, base_url: str) -> None:
+    page.goto(f"{base_url}/crowd")
+    page.check("input[name=consent]")
+    with page.expect_navigation():
+        page.click("#start")
+
+
+def _fps(page: Page) -> float:
+    value: float = page.evaluate(
+        "JSON.parse(document.getElementById('task-config').textContent).video.fps"
+    )
+    return value
+
+
+def test_a_keyboard_alone_marks_a_stretch_to_the_frame(
+    browser: Browser, base_url: str, session_factory: SessionFactory, shots: Path
+) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(f"{base_url}/crowd")
+    page.focus("input[name=consent]")
+    page.keyboard.press("Space")
+    page.keyboard.press("Tab")
+    with page.expect_navigation():
+        page.keyboard.press("Enter")
+    _wait_for_video(page)
+    fps = _fps(page)
+
+    # Step to frame 3, start a stretch there (I), step to frame 8, end it there (O).
+    for _ in range(3):
+        page.keyboard.press("ArrowRight")
+    page.keyboard.press("i")
+    for _ in range(5):
+        page.keyboard.press("ArrowRight")
+    page.keyboard.press("o")
+    page.keyboard.press("b")
+    assert _segments(page) == [(pytest.approx(3 / fps), pytest.approx(9 / fps), "bad")]
+    assert "bad" in page.inner_text("#message")  # the status region says what happened
+    # The edges move to the frame on screen too: back to frame 6, end there.
+    for _ in range(2):
+        page.keyboard.press("ArrowLeft")
+    page.keyboard.press("o")
+    assert _segments(page) == [(pytest.approx(3 / fps), pytest.approx(7 / fps), "bad")]
+    # The buttons do the same: clear the selection, start a second stretch at frame 10.
+    page.keyboard.press("Escape")
+    for _ in range(4):
+        page.keyboard.press("ArrowRight")
+    page.click("#mark-start")
+    page.keyboard.press("ArrowRight")
+    page.click("#mark-end")
+    page.keyboard.press("g")
+    assert [s[2] for s in _segments(page)] == ["bad", "good"]
+    assert _segments(page)[1][:2] == (pytest.approx(10 / fps), pytest.approx(12 / fps))
+    page.screenshot(path=shots / "crowd-keyboard-1366.png")
+
+    page.focus("#submit")
+    with page.expect_navigation():
+        page.keyboard.press("Enter")
+    with session_factory() as session:
+        stored = session.scalars(
+            select(LabelSubmission).options(selectinload(LabelSubmission.segments))
+        ).one()
+        got = [(s.start_s, s.end_s, s.label.value) for s in stored.segments]
+    assert got == [
+        (pytest.approx(3 / fps), pytest.approx(7 / fps), "bad"),
+        (pytest.approx(10 / fps), pytest.approx(12 / fps), "good"),
+    ]
+    assert not errors, errors
+    context.close()
+
+
+def test_a_reload_keeps_the_marks(browser: Browser, base_url: str) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    page.on("dialog", lambda dialog: dialog.accept())  # "leave the page?" on reload
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    timeline = Timeline(page)
+    timeline.drag_fraction(0.10, 0.30)
+    page.keyboard.press("b")
+    timeline.drag_fraction(0.50, 0.60)  # not labelled yet
+    marked = _segments(page)
+    task = _task_id(page)
+    page.reload()
+    _wait_for_video(page)
+    assert _task_id(page) == task
+    assert _segments(page) == marked
+    assert page.locator("#segment-list li").count() == 2
+    context.close()
+
+
+def test_a_video_that_does_not_load_is_said_and_playing_it_raises_nothing(
+    browser: Browser, base_url: str
+) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.route("**/media/**", lambda route: route.fulfill(status=404, body="gone"))
+    _start_labeling(page, base_url)
+    page.wait_for_function(
+        "() => document.getElementById('message').textContent.includes('could not be loaded')",
+        timeout=10_000,
+    )
+    assert page.locator("#message.error").count() == 1
+    page.click("#play")
+    page.keyboard.press("Space")
+    page.wait_for_timeout(300)
+    assert not errors, errors
+    context.close()
+
+
+def _contrast(page: Page, selector: str) -> float:
+    """WCAG contrast ratio of the element's text colour on its background colour."""
+    ratio: float = page.eval_on_selector(
+        selector,
+        """el => {
+          const rgb = (c) => c.match(/[\\d.]+/g).slice(0, 3).map(Number);
+          const lum = (c) => {
+            const [r, g, b] = rgb(c).map((v) => {
+              v /= 255;
+              return v <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4;
+            });
+            return 0.2126 * r + 0.7152 * g + 0.0722 * b;
+          };
+          const style = getComputedStyle(el);
+          const [a, b] = [lum(style.color), lum(style.backgroundColor)].sort((x, y) => y - x);
+          return (a + 0.05) / (b + 0.05);
+        }""",
+    )
+    return ratio
+
+
+def test_the_labeling_page_tells_assistive_technology_its_state(
+    browser: Browser, base_url: str
+) -> None:
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    # One top-level heading: which video of how many; the progress bar has a name.
+    assert page.locator("h1").count() == 1
+    assert "Video 1 of 2" in page.inner_text("h1")
+    assert page.get_by_role("progressbar", name="Video 1 of 2").count() == 1
+    # The speed buttons say which one is on.
+    pressed = "els => els.map(e => e.getAttribute('aria-pressed'))"
+    assert page.eval_on_selector_all("button.speed", pressed) == ["false", "true", "false"]
+    page.click("button.speed[data-rate='0.5']")
+    assert page.eval_on_selector_all("button.speed", pressed) == ["true", "false", "false"]
+    # The selected stretch is marked as such in the list, and a selection is announced.
+    timeline = Timeline(page)
+    timeline.drag_fraction(0.10, 0.30)
+    page.keyboard.press("n")
+    timeline.drag_fraction(0.50, 0.60)
+    page.keyboard.press("g")
+    page.keyboard.press("[")
+    current = page.locator("#segment-list li[aria-current='true']")
+    assert current.count() == 1
+    assert "neutral" in current.inner_text()
+    assert "neutral" in page.inner_text("#message")
+    # Text on the label buttons and error messages is readable (WCAG AA, 4.5:1).
+    for selector in ("button.label.bad", "button.label.neutral", "button.label.good"):
+        assert _contrast(page, selector) >= 4.5, selector
+    context.close()
+
+
+def test_a_task_closed_elsewhere_leads_on_to_the_current_one(
+    browser: Browser, base_url: str
+) -> None:
+    # The same task open in two tabs: the first submits it, the second is answered 409.
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    first = context.new_page()
+    _start_labeling(first, base_url)
+    _wait_for_video(first)
+    second = context.new_page()
+    second.goto(f"{base_url}/crowd/task")
+    _wait_for_video(second)
+    task = _task_id(second)
+    for page in (first, second):
+        page.bring_to_front()
+        Timeline(page).drag_fraction(0.2, 0.4)
+        page.keyboard.press("g")
+    with first.expect_navigation():
+        first.click("#submit")
+    second.bring_to_front()
+    second.click("#submit")
+    second.wait_for_function("() => document.getElementById('submit').textContent === 'Go on'")
+    assert "already submitted" in second.inner_text("#message")
+    with second.expect_navigation():
+        second.click("#submit")
+    _wait_for_video(second)
+    assert _task_id(second) != task
+    context.close()
+
+
+def test_space_presses_the_focused_button(browser: Browser, base_url: str) -> None:
+    # A keyboard user tabs to a button and presses Space, as on any page: it presses
+    # that button. Space means play / pause everywhere else (the timeline, the page).
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    fps = _fps(page)
+    page.focus("#frame-forward")
+    page.keyboard.press("Space")
+    page.wait_for_function(f"() => document.getElementById('video').currentTime >= {0.9 / fps}")
+    assert page.evaluate("document.getElementById('video').paused")
+    page.focus("#timeline")
+    page.keyboard.press("Space")
+    page.wait_for_function("() => !document.getElementById('video').paused")
+    page.keyboard.press("Space")
+    assert page.evaluate("document.getElementById('video').paused")
+    context.close()
+
+
+def test_the_timeline_slider_moves_by_seconds_and_to_its_ends(
+    browser: Browser, base_url: str
+) -> None:
+    # Frame by frame alone, a keyboard takes a hundred presses to cross a video.
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    page = context.new_page()
+    _start_labeling(page, base_url)
+    _wait_for_video(page)
+    fps = _fps(page)
+    n_frames = page.evaluate(
+        "JSON.parse(document.getElementById('task-config').textContent).video.n_frames"
+    )
+    time = "() => document.getElementById('video').currentTime"
+    page.focus("#timeline")
+    page.keyboard.press("Shift+ArrowRight")
+    assert page.evaluate(time) == pytest.approx(round(fps) / fps, abs=0.5 / fps)
+    page.keyboard.press("End")
+    assert page.evaluate(time) == pytest.approx((n_frames - 1) / fps, abs=0.5 / fps)
+    page.keyboard.press("Shift+ArrowLeft")
+    assert page.evaluate(time) == pytest.approx((n_frames - 1 - round(fps)) / fps, abs=0.5 / fps)
+    page.keyboard.press("Home")
+    assert page.evaluate(time) == pytest.approx(0, abs=0.5 / fps)
+    # A screen reader reads the position in words, not a bare number.
+    page.wait_for_function(
+        "() => (document.getElementById('timeline').getAttribute('aria-valuetext') || '')"
+        ".endsWith(' seconds')"
+    )
+    context.close()
