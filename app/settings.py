@@ -27,8 +27,10 @@ from sqlalchemy.exc import ArgumentError
 PLACEHOLDER_SECRETS = frozenset({"changethis", "changeme", "secret", "planit"})
 
 #: The shortest admin password, ``PLANIT_ADMIN_PASSWORD``'s and every named admin's
-#: (people pick guessable short ones).
+#: (people pick guessable short ones), and the longest (a longer one is refused at the
+#: login form without hashing it: hashing is the cost).
 ADMIN_PASSWORD_MIN_CHARS = 12
+ADMIN_PASSWORD_MAX_CHARS = 1024
 
 #: Log level names that both Python logging and uvicorn (``planit serve``) accept.
 LogLevel = Literal["CRITICAL", "ERROR", "WARNING", "INFO", "DEBUG"]
@@ -294,10 +296,11 @@ class Settings(BaseSettings):
     @classmethod
     def _long_enough(cls, value: SecretStr | None) -> SecretStr | None:
         """The rule every named admin's password follows (``planit admins create``)."""
-        if value is not None and len(value.get_secret_value()) < ADMIN_PASSWORD_MIN_CHARS:
+        length = 0 if value is None else len(value.get_secret_value())
+        if value is not None and not ADMIN_PASSWORD_MIN_CHARS <= length <= ADMIN_PASSWORD_MAX_CHARS:
             raise ValueError(
-                f"must be at least {ADMIN_PASSWORD_MIN_CHARS} characters, as every admin's "
-                "password (for example `openssl rand -base64 18`)"
+                f"must be {ADMIN_PASSWORD_MIN_CHARS} to {ADMIN_PASSWORD_MAX_CHARS} characters, "
+                "as every admin's password (for example `openssl rand -base64 18`)"
             )
         return value
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from app.services.admins import MIN_PASSWORD_CHARS
 from app.settings import (
+    ADMIN_PASSWORD_MAX_CHARS,
     ADMIN_PASSWORD_MIN_CHARS,
     LOG_LEVELS,
     Settings,
@@ -92,23 +92,30 @@ def test_placeholders_are_refused_outside_development(placeholder: str) -> None:
 
 @pytest.mark.parametrize("environment", ["development", "test", "production"])
 def test_the_admin_password_is_as_long_as_any_admins(environment: str) -> None:
-    """``PLANIT_ADMIN_PASSWORD`` follows the named admins' rule, in every environment (so
-    every placeholder, all shorter, is refused too); outside development a placeholder of
-    that length would still be refused as one."""
+    """``PLANIT_ADMIN_PASSWORD`` follows the named admins' rule, 12 to 1024 characters, in
+    every environment (so the short placeholders are refused everywhere too)."""
 
     def make(value: str) -> Settings:
         return Settings.model_validate({"environment": environment, "admin_password": value})
 
-    for short in [*PLACEHOLDERS, "x" * (ADMIN_PASSWORD_MIN_CHARS - 1)]:
+    too_long = "x" * (ADMIN_PASSWORD_MAX_CHARS + 1)  # the login form would refuse it
+    for bad in [*PLACEHOLDERS, "x" * (ADMIN_PASSWORD_MIN_CHARS - 1), too_long]:
         with pytest.raises(ValidationError) as refused:
-            make(short)
+            make(bad)
         line = describe_invalid(refused.value)
         assert line.startswith(
-            "invalid setting: PLANIT_ADMIN_PASSWORD=(hidden): must be at least 12 characters"
+            "invalid setting: PLANIT_ADMIN_PASSWORD=(hidden): must be 12 to 1024 characters"
         )
-        assert short not in line
-    assert make("x" * ADMIN_PASSWORD_MIN_CHARS).admin_password is not None
-    assert MIN_PASSWORD_CHARS == ADMIN_PASSWORD_MIN_CHARS
+        assert bad not in line
+    for fine in ("x" * ADMIN_PASSWORD_MIN_CHARS, "x" * ADMIN_PASSWORD_MAX_CHARS):
+        assert make(fine).admin_password is not None
+    # A long placeholder is still one outside development.
+    long_placeholder = "C-H-A-N-G-E-T-H-I-S"
+    if environment == "development":
+        assert make(long_placeholder)
+    else:
+        with pytest.raises(ValidationError, match="PLANIT_ADMIN_PASSWORD is a known placeholder"):
+            make(long_placeholder)
 
 
 @pytest.mark.parametrize("empty", ["", "  ", "\t"])

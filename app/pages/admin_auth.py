@@ -19,6 +19,7 @@ import anyio
 from fastapi import APIRouter, Depends, Form, Query, Request, status
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import BaseModel, Field
+from sqlalchemy.orm import Session
 
 from app.api.admin_auth import (
     HOME_PATH,
@@ -29,9 +30,8 @@ from app.api.admin_auth import (
     require_admin,
     safe_next,
 )
-from app.api.deps import SettingsDep, cpu_slots
+from app.api.deps import SettingsDep, cpu_slots, in_transaction
 from app.api.limits import AdminLoginLimit
-from app.db import SessionFactory
 from app.services import admins
 from app.services.admin_sessions import (
     LOGIN_COOKIE,
@@ -114,20 +114,30 @@ def login_page(
     return _login_page(request, settings, target=next)
 
 
-def _password_is_right(request: Request, name: str, password: str) -> bool:
-    """Whether ``password`` is ``name``'s: the stored hash read in a short session of its
-    own, then one Argon2 verification with no database session open (also for a name no
-    admin has, and for ``admin`` without ``PLANIT_ADMIN_PASSWORD``: the same work, so the
-    time a refusal takes does not say who exists)."""
-    if name == admins.ENV_ADMIN_NAME:
-        password_hash = env_admin_hash(request)
-    else:
-        factory: SessionFactory = request.app.state.session_factory
-        with factory() as db:
-            admin = admins.find(db, name)
-            password_hash = None if admin is None else admin.password_hash
-    right = admins.password_matches(password_hash or admins.dummy_hash(), password)
-    return right and password_hash is not None
+def _stored_hash(db: Session, name: str) -> str | None:
+    admin = admins.find(db, name)
+    return None if admin is None else admin.password_hash
+
+
+async def _password_is_right(
+    request: Request, name: str, password: str, slots: anyio.CapacityLimiter
+) -> bool:
+    """Whether ``password`` is ``name``'s: the stored hash read in a short transaction
+    (which takes a database slot like any request's), then one Argon2 verification in
+    ``slots`` with no database session open (also for a name no admin has, and for
+    ``admin`` without ``PLANIT_ADMIN_PASSWORD``: the same work, so the time a refusal
+    takes does not say who exists)."""
+    is_env_admin = name == admins.ENV_ADMIN_NAME
+    stored = (
+        None if is_env_admin else await in_transaction(request, partial(_stored_hash, name=name))
+    )
+
+    def check() -> bool:
+        password_hash = env_admin_hash(request) if is_env_admin else stored
+        right = admins.password_matches(password_hash or admins.dummy_hash(), password)
+        return right and password_hash is not None
+
+    return await anyio.to_thread.run_sync(check, limiter=slots)
 
 
 @router.post("/admin/login", response_class=HTMLResponse, dependencies=[AdminLoginLimit])
@@ -167,9 +177,7 @@ async def login(
         )
         response.headers["Retry-After"] = str(seconds)
         return response
-    ok = await anyio.to_thread.run_sync(
-        partial(_password_is_right, request, name, form.password), limiter=slots
-    )
+    ok = await _password_is_right(request, name, form.password, slots)
     if not ok:
         return _login_page(
             request,

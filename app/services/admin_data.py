@@ -20,6 +20,7 @@ from app.schemas.admin_data import DataJobOut, DataProgressOut
 from app.services import admin_overview, data_jobs, jobs, videos, world
 from app.services.errors import Conflict
 from app.settings import Settings
+from planit.dataset import environment_ids
 
 #: The job kinds the data page starts and lists (render_video is shown as render progress).
 DATA_KINDS = ("generate_rooms", "sample_trajectories", "import_dataset", "export_dataset", "learn")
@@ -43,9 +44,7 @@ def start_generate(session: Session, bedrooms: int, living_rooms: int, seed: int
     """Queue ``generate_rooms``; :class:`Conflict` if rooms of these ids are already stored."""
     if bedrooms + living_rooms == 0:
         raise Conflict("nothing to generate: ask for at least one bedroom or living room")
-    clash = world.existing_environment_ids(
-        session, data_jobs.planned_room_ids(bedrooms, living_rooms, seed)
-    )
+    clash = world.existing_environment_ids(session, environment_ids(bedrooms, living_rooms, seed))
     if clash:
         sample = ", ".join(sorted(clash)[:3])
         raise Conflict(

@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session
 
 from app.models import Admin
 from app.services.errors import Conflict, Invalid, NotFound
-from app.settings import ADMIN_PASSWORD_MIN_CHARS
+from app.settings import ADMIN_PASSWORD_MAX_CHARS, ADMIN_PASSWORD_MIN_CHARS
 
 #: The name of the admin whose password is ``PLANIT_ADMIN_PASSWORD``; no row may take it.
 ENV_ADMIN_NAME = "admin"
@@ -28,7 +28,7 @@ MAX_NAME_CHARS = 100
 #: A named admin's password is at least this long, as ``PLANIT_ADMIN_PASSWORD`` is.
 MIN_PASSWORD_CHARS = ADMIN_PASSWORD_MIN_CHARS
 #: A presented password longer than this is refused without hashing it (hashing is the cost).
-MAX_PASSWORD_CHARS = 1024
+MAX_PASSWORD_CHARS = ADMIN_PASSWORD_MAX_CHARS
 
 hasher = PasswordHasher()
 

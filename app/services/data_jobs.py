@@ -26,7 +26,6 @@ from app.services.errors import Invalid
 from app.settings import Settings
 from planit.dataset import (
     EnvironmentRecord,
-    environment_id,
     environment_ids,
     read_dataset,
     sample_room,
@@ -43,13 +42,6 @@ MAX_FOLDER_CHARS = 255
 
 def _no_progress(_done: int, _total: int) -> None:
     return None
-
-
-def planned_room_ids(bedrooms: int, living_rooms: int, seed: int) -> list[str]:
-    """The ids :func:`generate_rooms` will give its rooms (they depend on the seed only)."""
-    return [environment_id("bedroom", seed, i) for i in range(bedrooms)] + [
-        environment_id("living_room", seed, i) for i in range(living_rooms)
-    ]
 
 
 @dataclass(frozen=True)
