@@ -365,6 +365,11 @@ class Settings(BaseSettings):
         return self
 
     @property
+    def secure_cookies(self) -> bool:
+        """Whether cookies are ``Secure``: when browsers reach us over https."""
+        return self.public_base_url.startswith("https://")
+
+    @property
     def is_sqlite(self) -> bool:
         return self.database_url.startswith("sqlite")
 

@@ -159,7 +159,7 @@ def set_session_cookie(response: Response, token: str, settings: Settings) -> No
         max_age=7 * 24 * 3600,
         httponly=True,
         samesite="lax",
-        secure=settings.public_base_url.startswith("https://"),
+        secure=settings.secure_cookies,
     )
 
 

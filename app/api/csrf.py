@@ -81,7 +81,7 @@ def set_form_cookie(response: Response, nonce: str, settings: Settings) -> None:
         httponly=True,
         samesite="lax",
         path="/crowd",
-        secure=settings.public_base_url.startswith("https://"),
+        secure=settings.secure_cookies,
     )
 
 

@@ -157,7 +157,7 @@ def set_flash(response: Response, message: str, settings: Settings) -> Response:
         path="/admin",
         httponly=True,
         samesite="strict",
-        secure=settings.public_base_url.startswith("https://"),
+        secure=settings.secure_cookies,
     )
     return response
 

@@ -65,10 +65,6 @@ class LoginForm(BaseModel):
     csrf_token: str = Field("", max_length=200)
 
 
-def _secure(settings: Settings) -> bool:
-    return settings.public_base_url.startswith("https://")
-
-
 def _login_page(
     request: Request,
     settings: Settings,
@@ -100,7 +96,7 @@ def _login_page(
         path=LOGIN_PATH,
         httponly=True,
         samesite="lax",
-        secure=_secure(settings),
+        secure=settings.secure_cookies,
     )
     return response
 
@@ -196,7 +192,7 @@ async def login(
         path=HOME_PATH,
         httponly=True,
         samesite="lax",
-        secure=_secure(settings),
+        secure=settings.secure_cookies,
     )
     redirect.delete_cookie(LOGIN_COOKIE, path=LOGIN_PATH)
     return redirect
@@ -208,6 +204,10 @@ def logout(settings: SettingsDep) -> RedirectResponse:
     address cannot keep an admin from logging out."""
     response = RedirectResponse(LOGIN_PATH, status_code=status.HTTP_303_SEE_OTHER)
     response.delete_cookie(
-        SESSION_COOKIE, path=HOME_PATH, httponly=True, samesite="lax", secure=_secure(settings)
+        SESSION_COOKIE,
+        path=HOME_PATH,
+        httponly=True,
+        samesite="lax",
+        secure=settings.secure_cookies,
     )
     return response

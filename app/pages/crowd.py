@@ -202,7 +202,7 @@ def start(
         max_age=ANNOTATOR_COOKIE_MAX_AGE_S,
         httponly=True,
         samesite="lax",
-        secure=settings.public_base_url.startswith("https://"),
+        secure=settings.secure_cookies,
     )
     return response
 

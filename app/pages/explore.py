@@ -48,6 +48,6 @@ def explore_page(request: Request, settings: SettingsDep) -> HTMLResponse:
         path="/api/v1/plan",
         httponly=True,
         samesite="strict",
-        secure=settings.public_base_url.startswith("https://"),
+        secure=settings.secure_cookies,
     )
     return response

@@ -26,6 +26,7 @@ from app.models import (
 )
 from app.services import informativeness, jobs
 from app.services.errors import Conflict, NotFound
+from app.services.paging import Page, RowT
 from planit.affordance.params import AT_A_DISTANCE, TYPES, AffordanceParams, params_from_json
 
 #: The job kind that scores a version on the labelled trajectories (worker/handlers.py).
@@ -205,12 +206,8 @@ class AnnotatorUsed:
 MAX_ANNOTATOR_ROWS = 200
 
 
-@dataclass(frozen=True)
-class AnnotatorsShown:
-    """Some of a version's annotators (most labels first) and how many there are in all."""
-
-    rows: list[AnnotatorUsed]
-    total: int
+def _first_page(rows: list[RowT], total: int | None) -> Page[RowT]:
+    return Page(rows, int(total or 0), page=1, per_page=MAX_ANNOTATOR_ROWS)
 
 
 def _used(used: ModelVersionAnnotator, annotator: Annotator) -> AnnotatorUsed:
@@ -225,15 +222,11 @@ def _used(used: ModelVersionAnnotator, annotator: Annotator) -> AnnotatorUsed:
 
 
 def annotators_used(
-    session: Session,
-    version_id: int,
-    *,
-    not_in: int | None = None,
-    limit: int | None = None,
-) -> AnnotatorsShown:
+    session: Session, version_id: int, *, not_in: int | None = None
+) -> Page[AnnotatorUsed]:
     """The version's annotators (those the version ``not_in`` did not use, if given), with
-    who they are and whether banned now: the ``limit`` with most labels (then by id), and
-    how many in all (``limit`` defaults to :data:`MAX_ANNOTATOR_ROWS`)."""
+    who they are and whether banned now: those with most labels (then by id), and how
+    many in all."""
     used = ModelVersionAnnotator
     where: list[ColumnElement[bool]] = [used.model_version_id == version_id]
     if not_in is not None:
@@ -249,38 +242,30 @@ def annotators_used(
         .join(Annotator, Annotator.id == used.annotator_id)
         .where(*where)
         .order_by(used.n_labels.desc(), used.annotator_id)
-        .limit(MAX_ANNOTATOR_ROWS if limit is None else limit)
+        .limit(MAX_ANNOTATOR_ROWS)
     ).all()
-    return AnnotatorsShown([_used(u, a) for u, a in rows], int(total))
-
-
-@dataclass(frozen=True)
-class AnnotatorsInBoth:
-    """Annotators two versions both used, as each version recorded them, and how many."""
-
-    rows: list[tuple[AnnotatorUsed, AnnotatorUsed]]
-    total: int
+    return _first_page([_used(u, a) for u, a in rows], total)
 
 
 def annotators_in_both(
-    session: Session, a: int, b: int, *, limit: int | None = None
-) -> AnnotatorsInBoth:
-    """The annotators versions ``a`` and ``b`` both learned from: the ``limit`` with most
-    labels in ``a`` (then by id), each as ``a`` and as ``b`` used them, and how many in all."""
+    session: Session, a: int, b: int
+) -> Page[tuple[AnnotatorUsed, AnnotatorUsed]]:
+    """The annotators versions ``a`` and ``b`` both learned from, each as ``a`` and as ``b``
+    used them: those with most labels in ``a`` (then by id), and how many in all."""
     in_a, in_b = aliased(ModelVersionAnnotator), aliased(ModelVersionAnnotator)
-    joined = (
+    both = (in_b.annotator_id == in_a.annotator_id) & (in_b.model_version_id == b)
+    total = session.scalar(
+        select(func.count()).select_from(in_a).join(in_b, both).where(in_a.model_version_id == a)
+    )
+    rows = session.execute(
         select(in_a, in_b, Annotator)
-        .join(in_b, (in_b.annotator_id == in_a.annotator_id) & (in_b.model_version_id == b))
+        .join(in_b, both)
         .join(Annotator, Annotator.id == in_a.annotator_id)
         .where(in_a.model_version_id == a)
-    )
-    total = session.scalar(select(func.count()).select_from(joined.subquery())) or 0
-    rows = session.execute(
-        joined.order_by(in_a.n_labels.desc(), in_a.annotator_id).limit(
-            MAX_ANNOTATOR_ROWS if limit is None else limit
-        )
+        .order_by(in_a.n_labels.desc(), in_a.annotator_id)
+        .limit(MAX_ANNOTATOR_ROWS)
     ).all()
-    return AnnotatorsInBoth([(_used(ua, who), _used(ub, who)) for ua, ub, who in rows], int(total))
+    return _first_page([(_used(ua, who), _used(ub, who)) for ua, ub, who in rows], total)
 
 
 def make_current(session: Session, version_id: int) -> ModelVersion:
