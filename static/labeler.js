@@ -53,7 +53,9 @@ function loadDraft() {
       s.start < s.end &&
       s.end <= nFrames &&
       (s.label === null || LABELS.has(s.label));
-    if (saved && Array.isArray(saved.segments) && saved.segments.every(valid)) return saved;
+    const id = saved?.submissionId;
+    const ours = typeof id === "string" && /^[0-9a-f]{32}$/.test(id); // else every submit a 422
+    if (ours && Array.isArray(saved.segments) && saved.segments.every(valid)) return saved;
   } catch {
     // no storage (private mode, blocked): the marks live only on the page
   }
@@ -96,6 +98,7 @@ function edit(change) {
   segments.sort((a, b) => a.start - b.start);
   if (state() !== before) remember(before); // an edit that changed nothing is no step to undo
   render();
+  saveDraft();
 }
 
 function travel(from, to) {
@@ -103,6 +106,7 @@ function travel(from, to) {
   to.push(state());
   ({ segments, selected } = JSON.parse(from.pop()));
   render();
+  saveDraft();
 }
 const undo = () => {
   if (undoStack.length) say("Undone.");
@@ -332,6 +336,7 @@ function onPointerUp(e) {
     if (finished.mode === "create") say("Now choose a label: Bad (B), Neutral (N) or Good (G).");
   }
   render();
+  saveDraft();
 }
 
 function onPointerCancel(e) {
@@ -339,6 +344,7 @@ function onPointerCancel(e) {
   ({ segments, selected } = JSON.parse(drag.before));
   drag = null;
   render();
+  saveDraft();
 }
 
 // ---- drawing -----------------------------------------------------------------
@@ -377,7 +383,6 @@ function render() {
   $("play-selection").disabled = !seg;
   $("undo").disabled = !undoStack.length;
   $("redo").disabled = !redoStack.length;
-  saveDraft();
 }
 
 // ---- submission --------------------------------------------------------------
@@ -427,9 +432,10 @@ async function submit() {
           ? problem.detail
           : `The server refused these labels (${response.status}).`;
       submitButton.disabled = false;
-      if (response.status === 409) {
-        // This task is closed (submitted already, from another tab; or the session is
-        // complete): no retry can store it, so lead on to the session's current task.
+      if (response.status === 409 || response.status === 404) {
+        // This task is closed (submitted already, from another tab; the session is
+        // complete; or, 404, another session replaced this tab's): no retry can store
+        // it, so lead on to the current session's task.
         submitted = true;
         saveDraft();
         submitButton.textContent = "Go on";

@@ -457,6 +457,27 @@ def test_a_task_closed_elsewhere_leads_on_to_the_current_one(
     context.close()
 
 
+def test_a_task_of_a_replaced_session_leads_on_too(browser: Browser, base_url: str) -> None:
+    # A second tab starts a new session (Back to /crowd, then Start): the first tab's task
+    # is no longer this browser's session's, a 404; no retry can store it either.
+    context = browser.new_context(viewport={"width": 1366, "height": 768})
+    first = context.new_page()
+    _start_labeling(first, base_url)
+    _wait_for_video(first)
+    Timeline(first).drag_fraction(0.2, 0.4)
+    first.keyboard.press("g")
+    second = context.new_page()
+    _start_labeling(second, base_url)
+    first.bring_to_front()
+    first.click("#submit")
+    first.wait_for_function("() => document.getElementById('submit').textContent === 'Go on'")
+    assert "is not a task of this labeling session" in first.inner_text("#message")
+    with first.expect_navigation():
+        first.click("#submit")
+    _wait_for_video(first)
+    context.close()
+
+
 def test_space_presses_the_focused_button(browser: Browser, base_url: str) -> None:
     # A keyboard user tabs to a button and presses Space, as on any page: it presses
     # that button. Space means play / pause everywhere else (the timeline, the page).
