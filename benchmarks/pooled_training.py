@@ -27,7 +27,7 @@ import argparse
 import time
 from pathlib import Path
 
-from planar_distance import add_paper_set_arguments, margin, sampled_rooms
+from planar_distance import CATEGORIES, SHOWN, add_paper_set_arguments, margin, sampled_rooms
 
 from planit.evaluation.metrics import Summary, paired_difference
 from planit.evaluation.options import relabel
@@ -41,9 +41,6 @@ from planit.evaluation.protocol import (
 )
 from planit.evaluation.report import display
 
-CATEGORIES = ("bedroom", "living_room")
-#: PlanIt's aggregations that rank (the literal logsum is at chance, docs/evaluation.md).
-SHOWN = ("planit-product", "planit-mean", "planit-max")
 METHODS = (*BASELINES, *BEYOND_PAPER, *SHOWN)
 Results = dict[str, dict[str, Summary]]
 
