@@ -63,6 +63,11 @@ def base_url(crowd_settings: Settings, rendered: list[str]) -> Iterator[str]:
         yield base
 
 
+def _in_frames(segments: list[tuple[float, float, str]], fps: float) -> list[tuple[int, int, str]]:
+    """(start, end, label) with the times as whole frames at ``fps``."""
+    return [(round(a * fps), round(b * fps), label) for a, b, label in segments]
+
+
 def _segments(page: Page) -> list[tuple[float, float, str]]:
     """What the timeline shows: (start s, end s, label) per segment, in order."""
     rows: list[list[Any]] = page.eval_on_selector_all(
@@ -298,13 +303,13 @@ def test_a_keyboard_alone_marks_a_stretch_to_the_frame(
         page.keyboard.press("ArrowRight")
     page.keyboard.press("o")
     page.keyboard.press("b")
-    assert _segments(page) == [(pytest.approx(3 / fps), pytest.approx(9 / fps), "bad")]
+    assert _in_frames(_segments(page), fps) == [(3, 9, "bad")]
     assert "bad" in page.inner_text("#message")  # the status region says what happened
     # The edges move to the frame on screen too: back to frame 6, end there.
     for _ in range(2):
         page.keyboard.press("ArrowLeft")
     page.keyboard.press("o")
-    assert _segments(page) == [(pytest.approx(3 / fps), pytest.approx(7 / fps), "bad")]
+    assert _in_frames(_segments(page), fps) == [(3, 7, "bad")]
     # The buttons do the same: clear the selection, start a second stretch at frame 10.
     page.keyboard.press("Escape")
     for _ in range(4):
@@ -313,8 +318,7 @@ def test_a_keyboard_alone_marks_a_stretch_to_the_frame(
     page.keyboard.press("ArrowRight")
     page.click("#mark-end")
     page.keyboard.press("g")
-    assert [s[2] for s in _segments(page)] == ["bad", "good"]
-    assert _segments(page)[1][:2] == (pytest.approx(10 / fps), pytest.approx(12 / fps))
+    assert _in_frames(_segments(page), fps) == [(3, 7, "bad"), (10, 12, "good")]
     page.screenshot(path=shots / "crowd-keyboard-1366.png")
 
     page.focus("#submit")
@@ -325,10 +329,10 @@ def test_a_keyboard_alone_marks_a_stretch_to_the_frame(
             select(LabelSubmission).options(selectinload(LabelSubmission.segments))
         ).one()
         got = [(s.start_s, s.end_s, s.label.value) for s in stored.segments]
-    assert got == [
-        (pytest.approx(3 / fps), pytest.approx(7 / fps), "bad"),
-        (pytest.approx(10 / fps), pytest.approx(12 / fps), "good"),
-    ]
+    assert _in_frames(got, fps) == [(3, 7, "bad"), (10, 12, "good")]
+    times = [t for s in got for t in s[:2]]
+    for t, frame in zip(times, (3, 7, 10, 12), strict=True):  # on the frame grid
+        assert t == pytest.approx(frame / fps)
     assert not errors, errors
     context.close()
 
