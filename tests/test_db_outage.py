@@ -179,6 +179,17 @@ def test_terminated_connections_recover(pg_settings: Settings) -> None:
                     {"p": sorted(pids)},
                 )
             assert killed == len(pids)
+            # pg_terminate_backend only signals: until a backend has exited, a pre-ping can
+            # pass on it and the query after it fail (a 503, rightly, for a request that
+            # raced the kill). Recovery is about the requests after the backends are gone.
+            deadline = time.monotonic() + 10.0
+            with admin.connect() as conn:
+                while conn.scalar(
+                    text("SELECT count(*) FROM pg_stat_activity WHERE pid = ANY(:p)"),
+                    {"p": sorted(pids)},
+                ):
+                    assert time.monotonic() < deadline, "the backends did not exit"
+                    time.sleep(0.05)
             for _ in range(3):
                 _assert_up(client)
     finally:
